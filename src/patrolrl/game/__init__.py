@@ -1,0 +1,45 @@
+"""The patrolling game: pure JAX dynamics, the attacker models, a reference step and a viewer."""
+
+from patrolrl.game.attackers import (
+    AttackerView,
+    argmax_allowed,
+    attacker_index,
+    attacker_names,
+    register_attacker,
+)
+from patrolrl.game.env import (
+    attacker_weights,
+    make_params,
+    observation,
+    reset,
+    reset_from_draws,
+    stack_params,
+    step,
+    step_autoreset,
+    transition,
+    with_attacker,
+)
+from patrolrl.game.types import EnvParams, EnvState, ObsConfig, ResetDraws, StepDraws
+
+__all__ = [
+    "AttackerView",
+    "EnvParams",
+    "EnvState",
+    "ObsConfig",
+    "ResetDraws",
+    "StepDraws",
+    "argmax_allowed",
+    "attacker_index",
+    "attacker_names",
+    "attacker_weights",
+    "make_params",
+    "observation",
+    "register_attacker",
+    "reset",
+    "reset_from_draws",
+    "stack_params",
+    "step",
+    "step_autoreset",
+    "transition",
+    "with_attacker",
+]

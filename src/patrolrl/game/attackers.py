@@ -1,0 +1,125 @@
+"""The attacker models (SPEC section 3) and their registry.
+
+An attacker model is a jittable function ``pick(view) -> (target, can_pick)`` that chooses a
+vertex to attack from what the attacker sees. Ties go to the lowest vertex index and the
+occupied vertex is never picked. The game dispatches on the model index of each game with
+``lax.switch``, so adding a model is one function and one call to :func:`register_attacker`::
+
+    @register_attacker("LVA")
+    def least_value(view):
+        return argmax_allowed(-view.values, view.allowed)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from patrolrl.errors import PatrolError
+from patrolrl.game.types import categorical_from_uniform
+
+
+class AttackerView(NamedTuple):
+    """What an attacker may look at when it picks a target (after the patroller's move)."""
+
+    pos: jax.Array  # the occupied vertex, never a valid target
+    idle: jax.Array  # (K,) t - last
+    avg: jax.Array  # (K,) running mean idleness
+    values: jax.Array
+    subset_mask: jax.Array
+    preference: jax.Array
+    vertex_mask: jax.Array
+    draw: jax.Array  # a U[0, 1) number for stochastic models
+
+    @property
+    def allowed(self) -> jax.Array:
+        """Real vertices other than the occupied one."""
+        return self.vertex_mask & (jnp.arange(self.vertex_mask.shape[-1]) != self.pos)
+
+
+AttackerFn = Callable[[AttackerView], tuple[jax.Array, jax.Array]]
+
+_REGISTRY: dict[str, AttackerFn] = {}
+_DESCRIPTIONS: dict[str, str] = {}
+
+
+def register_attacker(name: str, description: str = "") -> Callable[[AttackerFn], AttackerFn]:
+    """Decorator that adds an attacker model under ``name`` (its index is its order)."""
+
+    def deco(fn: AttackerFn) -> AttackerFn:
+        if name in _REGISTRY:
+            raise ValueError(f"attacker {name!r} is already registered")
+        _REGISTRY[name] = fn
+        _DESCRIPTIONS[name] = description or (fn.__doc__ or "").strip().splitlines()[0]
+        return fn
+
+    return deco
+
+
+def attacker_names() -> list[str]:
+    """Registered model names, in index order."""
+    return list(_REGISTRY)
+
+
+def attacker_fns() -> list[AttackerFn]:
+    return list(_REGISTRY.values())
+
+
+def attacker_index(name: str) -> int:
+    names = attacker_names()
+    key = name.upper()
+    if key not in names:
+        raise PatrolError(f"unknown attacker {name!r} (choose from {', '.join(names)})")
+    return names.index(key)
+
+
+def describe(name: str) -> str:
+    return _DESCRIPTIONS[name]
+
+
+def argmax_allowed(scores: jax.Array, allowed: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """The lowest-index maximum of ``scores`` over ``allowed`` vertices, and whether any is."""
+    masked = jnp.where(allowed, scores, -jnp.inf)
+    return jnp.argmax(masked).astype(jnp.int32), jnp.any(allowed)
+
+
+@register_attacker("MIA", "Max Idleness: the vertex idle longest")
+def max_idleness(view: AttackerView):
+    return argmax_allowed(view.idle, view.allowed)
+
+
+@register_attacker("AIA", "Average Idleness: the vertex with the largest mean idleness")
+def average_idleness(view: AttackerView):
+    return argmax_allowed(view.avg, view.allowed)
+
+
+@register_attacker("MISA", "Idle Subset: the idlest vertex of a fixed subset")
+def idle_subset(view: AttackerView):
+    return argmax_allowed(view.idle, view.allowed & view.subset_mask)
+
+
+@register_attacker("SIA", "Scaled Idleness: the largest idleness times value")
+def scaled_idleness(view: AttackerView):
+    return argmax_allowed(view.idle * view.values, view.allowed)
+
+
+@register_attacker("MVA", "Max Value: the most valuable vertex; waits while it is occupied")
+def max_value(view: AttackerView):
+    best, _ = argmax_allowed(view.values, view.vertex_mask)
+    return best, best != view.pos
+
+
+@register_attacker("PA", "Preference: a vertex drawn from a fixed distribution; waits if occupied")
+def preference(view: AttackerView):
+    target = categorical_from_uniform(view.draw, jnp.where(view.vertex_mask, view.preference, 0.0))
+    return target, target != view.pos
+
+
+def pick_target(model: jax.Array, view: AttackerView) -> tuple[jax.Array, jax.Array]:
+    """Dispatch to the model with index ``model``."""
+    branches = [lambda v, f=f: tuple(jnp.asarray(x) for x in f(v)) for f in attacker_fns()]
+    target, ok = jax.lax.switch(model, branches, view)
+    return target.astype(jnp.int32), ok.astype(bool)

@@ -1,0 +1,305 @@
+"""The game's dynamics as pure JAX functions, in the manner of gymnax.
+
+- :func:`make_params` turns an :class:`~patrolrl.instances.Instance` and options into
+  :class:`EnvParams` (optionally padded to more vertices, for batching mixed sizes).
+- :func:`reset` ``(key, params) -> (obs, state)`` and
+  :func:`step` ``(key, state, action, params) -> (obs, state, reward, terminated, truncated, info)``
+  follow SPEC section 2 literally. Both jit and vmap, over games and over params.
+- :func:`transition` is the deterministic core of :func:`step`, given its random draws
+  (:class:`StepDraws`); the plain-Python reference in :mod:`patrolrl.game.reference`
+  replays the same draws, which is how the two are checked against each other.
+- :func:`step_autoreset` resets finished games in place, for rollouts.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from scipy.sparse.csgraph import shortest_path
+
+from patrolrl.errors import PatrolError
+from patrolrl.game.attackers import AttackerView, attacker_index, attacker_names, pick_target
+from patrolrl.game.types import (
+    EnvParams,
+    EnvState,
+    ObsConfig,
+    ResetDraws,
+    StepDraws,
+    categorical_from_uniform,
+    index_from_uniform,
+)
+from patrolrl.instances import Instance
+
+AttackerSpec = str | Sequence[str] | Mapping[str, float] | np.ndarray
+
+
+def attacker_weights(spec: AttackerSpec) -> np.ndarray:
+    """Weights over the registered models for a model name, ``"dr"`` (all, uniform), a list
+    of names (uniform over them) or a ``{name: weight}`` mapping."""
+    names = attacker_names()
+    w = np.zeros(len(names))
+    if isinstance(spec, np.ndarray):
+        if spec.shape != w.shape or np.any(spec < 0) or spec.sum() <= 0:
+            raise PatrolError(f"attacker weights must be {len(names)} non-negative numbers, not all 0")
+        return spec / spec.sum()
+    if isinstance(spec, str):
+        if spec.lower() in ("dr", "all"):
+            w[:] = 1.0
+            return w / w.sum()
+        parts: Sequence[str] | Mapping[str, float] = [p for p in spec.split(",") if p.strip()]
+    else:
+        parts = spec
+    items = parts.items() if isinstance(parts, Mapping) else ((p, 1.0) for p in parts)
+    for name, weight in items:
+        if not weight >= 0:
+            raise PatrolError(f"attacker weight for {name} must be >= 0, got {weight}")
+        w[attacker_index(name.strip())] += float(weight)
+    if w.sum() <= 0:
+        raise PatrolError("no attacker model given")
+    return w / w.sum()
+
+
+def _pass_offsets(inst: Instance) -> np.ndarray:
+    """``off[i, j, v]``: time after leaving i at which the shortest path i->j passes v (else -1)."""
+    k = inst.num_vertices
+    dist, pred = shortest_path(inst.weights, method="D", directed=False, return_predecessors=True)
+    off = -np.ones((k, k, k))
+    for i in range(k):
+        for j in range(k):
+            v = pred[i, j]
+            while i != j and v >= 0 and v != i:
+                off[i, j, v] = dist[i, v]
+                v = pred[i, v]
+    return off
+
+
+def make_params(
+    instance: Instance,
+    attacker: AttackerSpec = "dr",
+    *,
+    capture_reward: float = 5.0,
+    failure_penalty: float = 0.0,
+    horizon: int = 1000,
+    stay_scale: float = 2.0,
+    obs: ObsConfig = ObsConfig(),
+    pass_through: bool = False,
+    pad_to: int | None = None,
+    pad_deadlines_to: int | None = None,
+) -> EnvParams:
+    """Game parameters for ``instance``.
+
+    ``attacker`` is a model name, ``"dr"`` (domain randomization over all models), a list or
+    a ``{name: weight}`` mapping. ``pad_to`` pads the vertex arrays to a larger size so that
+    instances of different sizes batch together; padding vertices are masked out everywhere.
+    """
+    k = instance.num_vertices
+    size = pad_to or k
+    if size < k:
+        raise PatrolError(f"pad_to={size} is smaller than the instance's {k} vertices")
+    if horizon < 1:
+        raise PatrolError(f"horizon must be >= 1, got {horizon}")
+    nd = instance.deadlines.shape[0]
+    dsize = pad_deadlines_to or nd
+
+    def pad(a: np.ndarray, fill: float = 0.0) -> np.ndarray:
+        widths = [(0, size - s) for s in a.shape]
+        return np.pad(a, widths, constant_values=fill)
+
+    subset = np.zeros(k, dtype=bool)
+    subset[instance.subset] = True
+    offsets = _pass_offsets(instance) if pass_through else -np.ones((1, 1, 1))
+    if pass_through:
+        offsets = pad(offsets, -1.0)
+    fdt = jnp.zeros(()).dtype
+    return EnvParams(
+        dist=jnp.asarray(pad(instance.dist), fdt),
+        weights=jnp.asarray(pad(instance.weights), fdt),
+        values=jnp.asarray(pad(instance.values), fdt),
+        attack_times=jnp.asarray(pad(instance.attack_times, 1.0), fdt),
+        preference=jnp.asarray(pad(instance.preference), fdt),
+        subset_mask=jnp.asarray(pad(subset)),
+        vertex_mask=jnp.asarray(pad(np.ones(k, dtype=bool))),
+        deadlines=jnp.asarray(np.pad(instance.deadlines, (0, dsize - nd)), fdt),
+        num_deadlines=jnp.asarray(nd, jnp.int32),
+        attacker_weights=jnp.asarray(attacker_weights(attacker), fdt),
+        pass_offsets=jnp.asarray(offsets, fdt),
+        capture_reward=jnp.asarray(capture_reward, fdt),
+        failure_penalty=jnp.asarray(failure_penalty, fdt),
+        stay_scale=jnp.asarray(stay_scale, fdt),
+        horizon=jnp.asarray(horizon, jnp.int32),
+        obs=obs,
+        pass_through=pass_through,
+    )
+
+
+def stack_params(params: Sequence[EnvParams]) -> EnvParams:
+    """Stack params of equal shapes along a new leading axis, for ``vmap`` over params."""
+    return jax.tree.map(lambda *xs: jnp.stack(xs), *params)
+
+
+def with_attacker(params: EnvParams, attacker: AttackerSpec) -> EnvParams:
+    """The same params facing another attacker setting."""
+    return params.replace(
+        attacker_weights=jnp.asarray(attacker_weights(attacker), params.attacker_weights.dtype)
+    )
+
+
+# ---------------------------------------------------------------- observation
+def observation(state: EnvState, params: EnvParams) -> jax.Array:
+    """The patroller's observation vector (SPEC section 4), float32."""
+    cfg = params.obs
+    parts = []
+    if cfg.include_time:
+        parts.append(state.t[None])
+    if cfg.include_history:
+        if cfg.one_hot_history:
+            parts.append(jax.nn.one_hot(state.history, params.num_vertices).reshape(-1))
+        else:
+            parts.append(state.history.astype(state.t.dtype))
+    if cfg.include_idleness:
+        parts.append(jnp.where(params.vertex_mask, state.t - state.last, 0.0))
+    return jnp.concatenate(parts).astype(jnp.float32)
+
+
+# ---------------------------------------------------------------- reset
+def reset_from_draws(draws: ResetDraws, params: EnvParams) -> EnvState:
+    """The state at reset, given its random draws."""
+    k = params.num_vertices
+    fdt = params.dist.dtype
+    num_real = jnp.sum(params.vertex_mask).astype(jnp.int32)
+    pos = index_from_uniform(draws.pos, num_real)
+    first = params.deadlines[index_from_uniform(draws.deadline, params.num_deadlines)]
+    return EnvState(
+        t=jnp.zeros((), fdt),
+        pos=pos,
+        last=jnp.zeros(k, fdt),
+        avg=jnp.zeros(k, fdt),
+        n=jnp.zeros((), jnp.int32),
+        deadline=first,
+        target=jnp.full((), -1, jnp.int32),
+        end=jnp.full((), jnp.inf, fdt),
+        attacker=categorical_from_uniform(draws.attacker, params.attacker_weights),
+        history=jnp.full(params.history_length, pos, jnp.int32),
+        captures=jnp.zeros((), jnp.int32),
+    )
+
+
+def reset(key: jax.Array, params: EnvParams) -> tuple[jax.Array, EnvState]:
+    """Start a game: ``(obs, state)``."""
+    state = reset_from_draws(ResetDraws.sample(key), params)
+    return observation(state, params), state
+
+
+# ---------------------------------------------------------------- step
+def transition(
+    state: EnvState, action: jax.Array, draws: StepDraws, params: EnvParams
+) -> tuple[EnvState, jax.Array, jax.Array, jax.Array, dict[str, jax.Array]]:
+    """One transition on ``action`` given its random draws: ``(state, reward, term, trunc, info)``."""
+    k = params.num_vertices
+    j = jnp.asarray(action, jnp.int32)
+    pos = state.pos
+
+    # 1. Move (a stay goes out along a random edge and comes back).
+    row = params.weights[pos] > 0
+    deg = jnp.sum(row).astype(jnp.int32)
+    nth = index_from_uniform(draws.neighbour, deg)
+    neighbour = jnp.argmax(jnp.cumsum(row) > nth)
+    stay_dt = params.stay_scale * draws.stay * params.weights[pos, neighbour]
+    dt = jnp.where(j == pos, stay_dt, params.dist[pos, j])
+    t = state.t + dt
+    n = state.n + 1
+    last = state.last
+    if params.pass_through:
+        off = params.pass_offsets[pos, j]
+        last = jnp.where(off >= 0, state.t + off, last)
+    last = last.at[j].set(t)
+
+    # 2. Idleness statistics.
+    idle = t - last
+    avg = state.avg + (idle - state.avg) / (n + 1)
+
+    # 3. Resolve the attack under way.
+    active = state.target >= 0
+    captured = active & (j == state.target) & (t <= state.end)
+    failed = active & ~captured & (t > state.end)
+    respawn = params.deadlines[index_from_uniform(draws.deadline, params.num_deadlines)]
+    deadline = jnp.where(captured, t + respawn, state.deadline)
+    target = jnp.where(captured, -1, state.target)
+    end = jnp.where(captured, jnp.inf, state.end)
+
+    # 4. Start an attack.
+    view = AttackerView(
+        pos=j,
+        idle=idle,
+        avg=avg,
+        values=params.values,
+        subset_mask=params.subset_mask,
+        preference=params.preference,
+        vertex_mask=params.vertex_mask,
+        draw=draws.target,
+    )
+    picked, can_pick = pick_target(state.attacker, view)
+    start = (target < 0) & (t >= deadline) & ~failed & can_pick
+    target = jnp.where(start, picked, target)
+    end = jnp.where(start, t + params.attack_times[picked], end)
+
+    # 5. Truncation.
+    terminated = failed
+    truncated = (n >= params.horizon) & ~terminated
+    reward = jnp.where(captured, params.capture_reward, 0.0) - jnp.where(
+        failed, params.failure_penalty, 0.0
+    )
+    history = jnp.concatenate([state.history[1:], j[None]])
+    new_state = EnvState(
+        t=t,
+        pos=j,
+        last=last,
+        avg=avg,
+        n=n,
+        deadline=deadline,
+        target=target,
+        end=end,
+        attacker=state.attacker,
+        history=history,
+        captures=state.captures + captured.astype(jnp.int32),
+    )
+    info = {
+        "captured": captured,
+        "attack_succeeded": failed,
+        "attacker": state.attacker,
+        "captures": new_state.captures,
+        "length": n,
+    }
+    return new_state, reward.astype(t.dtype), terminated, truncated, info
+
+
+def step(
+    key: jax.Array, state: EnvState, action: jax.Array, params: EnvParams
+) -> tuple[jax.Array, EnvState, jax.Array, jax.Array, jax.Array, dict[str, jax.Array]]:
+    """One transition: ``(obs, state, reward, terminated, truncated, info)``."""
+    new_state, reward, terminated, truncated, info = transition(
+        state, action, StepDraws.sample(key), params
+    )
+    return observation(new_state, params), new_state, reward, terminated, truncated, info
+
+
+def step_autoreset(
+    key: jax.Array, state: EnvState, action: jax.Array, params: EnvParams
+) -> tuple[jax.Array, EnvState, jax.Array, jax.Array, jax.Array, dict[str, Any]]:
+    """:func:`step`, then a fresh game where this one ended.
+
+    The returned obs and state belong to the new game where one ended; the last
+    observation of the ended game is ``info["final_obs"]`` (to bootstrap on truncation).
+    """
+    key_step, key_reset = jax.random.split(key)
+    obs, new_state, reward, terminated, truncated, info = step(key_step, state, action, params)
+    done = terminated | truncated
+    reset_obs, reset_state = reset(key_reset, params)
+    info = dict(info, final_obs=obs)
+    state_out = jax.tree.map(lambda r, s: jnp.where(done, r, s), reset_state, new_state)
+    obs_out = jnp.where(done, reset_obs, obs)
+    return obs_out, state_out, reward, terminated, truncated, info

@@ -1,0 +1,159 @@
+"""State, parameters and per-step random draws of the patrolling game, as frozen pytrees.
+
+``EnvParams`` holds one instance (its arrays padded to a common size ``K`` with
+``vertex_mask``), the attacker setting and the game options. Array fields are pytree leaves,
+so params vmap (different attackers or instances per game); the observation layout is a
+static field, since it fixes shapes. ``EnvState`` is one game's state (SPEC section 2).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+
+@dataclass(frozen=True)
+class ObsConfig:
+    """Layout of the patroller's observation (SPEC section 4); static, as it fixes shapes.
+
+    The vector is ``[t] + history + idleness``; ``history_length`` (M) defaults to K.
+    ``one_hot_history`` encodes each history entry as a K-vector instead of an index.
+    """
+
+    include_time: bool = True
+    include_history: bool = True
+    include_idleness: bool = True
+    one_hot_history: bool = False
+    history_length: int | None = None
+
+    def size(self, num_vertices: int) -> int:
+        m = self.history_length or num_vertices
+        hist = m * (num_vertices if self.one_hot_history else 1)
+        return (
+            int(self.include_time)
+            + (hist if self.include_history else 0)
+            + (num_vertices if self.include_idleness else 0)
+        )
+
+
+@struct.dataclass
+class EnvParams:
+    """Everything fixed for a game: instance arrays, attacker setting, options.
+
+    Attributes:
+        dist: ``(K, K)`` shortest-path distances; the cost of a move.
+        weights: ``(K, K)`` weights of the original graph, 0 without an edge (for stays).
+        values, attack_times, preference: ``(K,)``.
+        subset_mask: ``(K,)`` True on MISA's vertices.
+        vertex_mask: ``(K,)`` True on real vertices; padding vertices come last.
+        deadlines: ``(D,)`` the deadline set, padded; ``num_deadlines`` real entries.
+        attacker_weights: ``(A,)`` probabilities of each registered attacker model at reset.
+        pass_offsets: ``(K, K, K)`` time at which a move i->j passes vertex v, or -1
+            (used only when ``pass_through`` is set).
+        capture_reward, failure_penalty: reward per capture, cost of a successful attack.
+        stay_scale: a stay takes ``stay_scale * x * w(pos, u)``, x ~ U(0, 1) (SPEC: 2).
+        horizon: H, the number of transitions after which a game is truncated.
+        obs: the observation layout (static).
+        pass_through: whether vertices on a shortest path count as visited (static).
+    """
+
+    dist: jax.Array
+    weights: jax.Array
+    values: jax.Array
+    attack_times: jax.Array
+    preference: jax.Array
+    subset_mask: jax.Array
+    vertex_mask: jax.Array
+    deadlines: jax.Array
+    num_deadlines: jax.Array
+    attacker_weights: jax.Array
+    pass_offsets: jax.Array
+    capture_reward: jax.Array
+    failure_penalty: jax.Array
+    stay_scale: jax.Array
+    horizon: jax.Array
+    obs: ObsConfig = struct.field(pytree_node=False, default=ObsConfig())
+    pass_through: bool = struct.field(pytree_node=False, default=False)
+
+    @property
+    def num_vertices(self) -> int:
+        """K, the padded number of vertices (static)."""
+        return self.values.shape[-1]
+
+    @property
+    def history_length(self) -> int:
+        return self.obs.history_length or self.num_vertices
+
+    @property
+    def observation_size(self) -> int:
+        return self.obs.size(self.num_vertices)
+
+
+@struct.dataclass
+class EnvState:
+    """One game's state (SPEC section 2). ``target == -1`` means no attack is under way."""
+
+    t: jax.Array
+    pos: jax.Array
+    last: jax.Array
+    avg: jax.Array
+    n: jax.Array
+    deadline: jax.Array
+    target: jax.Array
+    end: jax.Array
+    attacker: jax.Array
+    history: jax.Array
+    captures: jax.Array
+
+    @property
+    def idleness(self) -> jax.Array:
+        return self.t[..., None] - self.last
+
+
+@struct.dataclass
+class StepDraws:
+    """The random numbers one transition uses, each ~ U[0, 1).
+
+    ``neighbour`` and ``stay`` pick the edge and the fraction of a stay, ``deadline`` the
+    re-spawn deadline after a capture, ``target`` PA's target.
+    """
+
+    neighbour: jax.Array
+    stay: jax.Array
+    deadline: jax.Array
+    target: jax.Array
+
+    @staticmethod
+    def sample(key: jax.Array) -> StepDraws:
+        u = jax.random.uniform(key, (4,))
+        return StepDraws(u[0], u[1], u[2], u[3])
+
+
+@struct.dataclass
+class ResetDraws:
+    """The random numbers a reset uses: start vertex, first deadline, attacker model."""
+
+    pos: jax.Array
+    deadline: jax.Array
+    attacker: jax.Array
+
+    @staticmethod
+    def sample(key: jax.Array) -> ResetDraws:
+        u = jax.random.uniform(key, (3,))
+        return ResetDraws(u[0], u[1], u[2])
+
+
+def index_from_uniform(u: jax.Array, count: jax.Array) -> jax.Array:
+    """``floor(u * count)``, clipped to ``count - 1``: a uniform index in ``0..count-1``."""
+    return jnp.minimum(jnp.floor(u * count).astype(jnp.int32), count - 1)
+
+
+def categorical_from_uniform(u: jax.Array, probs: jax.Array) -> jax.Array:
+    """The smallest i with ``cumsum(probs)[i] > u * sum(probs)``, never a zero-probability entry."""
+    c = jnp.cumsum(probs)
+    idx = jnp.sum(c <= u * c[-1]).astype(jnp.int32)
+    last_positive = probs.shape[-1] - 1 - jnp.argmax((probs > 0)[::-1]).astype(jnp.int32)
+    return jnp.minimum(idx, last_positive)
