@@ -1,0 +1,82 @@
+"""The batched evaluator: mean return of a patroller against attacker models (SPEC section 6).
+
+One (patroller, attacker) cell is the mean return over ``episodes`` games on one instance,
+with its standard error. All games of a cell run at once in one jitted program; cells reuse
+the same compiled program, since the attacker model is data.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+
+import jax
+import numpy as np
+
+from patrolrl.game.attackers import attacker_index
+from patrolrl.game.types import EnvParams
+from patrolrl.experiments.rollout import make_episode_runner
+from patrolrl.patrollers.base import Patroller
+from patrolrl.progress import progress_bar
+
+
+@dataclass(frozen=True)
+class CellResult:
+    """One (patroller, attacker) cell."""
+
+    patroller: str
+    attacker: str
+    episodes: int
+    mean_return: float
+    stderr: float
+    mean_captures: float
+    mean_length: float
+
+    def as_dict(self) -> dict[str, float | int | str]:
+        return asdict(self)
+
+
+def evaluate(
+    patroller: Patroller,
+    params: EnvParams,
+    attackers: Sequence[str],
+    episodes: int = 5000,
+    seed: int = 0,
+    name: str = "patroller",
+    chunk: int = 64,
+    show_progress: bool = True,
+) -> list[CellResult]:
+    """Play ``episodes`` games against each attacker model and summarize each cell.
+
+    The games of attacker ``a`` use the key ``fold_in(key(seed), a)``, so a cell's figure does
+    not depend on which other attackers are evaluated beside it.
+    """
+    if episodes < 1:
+        raise ValueError("episodes must be >= 1")
+    init, advance = make_episode_runner(patroller, params, episodes, chunk)
+    horizon = int(params.horizon)
+    results = []
+    with progress_bar(show_progress) as bar:
+        for name_a in attackers:
+            idx = attacker_index(name_a)
+            task = bar.add_task(f"{name} vs {name_a}", total=episodes)
+            carry = init(jax.random.fold_in(jax.random.key(seed), idx), idx)
+            for _ in range(0, horizon + chunk, chunk):
+                carry = advance(carry)
+                done = int(carry.done.sum())
+                bar.update(task, completed=done)
+                if done == episodes:
+                    break
+            returns = np.asarray(carry.returns, dtype=np.float64)
+            results.append(
+                CellResult(
+                    patroller=name,
+                    attacker=name_a.upper(),
+                    episodes=episodes,
+                    mean_return=float(returns.mean()),
+                    stderr=float(returns.std(ddof=1) / np.sqrt(episodes)) if episodes > 1 else 0.0,
+                    mean_captures=float(np.mean(np.asarray(carry.captures))),
+                    mean_length=float(np.mean(np.asarray(carry.lengths))),
+                )
+            )
+    return results

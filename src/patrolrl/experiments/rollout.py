@@ -1,0 +1,117 @@
+"""Batched play of a patroller against the game, jitted end to end.
+
+- :func:`make_episode_runner` plays exactly ``episodes`` games against one attacker model to
+  their end, in jitted chunks of transitions, so that the host can show progress and stop
+  as soon as every game is over. It is the core of the evaluator.
+- :func:`make_stream` plays ``num_envs`` games with auto-reset for a fixed number of steps;
+  the throughput benchmark uses it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from patrolrl.game.env import reset, step, step_autoreset
+from patrolrl.game.types import EnvParams, EnvState
+from patrolrl.patrollers.base import Patroller
+
+
+@struct.dataclass
+class EpisodeCarry:
+    key: jax.Array
+    obs: jax.Array
+    state: EnvState
+    done: jax.Array
+    returns: jax.Array
+    captures: jax.Array
+    lengths: jax.Array
+
+
+def _split_batch(key: jax.Array, n: int) -> tuple[jax.Array, jax.Array, jax.Array]:
+    key, k_act, k_step = jax.random.split(key, 3)
+    return key, jax.random.split(k_act, n), jax.random.split(k_step, n)
+
+
+def make_episode_runner(
+    patroller: Patroller, params: EnvParams, episodes: int, chunk: int = 64
+) -> tuple[Callable[[jax.Array, jax.Array], EpisodeCarry], Callable[[EpisodeCarry], EpisodeCarry]]:
+    """``(init(key, attacker_index), advance(carry))``: both jitted.
+
+    ``init`` resets ``episodes`` games against the given model; ``advance`` plays ``chunk``
+    transitions of every unfinished game. Call ``advance`` until ``carry.done.all()``.
+    """
+    v_reset = jax.vmap(reset, in_axes=(0, None))
+    v_act = jax.vmap(patroller, in_axes=(0, 0, 0, None))
+    v_step = jax.vmap(step, in_axes=(0, 0, 0, None))
+
+    @jax.jit
+    def init(key: jax.Array, attacker: jax.Array) -> EpisodeCarry:
+        key, k_reset = jax.random.split(key)
+        obs, state = v_reset(jax.random.split(k_reset, episodes), params)
+        state = state.replace(attacker=jnp.full((episodes,), attacker, jnp.int32))
+        zeros = jnp.zeros(episodes)
+        return EpisodeCarry(
+            key=key,
+            obs=obs,
+            state=state,
+            done=jnp.zeros(episodes, bool),
+            returns=zeros,
+            captures=zeros.astype(jnp.int32),
+            lengths=zeros.astype(jnp.int32),
+        )
+
+    def one(c: EpisodeCarry, _: Any) -> tuple[EpisodeCarry, None]:
+        key, k_act, k_step = _split_batch(c.key, episodes)
+        action = v_act(k_act, c.obs, c.state, params)
+        obs, state, reward, term, trunc, info = v_step(k_step, c.state, action, params)
+        alive = ~c.done
+        c = EpisodeCarry(
+            key=key,
+            obs=obs,
+            state=state,
+            done=c.done | term | trunc,
+            returns=c.returns + jnp.where(alive, reward, 0.0),
+            captures=c.captures + (alive & info["captured"]).astype(jnp.int32),
+            lengths=c.lengths + alive.astype(jnp.int32),
+        )
+        return c, None
+
+    @jax.jit
+    def advance(carry: EpisodeCarry) -> EpisodeCarry:
+        return jax.lax.scan(one, carry, None, length=chunk)[0]
+
+    return init, advance
+
+
+def make_stream(
+    patroller: Patroller, params: EnvParams, num_envs: int, num_steps: int
+) -> Callable[[jax.Array], tuple[jax.Array, jax.Array]]:
+    """A jitted ``run(key) -> (total reward, finished games)`` of ``num_envs x num_steps``
+    auto-reset transitions."""
+    v_reset = jax.vmap(reset, in_axes=(0, None))
+    v_act = jax.vmap(patroller, in_axes=(0, 0, 0, None))
+    v_step = jax.vmap(step_autoreset, in_axes=(0, 0, 0, None))
+
+    @jax.jit
+    def run(key: jax.Array) -> tuple[jax.Array, jax.Array]:
+        key, k_reset = jax.random.split(key)
+        obs, state = v_reset(jax.random.split(k_reset, num_envs), params)
+
+        def one(carry, _):
+            key, obs, state, total, games = carry
+            key, k_act, k_step = _split_batch(key, num_envs)
+            action = v_act(k_act, obs, state, params)
+            obs, state, reward, term, trunc, _ = v_step(k_step, state, action, params)
+            games = games + jnp.sum(term | trunc)
+            return (key, obs, state, total + jnp.sum(reward), games), None
+
+        init = (key, obs, state, jnp.zeros(()), jnp.zeros((), jnp.int32))
+        (_, _, _, total, games), _ = jax.lax.scan(one, init, None, length=num_steps)
+        return total, games
+
+    return run

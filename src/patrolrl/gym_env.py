@@ -1,0 +1,144 @@
+"""The Gymnasium interface: ``gymnasium.make("patrolrl/Patrol-v0", ...)``.
+
+A single game wrapped as a :class:`gymnasium.Env`. Each ``step`` is one call of a jitted
+function (compiled once per env) and one device-to-host transfer of its outputs; the game
+state stays on the device. For thousands of games at once, use the pure functions in
+:mod:`patrolrl.game` directly.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import gymnasium as gym
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from patrolrl.game.attackers import attacker_names
+from patrolrl.game.env import AttackerSpec, make_params, reset, step
+from patrolrl.game.types import ObsConfig
+from patrolrl.instances import Instance, generate_instance, load_instance
+
+_NUM_SCALARS = 8
+
+
+class PatrolEnv(gym.Env):
+    """One patrolling game.
+
+    Args:
+        instance: an :class:`Instance`, a path (``.json`` or ``.graph``), or a bundled map
+            name; by default the generated 10-vertex instance of seed 0.
+        attacker: a model name (``MIA`` ... ``PA``), ``"dr"`` for domain randomization over
+            all models, a list of names, or a ``{name: weight}`` mapping.
+        instance_seed: seed for the attributes of a ``.graph`` map.
+        obs: the observation layout (:class:`ObsConfig` or a dict of its fields).
+        render_mode: ``None`` or ``"rgb_array"``.
+        Other keywords (``capture_reward``, ``failure_penalty``, ``horizon``, ``stay_scale``,
+        ``pass_through``) are the game options of :func:`patrolrl.game.make_params`.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
+
+    def __init__(
+        self,
+        instance: Instance | str | os.PathLike[str] | None = None,
+        attacker: AttackerSpec = "dr",
+        *,
+        instance_seed: int = 0,
+        obs: ObsConfig | dict[str, Any] | None = None,
+        render_mode: str | None = None,
+        capture_reward: float = 5.0,
+        failure_penalty: float = 0.0,
+        horizon: int = 1000,
+        stay_scale: float = 2.0,
+        pass_through: bool = False,
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.render_mode = render_mode
+        self.instance = (
+            generate_instance(10, 0) if instance is None else load_instance(instance, seed=instance_seed)
+        )
+        obs_cfg = ObsConfig(**obs) if isinstance(obs, dict) else (obs or ObsConfig())
+        self.params = make_params(
+            self.instance,
+            attacker,
+            capture_reward=capture_reward,
+            failure_penalty=failure_penalty,
+            horizon=horizon,
+            stay_scale=stay_scale,
+            obs=obs_cfg,
+            pass_through=pass_through,
+        )
+        k = self.instance.num_vertices
+        self.observation_space = gym.spaces.Box(
+            low=0.0, high=np.inf, shape=(self.params.observation_size,), dtype=np.float32
+        )
+        self.action_space = gym.spaces.Discrete(k)
+        params = self.params
+
+        def _reset(key):
+            key, sub = jax.random.split(key)
+            obs, state = reset(sub, params)
+            return key, state, obs
+
+        def _step(key, state, action):
+            key, sub = jax.random.split(key)
+            obs, state, reward, term, trunc, info = step(sub, state, action, params)
+            # One packed vector, so that a step costs one device-to-host transfer.
+            scalars = jnp.stack([reward, term, trunc, info["captured"], info["attack_succeeded"],
+                                 state.captures, state.n, state.attacker])
+            return key, state, jnp.concatenate([obs, scalars.astype(jnp.float32)])
+
+        self._reset_fn = jax.jit(_reset)
+        self._step_fn = jax.jit(_step)
+        self._key: jax.Array | None = None
+        self._state = None
+        self._names = attacker_names()
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        if seed is not None or self._key is None:
+            self._key = jax.random.key(int(self.np_random.integers(2**31 - 1)))
+        self._key, self._state, obs = self._reset_fn(self._key)
+        obs, attacker = jax.device_get((obs, self._state.attacker))
+        return np.asarray(obs), {"attacker": self._names[int(attacker)]}
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        if self._state is None:
+            raise RuntimeError("call reset() before step()")
+        self._key, self._state, out = self._step_fn(self._key, self._state, np.int32(action))
+        packed = np.asarray(out)
+        obs, (reward, term, trunc, captured, failed, captures, n, attacker) = (
+            packed[: -_NUM_SCALARS], packed[-_NUM_SCALARS:]
+        )
+        info = {
+            "captured": bool(captured),
+            "attack_succeeded": bool(failed),
+            "captures": int(captures),
+            "length": int(n),
+            "attacker": self._names[int(attacker)],
+        }
+        return obs, float(reward), bool(term), bool(trunc), info
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode != "rgb_array" or self._state is None:
+            return None
+        from patrolrl.game.viewer import render_state
+
+        s = jax.device_get(self._state)
+        return render_state(
+            self.instance,
+            pos=int(s.pos),
+            history=np.asarray(s.history),
+            idleness=np.asarray(s.t - s.last)[: self.instance.num_vertices],
+            target=int(s.target),
+            end=float(s.end),
+            t=float(s.t),
+            captures=int(s.captures),
+            attacker=self._names[int(s.attacker)],
+        )

@@ -1,0 +1,52 @@
+"""Patrollers: the baselines (MI-P, Random) and learned policies, behind one interface.
+
+:func:`get_patroller` resolves what a user names: ``mip``, ``random``, or a training run
+directory (a learned policy).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+from patrolrl.errors import PatrolError
+from patrolrl.game.types import ObsConfig
+from patrolrl.patrollers.base import Patroller
+from patrolrl.patrollers.baselines import max_idleness_patroller, random_patroller
+
+BASELINES: dict[str, Patroller] = {"mip": max_idleness_patroller, "random": random_patroller}
+DISPLAY_NAMES = {"mip": "MI-P", "random": "Random"}
+
+__all__ = [
+    "BASELINES",
+    "Patroller",
+    "PatrollerSpec",
+    "get_patroller",
+    "max_idleness_patroller",
+    "random_patroller",
+]
+
+
+@dataclass(frozen=True)
+class PatrollerSpec:
+    """A resolved patroller: its display name, its ``act`` function, and, for a learned one,
+    the observation layout it was trained on (None: any layout)."""
+
+    name: str
+    act: Patroller
+    obs: ObsConfig | None = None
+    observation_size: int | None = None
+
+
+def get_patroller(name: str | os.PathLike[str], greedy: bool = False) -> PatrollerSpec:
+    """Resolve ``mip``, ``random`` or a training run directory."""
+    text = os.fspath(name)
+    if text.lower() in BASELINES:
+        return PatrollerSpec(DISPLAY_NAMES[text.lower()], BASELINES[text.lower()])
+    if os.path.isdir(text):
+        from patrolrl.patrollers.learned import load_patroller
+
+        return load_patroller(text, greedy=greedy)
+    raise PatrolError(
+        f"--patroller: {text!r} is neither a baseline ({', '.join(BASELINES)}) nor a run directory"
+    )

@@ -1,0 +1,28 @@
+"""Baseline patrollers (SPEC section 5): MI-P, the Maximum Idleness Patroller, and Random."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from patrolrl.game.types import EnvParams, EnvState, index_from_uniform
+
+
+def max_idleness_patroller(
+    key: jax.Array, obs: jax.Array, state: EnvState, params: EnvParams
+) -> jax.Array:
+    """Move to the vertex with the largest idleness, never the current one; ties uniformly."""
+    k = params.num_vertices
+    allowed = params.vertex_mask & (jnp.arange(k) != state.pos)
+    idle = jnp.where(allowed, state.t - state.last, -jnp.inf)
+    best = idle == jnp.max(idle)
+    noise = jax.random.uniform(key, (k,))
+    return jnp.argmax(jnp.where(best, noise, -1.0)).astype(jnp.int32)
+
+
+def random_patroller(
+    key: jax.Array, obs: jax.Array, state: EnvState, params: EnvParams
+) -> jax.Array:
+    """A vertex drawn uniformly, the current one included (which means a stay)."""
+    num_real = jnp.sum(params.vertex_mask).astype(jnp.int32)
+    return index_from_uniform(jax.random.uniform(key), num_real)
