@@ -59,7 +59,9 @@ class PatrolEnv(gym.Env):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
         self.instance = (
-            generate_instance(10, 0) if instance is None else load_instance(instance, seed=instance_seed)
+            generate_instance(10, 0)
+            if instance is None
+            else load_instance(instance, seed=instance_seed)
         )
         obs_cfg = ObsConfig(**obs) if isinstance(obs, dict) else (obs or ObsConfig())
         self.params = make_params(
@@ -88,8 +90,18 @@ class PatrolEnv(gym.Env):
             key, sub = jax.random.split(key)
             obs, state, reward, term, trunc, info = step(sub, state, action, params)
             # One packed vector, so that a step costs one device-to-host transfer.
-            scalars = jnp.stack([reward, term, trunc, info["captured"], info["attack_succeeded"],
-                                 state.captures, state.n, state.attacker])
+            scalars = jnp.stack(
+                [
+                    reward,
+                    term,
+                    trunc,
+                    info["captured"],
+                    info["attack_succeeded"],
+                    state.captures,
+                    state.n,
+                    state.attacker,
+                ]
+            )
             return key, state, jnp.concatenate([obs, scalars.astype(jnp.float32)])
 
         self._reset_fn = jax.jit(_reset)
@@ -114,7 +126,8 @@ class PatrolEnv(gym.Env):
         self._key, self._state, out = self._step_fn(self._key, self._state, np.int32(action))
         packed = np.asarray(out)
         obs, (reward, term, trunc, captured, failed, captures, n, attacker) = (
-            packed[: -_NUM_SCALARS], packed[-_NUM_SCALARS:]
+            packed[:-_NUM_SCALARS],
+            packed[-_NUM_SCALARS:],
         )
         info = {
             "captured": bool(captured),

@@ -12,7 +12,9 @@ import typer
 from patrolrl.errors import PatrolError
 from patrolrl.instances import Instance, generate_instance, load_instance
 
-INSTANCE_HELP = "Instance: a .json file, a .graph map, or a bundled map name (see `patrolrl instance maps`)."
+INSTANCE_HELP = (
+    "Instance: a .json file, a .graph map, or a bundled map name (see `patrolrl instance maps`)."
+)
 VERTICES_HELP = "Generate an instance with this many vertices instead of --instance."
 INSTANCE_SEED_HELP = "Seed of the generated instance (or of a .graph map's attributes)."
 

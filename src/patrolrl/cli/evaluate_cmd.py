@@ -36,8 +36,9 @@ def parse_attackers(text: str) -> list[str]:
         try:
             attacker_index(n)
         except PatrolError:
+            choices = ", ".join(attacker_names())
             raise PatrolError(
-                f"--attacker: unknown model {n!r} (choose from {', '.join(attacker_names())} or all)"
+                f"--attacker: unknown model {n!r} (choose from {choices} or all)"
             ) from None
     return names
 
@@ -46,15 +47,25 @@ def evaluate(
     instance: str | None = typer.Option(None, "--instance", help=INSTANCE_HELP),
     vertices: int | None = typer.Option(None, "--vertices", help=VERTICES_HELP),
     instance_seed: int = typer.Option(0, "--instance-seed", help=INSTANCE_SEED_HELP),
-    patroller: str = typer.Option("mip", "--patroller", help="mip, random, or a training run directory."),
-    attacker: str = typer.Option("all", "--attacker", help="MIA, AIA, MISA, SIA, MVA, PA, a comma list, or all."),
+    patroller: str = typer.Option(
+        "mip", "--patroller", help="mip, random, or a training run directory."
+    ),
+    attacker: str = typer.Option(
+        "all", "--attacker", help="MIA, AIA, MISA, SIA, MVA, PA, a comma list, or all."
+    ),
     episodes: int = typer.Option(5000, "--episodes", help="Games per attacker."),
     seed: int = typer.Option(0, "--seed", help="Seed of the games."),
-    greedy: bool = typer.Option(False, "--greedy", help="Learned patrollers: play the most likely action."),
+    greedy: bool = typer.Option(
+        False, "--greedy", help="Learned patrollers: play the most likely action."
+    ),
     horizon: int = typer.Option(1000, "--horizon", help="H, transitions before truncation."),
     capture_reward: float = typer.Option(5.0, "--capture-reward", help="Reward per capture."),
-    failure_penalty: float = typer.Option(0.0, "--failure-penalty", help="Cost of a successful attack."),
-    as_json: bool = typer.Option(False, "--json", help="Print one JSON list, one object per attacker."),
+    failure_penalty: float = typer.Option(
+        0.0, "--failure-penalty", help="Cost of a successful attack."
+    ),
+    as_json: bool = typer.Option(
+        False, "--json", help="Print one JSON list, one object per attacker."
+    ),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
 ) -> None:
     """Mean return (with standard error) of a patroller against each attacker model."""
@@ -64,19 +75,28 @@ def evaluate(
     spec = get_patroller(patroller, greedy=greedy)
     inst = resolve_instance(instance, vertices, instance_seed)
     obs_cfg = spec.obs if spec.obs is not None else ObsConfig()
-    if spec.observation_size is not None and obs_cfg.size(inst.num_vertices) != spec.observation_size:
+    if (
+        spec.observation_size is not None
+        and obs_cfg.size(inst.num_vertices) != spec.observation_size
+    ):
         raise PatrolError(
             f"--patroller: {patroller} was trained on observations of length "
             f"{spec.observation_size}; this {inst.num_vertices}-vertex instance gives "
             f"{obs_cfg.size(inst.num_vertices)}"
         )
     params = make_params(
-        inst, names[0], capture_reward=capture_reward, failure_penalty=failure_penalty,
-        horizon=horizon, obs=obs_cfg,
+        inst,
+        names[0],
+        capture_reward=capture_reward,
+        failure_penalty=failure_penalty,
+        horizon=horizon,
+        obs=obs_cfg,
     )
     label = spec.name
     start = time.perf_counter()
-    cells = run_evaluation(spec.act, params, names, episodes, seed, name=label, show_progress=progress)
+    cells = run_evaluation(
+        spec.act, params, names, episodes, seed, name=label, show_progress=progress
+    )
     wall = time.perf_counter() - start
     if as_json:
         print_json([c.as_dict() for c in cells])
@@ -85,7 +105,12 @@ def evaluate(
     for col in ("attacker", "mean return", "± s.e.", "captures", "length"):
         table.add_column(col, justify="right")
     for c in cells:
-        table.add_row(c.attacker, f"{c.mean_return:.2f}", f"{c.stderr:.2f}",
-                      f"{c.mean_captures:.2f}", f"{c.mean_length:.1f}")
+        table.add_row(
+            c.attacker,
+            f"{c.mean_return:.2f}",
+            f"{c.stderr:.2f}",
+            f"{c.mean_captures:.2f}",
+            f"{c.mean_length:.1f}",
+        )
     Console().print(table)
     stderr(f"{len(cells) * episodes} games in {wall:.1f} s")

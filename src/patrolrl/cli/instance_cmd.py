@@ -10,7 +10,13 @@ from rich.table import Table
 
 from patrolrl.cli.common import output_path, print_json, stderr
 from patrolrl.errors import PatrolError
-from patrolrl.instances import example_maps, generate_instance, load_graph_map, load_instance, map_path
+from patrolrl.instances import (
+    example_maps,
+    generate_instance,
+    load_graph_map,
+    load_instance,
+    map_path,
+)
 
 app = typer.Typer(help="Create, convert and inspect instances.", no_args_is_help=True)
 
@@ -31,7 +37,9 @@ def new(
 @app.command("convert")
 def convert(
     graph: str = typer.Argument(..., help="A patrolling_sim .graph file or a bundled map name."),
-    seed: int = typer.Option(0, "--seed", help="Seed for values, attack times, subset, preference."),
+    seed: int = typer.Option(
+        0, "--seed", help="Seed for values, attack times, subset, preference."
+    ),
     out: Path = typer.Option(..., "--out", help="Where to write the JSON instance."),
 ) -> None:
     """Turn a patrolling_sim .graph map into a JSON instance, drawing its attributes."""

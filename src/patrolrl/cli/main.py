@@ -43,9 +43,11 @@ def _register_optional() -> None:
     """Commands of later layers (training, plots, reproduction), added when present."""
     from importlib import import_module
 
-    for module, attr in (("patrolrl.cli.train_cmd", "register"),
-                         ("patrolrl.cli.plot_cmd", "register"),
-                         ("patrolrl.cli.reproduce_cmd", "register")):
+    for module, attr in (
+        ("patrolrl.cli.train_cmd", "register"),
+        ("patrolrl.cli.plot_cmd", "register"),
+        ("patrolrl.cli.reproduce_cmd", "register"),
+    ):
         try:
             mod = import_module(module)
         except ModuleNotFoundError as exc:

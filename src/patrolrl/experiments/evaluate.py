@@ -13,9 +13,9 @@ from dataclasses import asdict, dataclass
 import jax
 import numpy as np
 
+from patrolrl.experiments.rollout import make_episode_runner
 from patrolrl.game.attackers import attacker_index
 from patrolrl.game.types import EnvParams
-from patrolrl.experiments.rollout import make_episode_runner
 from patrolrl.patrollers.base import Patroller
 from patrolrl.progress import progress_bar
 

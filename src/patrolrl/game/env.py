@@ -44,7 +44,9 @@ def attacker_weights(spec: AttackerSpec) -> np.ndarray:
     w = np.zeros(len(names))
     if isinstance(spec, np.ndarray):
         if spec.shape != w.shape or np.any(spec < 0) or spec.sum() <= 0:
-            raise PatrolError(f"attacker weights must be {len(names)} non-negative numbers, not all 0")
+            raise PatrolError(
+                f"attacker weights must be {len(names)} non-negative numbers, not all 0"
+            )
         return spec / spec.sum()
     if isinstance(spec, str):
         if spec.lower() in ("dr", "all"):
@@ -198,8 +200,7 @@ def reset(key: jax.Array, params: EnvParams) -> tuple[jax.Array, EnvState]:
 def transition(
     state: EnvState, action: jax.Array, draws: StepDraws, params: EnvParams
 ) -> tuple[EnvState, jax.Array, jax.Array, jax.Array, dict[str, jax.Array]]:
-    """One transition on ``action`` given its random draws: ``(state, reward, term, trunc, info)``."""
-    k = params.num_vertices
+    """One transition on ``action`` given its draws: ``(state, reward, term, trunc, info)``."""
     j = jnp.asarray(action, jnp.int32)
     pos = state.pos
 
@@ -295,10 +296,14 @@ def step_autoreset(
     The returned obs and state belong to the new game where one ended; the last
     observation of the ended game is ``info["final_obs"]`` (to bootstrap on truncation).
     """
-    key_step, key_reset = jax.random.split(key)
-    obs, new_state, reward, terminated, truncated, info = step(key_step, state, action, params)
+    u = jax.random.uniform(key, (7,))  # one draw for both the step and the reset
+    new_state, reward, terminated, truncated, info = transition(
+        state, action, StepDraws(u[0], u[1], u[2], u[3]), params
+    )
+    obs = observation(new_state, params)
     done = terminated | truncated
-    reset_obs, reset_state = reset(key_reset, params)
+    reset_state = reset_from_draws(ResetDraws(u[4], u[5], u[6]), params)
+    reset_obs = observation(reset_state, params)
     info = dict(info, final_obs=obs)
     state_out = jax.tree.map(lambda r, s: jnp.where(done, r, s), reset_state, new_state)
     obs_out = jnp.where(done, reset_obs, obs)

@@ -48,7 +48,11 @@ def inverse_cdf(u: float, probs: list[float]) -> int:
 
 
 def ref_reset(
-    inst: Instance, attacker_weights: list[float], u_pos: float, u_deadline: float, u_attacker: float,
+    inst: Instance,
+    attacker_weights: list[float],
+    u_pos: float,
+    u_deadline: float,
+    u_attacker: float,
     history_length: int | None = None,
 ) -> RefState:
     k = inst.num_vertices

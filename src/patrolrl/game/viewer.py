@@ -38,21 +38,59 @@ def draw_instance(instance: Instance, ax: Any = None, title: str | None = None) 
         (x0, y0), (x1, y1) = pos[int(i)], pos[int(j)]
         ax.plot([x0, x1], [y0, y1], color="0.75", lw=1.2, zorder=1)
         if k <= 20:
-            ax.text((x0 + x1) / 2, (y0 + y1) / 2, f"{w:.0f}", fontsize=6, color="0.5",
-                    ha="center", va="center", zorder=2)
+            ax.text(
+                (x0 + x1) / 2,
+                (y0 + y1) / 2,
+                f"{w:.0f}",
+                fontsize=6,
+                color="0.5",
+                ha="center",
+                va="center",
+                zorder=2,
+            )
     xy = np.array([pos[i] for i in range(k)])
     subset = np.zeros(k, dtype=bool)
     subset[instance.subset] = True
-    sc = ax.scatter(xy[:, 0], xy[:, 1], c=instance.values, cmap="viridis", s=260,
-                    edgecolors=np.where(subset, "black", "white"), linewidths=1.6, zorder=3)
+    sc = ax.scatter(
+        xy[:, 0],
+        xy[:, 1],
+        c=instance.values,
+        cmap="viridis",
+        s=260,
+        edgecolors=np.where(subset, "black", "white"),
+        linewidths=1.6,
+        zorder=3,
+    )
     for i in range(k):
-        ax.text(xy[i, 0], xy[i, 1], str(i), ha="center", va="center", fontsize=7,
-                color="white", zorder=4)
-        ax.annotate(f"a={instance.attack_times[i]:.0f}", xy[i], xytext=(8, -12),
-                    textcoords="offset points", fontsize=6, zorder=4)
+        ax.text(
+            xy[i, 0],
+            xy[i, 1],
+            str(i),
+            ha="center",
+            va="center",
+            fontsize=7,
+            color="white",
+            zorder=4,
+        )
+        ax.annotate(
+            f"a={instance.attack_times[i]:.0f}",
+            xy[i],
+            xytext=(8, -12),
+            textcoords="offset points",
+            fontsize=6,
+            zorder=4,
+        )
     pref = int(np.argmax(instance.preference))
-    ax.scatter([xy[pref, 0]], [xy[pref, 1]], s=520, facecolors="none", edgecolors="tab:orange",
-               linewidths=1.5, zorder=2, label="PA's preferred vertex")
+    ax.scatter(
+        [xy[pref, 0]],
+        [xy[pref, 1]],
+        s=520,
+        facecolors="none",
+        edgecolors="tab:orange",
+        linewidths=1.5,
+        zorder=2,
+        label="PA's preferred vertex",
+    )
     ax.figure.colorbar(sc, ax=ax, label="value", shrink=0.8)
     ax.set_title(title or f"{instance.name}: {k} vertices (black rim: MISA subset)")
     ax.set_aspect("equal", adjustable="datalim")
@@ -90,13 +128,30 @@ def render_state(
     pts = np.array([xy[i] for i in range(instance.num_vertices)])
     path = np.array([xy[int(h)] for h in history])
     ax.plot(path[:, 0], path[:, 1], color="tab:blue", alpha=0.35, lw=2, zorder=2)
-    ax.scatter(pts[:, 0], pts[:, 1], c=idleness, cmap="Reds", s=180, edgecolors="0.3", zorder=3,
-               vmin=0, vmax=max(float(np.max(idleness)), 1.0))
-    ax.scatter([xy[pos][0]], [xy[pos][1]], marker="*", s=420, color="tab:blue", zorder=5,
-               label="patroller")
+    ax.scatter(
+        pts[:, 0],
+        pts[:, 1],
+        c=idleness,
+        cmap="Reds",
+        s=180,
+        edgecolors="0.3",
+        zorder=3,
+        vmin=0,
+        vmax=max(float(np.max(idleness)), 1.0),
+    )
+    ax.scatter(
+        [xy[pos][0]], [xy[pos][1]], marker="*", s=420, color="tab:blue", zorder=5, label="patroller"
+    )
     if target >= 0:
-        ax.scatter([xy[target][0]], [xy[target][1]], marker="X", s=320, color="black", zorder=6,
-                   label=f"attack, ends {end:.0f}")
+        ax.scatter(
+            [xy[target][0]],
+            [xy[target][1]],
+            marker="X",
+            s=320,
+            color="black",
+            zorder=6,
+            label=f"attack, ends {end:.0f}",
+        )
     ax.set_title(f"t={t:.0f}  captures={captures}  attacker={attacker}", fontsize=9)
     ax.legend(loc="lower right", fontsize=7)
     ax.set_xticks([])

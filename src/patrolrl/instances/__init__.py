@@ -14,7 +14,12 @@ from pathlib import Path
 from patrolrl.errors import InstanceError
 from patrolrl.instances.generator import AttributeOptions, draw_attributes, generate_instance
 from patrolrl.instances.graphfile import load_graph_map
-from patrolrl.instances.instance import Instance, instance_from_dict, load_instance_json, make_instance
+from patrolrl.instances.instance import (
+    Instance,
+    instance_from_dict,
+    load_instance_json,
+    make_instance,
+)
 from patrolrl.instances.nx import from_networkx, to_networkx
 
 __all__ = [

@@ -15,7 +15,13 @@ import numpy as np
 from scipy.spatial import Delaunay, QhullError
 
 from patrolrl.errors import PatrolError
-from patrolrl.instances.instance import DEFAULT_DEADLINES, Instance, _closure, _weight_matrix, make_instance
+from patrolrl.instances.instance import (
+    DEFAULT_DEADLINES,
+    Instance,
+    _closure,
+    _weight_matrix,
+    make_instance,
+)
 
 Topology = Literal["delaunay", "complete"]
 GRID_SIZE = 50

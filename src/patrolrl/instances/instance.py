@@ -250,8 +250,9 @@ def check_graph(k: int, edges: np.ndarray, source: str) -> None:
         for v in (i, j):
             if v < 0 or v >= k:
                 raise InstanceError(
-                    source, f"edge {row} [{int(i)}, {int(j)}] names unknown vertex {int(v)} "
-                    f"(vertices are 0..{k - 1})"
+                    source,
+                    f"edge {row} [{int(i)}, {int(j)}] names unknown vertex {int(v)} "
+                    f"(vertices are 0..{k - 1})",
                 )
         if i == j:
             raise InstanceError(source, f"edge {row} [{int(i)}, {int(j)}] is a self-loop")
@@ -321,5 +322,7 @@ def load_instance_json(path: str | os.PathLike[str]) -> Instance:
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise InstanceError(source, f"not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
+        raise InstanceError(
+            source, f"not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})"
+        ) from None
     return instance_from_dict(data, source)

@@ -15,9 +15,10 @@ def max_idleness_patroller(
     k = params.num_vertices
     allowed = params.vertex_mask & (jnp.arange(k) != state.pos)
     idle = jnp.where(allowed, state.t - state.last, -jnp.inf)
-    best = idle == jnp.max(idle)
-    noise = jax.random.uniform(key, (k,))
-    return jnp.argmax(jnp.where(best, noise, -1.0)).astype(jnp.int32)
+    best = allowed & (idle == jnp.max(idle))
+    # The n-th of the tied vertices, n uniform in 0..ties-1.
+    nth = index_from_uniform(jax.random.uniform(key), jnp.sum(best).astype(jnp.int32))
+    return jnp.argmax(jnp.cumsum(best) > nth).astype(jnp.int32)
 
 
 def random_patroller(

@@ -1,0 +1,100 @@
+"""Shared fixtures: tiny hand-made instances and a helper that plays a scripted game."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import pytest
+
+from patrolrl.game import ResetDraws, StepDraws, make_params, reset_from_draws, transition
+from patrolrl.instances import make_instance
+
+# One compiled transition serves every test (params are an argument, not a constant).
+jit_transition = jax.jit(transition)
+
+SHARED = Path(__file__).resolve().parents[2] / "shared"
+TRACES = sorted((SHARED / "traces").glob("*.json"))
+
+
+def line(
+    weights=(10.0,),
+    values=(1.0, 2.0),
+    attack_times=(15.0, 15.0),
+    deadlines=(5.0,),
+    subset=(1,),
+    preference=(0.5, 0.5),
+):
+    """A path graph 0 - 1 - ... with the given edge weights."""
+    edges = [[i, i + 1, w] for i, w in enumerate(weights)]
+    return make_instance(
+        edges=edges,
+        values=values,
+        attack_times=attack_times,
+        deadlines=deadlines,
+        subset=subset,
+        preference=preference,
+        name="line",
+    )
+
+
+def triangle(
+    w=10.0,
+    values=(1.0, 1.0, 1.0),
+    attack_times=(30.0, 30.0, 30.0),
+    deadlines=(5.0,),
+    subset=(2,),
+    preference=(0.2, 0.3, 0.5),
+):
+    edges = [[0, 1, w], [1, 2, w], [0, 2, w]]
+    return make_instance(
+        edges=edges,
+        values=values,
+        attack_times=attack_times,
+        deadlines=deadlines,
+        subset=subset,
+        preference=preference,
+        name="tri",
+    )
+
+
+class Game:
+    """A scripted game on the JAX engine with explicit draws."""
+
+    def __init__(self, inst, attacker, start=0, horizon=1000, **kw):
+        self.params = make_params(inst, attacker, horizon=horizon, **kw)
+        k = inst.num_vertices
+        u_pos = (start + 0.5) / k
+        self.state = reset_from_draws(
+            ResetDraws(jnp.float32(u_pos), jnp.float32(0.0), jnp.float32(0.0)), self.params
+        )
+        assert int(self.state.pos) == start
+
+    def move(self, action, neighbour=0.0, stay=0.5, deadline=0.0, target=0.0):
+        draws = StepDraws(*(jnp.float32(x) for x in (neighbour, stay, deadline, target)))
+        self.state, reward, term, trunc, info = jit_transition(
+            self.state, action, draws, self.params
+        )
+        return float(reward), bool(term), bool(trunc), info
+
+    @property
+    def t(self):
+        return float(self.state.t)
+
+    @property
+    def target(self):
+        return int(self.state.target)
+
+    @property
+    def end(self):
+        return float(self.state.end)
+
+
+@pytest.fixture
+def load_trace():
+    def _load(path):
+        return json.loads(Path(path).read_text())
+
+    return _load

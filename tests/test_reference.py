@@ -1,0 +1,82 @@
+"""The JAX step against the plain-Python reference, transition by transition, on the same draws."""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+import pytest
+
+from patrolrl.game import ResetDraws, StepDraws, make_params, reset_from_draws, transition
+from patrolrl.game.attackers import attacker_names
+from patrolrl.game.reference import ref_reset, ref_step
+from patrolrl.instances import generate_instance, load_instance
+
+
+def _compare(inst, attacker, seed, steps, horizon=1000, x64=True):
+    with jax.enable_x64(x64):
+        params = make_params(inst, attacker, horizon=horizon)
+        weights = [float(w) for w in params.attacker_weights]
+        step_fn = jax.jit(lambda s, a, d: transition(s, a, d, params))
+        reset_fn = jax.jit(lambda d: reset_from_draws(d, params))
+        rng = np.random.default_rng(seed)
+        key = jax.random.key(seed)
+        k = inst.num_vertices
+        rtol = 1e-12 if x64 else 1e-6
+        ref = None
+        games = 0
+        for i in range(steps):
+            if ref is None or ref.done:
+                key, sub = jax.random.split(key)
+                rd = ResetDraws.sample(sub)
+                state = reset_fn(rd)
+                ref = ref_reset(
+                    inst, weights, float(rd.pos), float(rd.deadline), float(rd.attacker)
+                )
+                games += 1
+                assert int(state.pos) == ref.pos and float(state.deadline) == ref.deadline
+                assert attacker_names()[int(state.attacker)] == ref.attacker
+            # A random policy that stays a quarter of the time.
+            action = ref.pos if rng.random() < 0.25 else int(rng.integers(k))
+            key, sub = jax.random.split(key)
+            d = StepDraws.sample(sub)
+            state, reward, term, trunc, info = step_fn(state, action, d)
+            r_ref, term_ref, trunc_ref = ref_step(
+                ref,
+                inst,
+                action,
+                tuple(float(x) for x in (d.neighbour, d.stay, d.deadline, d.target)),
+                horizon=horizon,
+            )
+            ctx = f"step {i}, game {games}"
+            assert float(state.t) == pytest.approx(ref.t, rel=rtol, abs=1e-9), ctx
+            assert (float(reward), bool(term), bool(trunc)) == (r_ref, term_ref, trunc_ref), ctx
+            assert int(state.target) == ref.target, ctx
+            if ref.end is not None:
+                assert float(state.end) == pytest.approx(ref.end, rel=rtol), ctx
+            np.testing.assert_allclose(np.asarray(state.last), ref.last, rtol=rtol, err_msg=ctx)
+            np.testing.assert_allclose(
+                np.asarray(state.avg), ref.avg, rtol=max(rtol, 1e-9), atol=1e-6, err_msg=ctx
+            )
+            assert np.asarray(state.history).tolist() == ref.history, ctx
+            assert int(state.captures) == ref.captures, ctx
+            assert float(state.deadline) == pytest.approx(ref.deadline, rel=rtol), ctx
+        return games
+
+
+@pytest.mark.parametrize("attacker", attacker_names() + ["dr"])
+def test_jax_matches_reference_on_generated_instances(attacker):
+    for seed, (k, topo) in enumerate([(5, "delaunay"), (8, "complete"), (10, "delaunay")]):
+        inst = generate_instance(k, seed, topo)
+        games = _compare(inst, attacker, seed, steps=400, horizon=60)
+        assert games >= 2
+
+
+def test_jax_matches_reference_on_a_real_map():
+    _compare(load_instance("1r5", seed=3), "dr", seed=7, steps=500, horizon=200)
+
+
+def test_float32_engine_matches_reference_on_a_map():
+    # The default float32 engine agrees with the float64 reference on a map with integer
+    # costs, where the times of moves are exact in float32 too.
+    inst = load_instance("grid", seed=1)
+    _compare(inst, "MIA", seed=2, steps=200, horizon=50, x64=False)
