@@ -73,7 +73,10 @@ def evaluate(
     check_positive(horizon, "--horizon")
     names = parse_attackers(attacker)
     spec = get_patroller(patroller, greedy=greedy)
-    inst = resolve_instance(instance, vertices, instance_seed)
+    if spec.instance is not None and instance is None and vertices is None:
+        inst = spec.instance  # a learned patroller plays on its training instance by default
+    else:
+        inst = resolve_instance(instance, vertices, instance_seed)
     obs_cfg = spec.obs if spec.obs is not None else ObsConfig()
     if (
         spec.observation_size is not None

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 from patrolrl.errors import PatrolError
 from patrolrl.game.types import ObsConfig
+from patrolrl.instances import Instance
 from patrolrl.patrollers.base import Patroller
 from patrolrl.patrollers.baselines import max_idleness_patroller, random_patroller
 
@@ -30,12 +31,13 @@ __all__ = [
 @dataclass(frozen=True)
 class PatrollerSpec:
     """A resolved patroller: its display name, its ``act`` function, and, for a learned one,
-    the observation layout it was trained on (None: any layout)."""
+    the observation layout it was trained on (None: any layout) and its training instance."""
 
     name: str
     act: Patroller
     obs: ObsConfig | None = None
     observation_size: int | None = None
+    instance: Instance | None = None
 
 
 def get_patroller(name: str | os.PathLike[str], greedy: bool = False) -> PatrollerSpec:

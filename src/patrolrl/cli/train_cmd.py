@@ -1,0 +1,123 @@
+"""`patrolrl train`: train a PPO patroller into a run directory (resumable)."""
+
+from __future__ import annotations
+
+import shlex
+import sys
+from pathlib import Path
+
+import typer
+
+from patrolrl.cli.common import (
+    INSTANCE_HELP,
+    INSTANCE_SEED_HELP,
+    VERTICES_HELP,
+    resolve_instance,
+    stderr,
+)
+from patrolrl.errors import PatrolError
+from patrolrl.game.env import attacker_weights
+from patrolrl.training.config import PRESETS, load_config_file, resolve_config
+
+
+def train(
+    instance: str | None = typer.Option(None, "--instance", help=INSTANCE_HELP),
+    vertices: int | None = typer.Option(None, "--vertices", help=VERTICES_HELP),
+    instance_seed: int = typer.Option(0, "--instance-seed", help=INSTANCE_SEED_HELP),
+    attacker: str | None = typer.Option(
+        None, "--attacker", help="MIA, AIA, MISA, SIA, MVA, PA, or dr (all six)."
+    ),
+    attackers: str | None = typer.Option(
+        None, "--attackers", help="Domain randomization over a subset, e.g. MIA,PA."
+    ),
+    weights: str | None = typer.Option(
+        None, "--weights", help="Weights of the models, e.g. 2,1 (same order)."
+    ),
+    dr_mode: str | None = typer.Option(
+        None,
+        "--dr-mode",
+        help="uniform (per game, the paper's), balanced (equal steps per model) or adaptive (towards the weakest).",
+    ),
+    per_model_advantages: bool | None = typer.Option(
+        None,
+        "--per-model-advantages/--global-advantages",
+        help="Normalize advantages within each model's samples.",
+    ),
+    steps: int | None = typer.Option(None, "--steps", help="Total environment steps."),
+    seed: int | None = typer.Option(None, "--seed", help="Training seed."),
+    out: Path | None = typer.Option(None, "--out", help="Run directory to create."),
+    resume: Path | None = typer.Option(
+        None, "--resume", help="Continue the interrupted run in this directory."
+    ),
+    config: Path | None = typer.Option(
+        None, "--config", help="JSON file of settings (a run's config.json works)."
+    ),
+    preset: str = typer.Option(
+        "default", "--preset", help=f"Settings preset: {', '.join(PRESETS)}."
+    ),
+    no_history: bool = typer.Option(
+        False, "--no-history", help="Ablation: drop the visit history from the state."
+    ),
+    no_idleness: bool = typer.Option(
+        False, "--no-idleness", help="Ablation: drop the idleness from the state."
+    ),
+    progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
+) -> None:
+    """Train a patroller with Clipped PPO; Ctrl-C saves a checkpoint, --resume continues."""
+    from patrolrl.training.run import train_run
+
+    command = "patrolrl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    if resume is not None:
+        if out is not None and Path(out) != resume:
+            raise PatrolError("--resume and --out name different directories: give one")
+        result = _run(lambda: train_run(None, None, resume, resume=True, show_progress=progress))  # type: ignore[arg-type]
+        stderr(f"{result.run_dir}: {result.env_steps} steps, {result.wall_time:.0f} s in all")
+        return
+    if out is None:
+        raise PatrolError("--out: give the run directory to create (or --resume DIR)")
+    if attacker is not None and attackers is not None:
+        raise PatrolError("--attacker and --attackers are exclusive: give one")
+    spec = attackers if attackers is not None else attacker
+    w = None
+    if weights is not None:
+        try:
+            w = tuple(float(x) for x in weights.split(","))
+        except ValueError:
+            raise PatrolError(
+                f"--weights: expected numbers separated by commas, got {weights!r}"
+            ) from None
+    if spec is not None:
+        try:
+            attacker_weights(spec)
+        except PatrolError as exc:
+            raise PatrolError(f"--attacker: {exc}") from None
+    settings = load_config_file(config) if config is not None else {}
+    overrides = {
+        "attacker": spec,
+        "attacker_weights": w,
+        "dr_mode": dr_mode,
+        "per_model_advantages": per_model_advantages,
+        "total_steps": steps,
+        "seed": seed,
+        "include_history": False if no_history else None,
+        "include_idleness": False if no_idleness else None,
+    }
+    cfg = resolve_config(preset, settings, **overrides)
+    inst = resolve_instance(instance, vertices, instance_seed)
+    result = _run(lambda: train_run(cfg, inst, out, show_progress=progress, command=command))
+    stderr(
+        f"{result.run_dir}: {result.env_steps} steps in {result.wall_time:.0f} s; "
+        f"last mean return {result.last_metrics.get('mean_return', float('nan')):.2f}"
+    )
+
+
+def _run(fn):
+    try:
+        return fn()
+    except KeyboardInterrupt:
+        stderr("interrupted: checkpoint saved; continue with `patrolrl train --resume RUN_DIR`")
+        raise typer.Exit(130) from None
+
+
+def register(app: typer.Typer) -> None:
+    app.command("train")(train)

@@ -1,0 +1,75 @@
+"""Checkpoints and saved policies: msgpack files written atomically.
+
+A checkpoint is the whole :class:`~patrolrl.training.ppo.Learner` (network, optimizer,
+normalization statistics, the games in progress, the random key), so that a resumed run
+continues exactly where it stopped. A policy file holds only what playing needs: the
+network parameters and the observation statistics.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import jax
+from flax import serialization
+
+from patrolrl.errors import PatrolError
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` so that ``path`` is either the old file or the complete new one."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _raw_keys(tree: Any) -> Any:
+    """Typed PRNG keys as their uint32 data (msgpack stores plain arrays only)."""
+
+    def conv(x):
+        if isinstance(x, jax.Array) and jax.dtypes.issubdtype(x.dtype, jax.dtypes.prng_key):
+            return jax.random.key_data(x)
+        return x
+
+    return jax.tree.map(conv, tree)
+
+
+def _typed_keys(tree: Any, template: Any) -> Any:
+    def conv(x, t):
+        if isinstance(t, jax.Array) and jax.dtypes.issubdtype(t.dtype, jax.dtypes.prng_key):
+            return jax.random.wrap_key_data(x)
+        return x
+
+    return jax.tree.map(conv, tree, template)
+
+
+def save_tree(path: str | os.PathLike[str], tree: Any) -> None:
+    """Serialize a pytree (with PRNG keys) to ``path`` atomically."""
+    data = serialization.to_bytes(jax.device_get(_raw_keys(tree)))
+    atomic_write_bytes(Path(path), data)
+
+
+def load_tree(path: str | os.PathLike[str], template: Any) -> Any:
+    """Read a pytree saved by :func:`save_tree`, shaped like ``template``."""
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise PatrolError(f"{path}: no such checkpoint") from None
+    try:
+        raw = serialization.from_bytes(_raw_keys(template), data)
+    except Exception as exc:  # msgpack and shape errors: a corrupt or foreign file
+        raise PatrolError(f"{path}: not a checkpoint of this run ({type(exc).__name__})") from None
+    return _typed_keys(raw, template)

@@ -1,0 +1,206 @@
+"""The trainer's configuration: one dataclass, presets, and reading/writing it as JSON.
+
+``TrainConfig`` holds every setting of a training run. ``PRESETS`` holds named overrides
+(``default`` and the paper's settings, ``paper``). A run directory stores the resolved config
+as ``config.json``, which is enough to rerun the run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+from patrolrl.errors import PatrolError
+
+DRMode = Literal["uniform", "balanced", "adaptive"]
+Schedule = Literal["linear", "exponential", "constant"]
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Settings of a PPO training run.
+
+    Game: ``attacker`` is a model name, ``dr`` (all six) or a comma list; ``attacker_weights``
+    optionally weights them. ``dr_mode`` chooses how games draw their model:
+
+    - ``uniform``: per game, with the given weights (the paper's domain randomization);
+    - ``balanced``: per game, with weights adjusted so every model gets an equal share of
+      the training steps (long games are drawn less often);
+    - ``adaptive``: balanced, then tilted towards the models with the lowest returns.
+
+    ``per_model_advantages`` normalizes advantages within each model's samples.
+    """
+
+    # instance and game
+    attacker: str = "dr"
+    attacker_weights: tuple[float, ...] | None = None
+    dr_mode: DRMode = "uniform"
+    per_model_advantages: bool = False
+    adaptive_temperature: float = 1.0
+    adaptive_floor: float = 0.05
+    horizon: int = 1000
+    capture_reward: float = 5.0
+    failure_penalty: float = 0.0
+    include_time: bool = True
+    include_history: bool = True
+    include_idleness: bool = True
+    one_hot_history: bool = False
+    # PPO
+    total_steps: int = 2_000_000
+    num_envs: int = 256
+    num_steps: int = 64
+    update_epochs: int = 4
+    num_minibatches: int = 4
+    lr: float = 3e-4
+    lr_schedule: Schedule = "linear"
+    lr_decay_rate: float = 0.1  # exponential: the factor reached at the end of training
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_eps: float = 0.2
+    clip_value: bool = True
+    ent_coef: float = 0.01
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    hidden: tuple[int, ...] = (200, 100)
+    activation: Literal["tanh", "relu"] = "tanh"
+    normalize_obs: bool = True
+    normalize_reward: bool = True
+    obs_clip: float = 10.0
+    # bookkeeping
+    seed: int = 0
+    log_every: int = 1  # updates between logged rows (metrics are averaged over them)
+    checkpoint_every_steps: int = 500_000
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    # ------------------------------------------------------------- derived
+    @property
+    def batch_size(self) -> int:
+        return self.num_envs * self.num_steps
+
+    @property
+    def minibatch_size(self) -> int:
+        return self.batch_size // self.num_minibatches
+
+    @property
+    def num_updates(self) -> int:
+        return max(1, self.total_steps // self.batch_size)
+
+    def validate(self) -> TrainConfig:
+        positive = (
+            "num_envs",
+            "num_steps",
+            "update_epochs",
+            "num_minibatches",
+            "horizon",
+            "total_steps",
+            "log_every",
+        )
+        for name in positive:
+            if getattr(self, name) < 1:
+                raise PatrolError(f"config: {name} must be >= 1, got {getattr(self, name)}")
+        if self.batch_size % self.num_minibatches:
+            raise PatrolError(
+                f"config: num_envs x num_steps ({self.batch_size}) must divide into "
+                f"num_minibatches ({self.num_minibatches})"
+            )
+        if self.dr_mode not in ("uniform", "balanced", "adaptive"):
+            raise PatrolError(
+                f"config: dr_mode must be uniform, balanced or adaptive, not {self.dr_mode!r}"
+            )
+        if self.lr_schedule not in ("linear", "exponential", "constant"):
+            raise PatrolError(f"config: lr_schedule must be linear, exponential or constant")
+        if not 0 < self.gamma <= 1 or not 0 <= self.gae_lambda <= 1:
+            raise PatrolError("config: gamma must be in (0, 1] and gae_lambda in [0, 1]")
+        if self.lr <= 0 or self.clip_eps <= 0:
+            raise PatrolError("config: lr and clip_eps must be > 0")
+        return self
+
+    def replace(self, **changes: Any) -> TrainConfig:
+        unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
+        if unknown:
+            raise PatrolError(f"config: unknown setting {sorted(unknown)[0]!r}")
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["hidden"] = list(self.hidden)
+        if self.attacker_weights is not None:
+            d["attacker_weights"] = list(self.attacker_weights)
+        return d
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], source: str = "config") -> TrainConfig:
+        if not isinstance(data, dict):
+            raise PatrolError(f"{source}: expected a JSON object of settings")
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise PatrolError(f"{source}: unknown setting {unknown[0]!r}")
+        data = dict(data)
+        if "hidden" in data:
+            data["hidden"] = tuple(int(h) for h in data["hidden"])
+        if data.get("attacker_weights") is not None:
+            data["attacker_weights"] = tuple(float(w) for w in data["attacker_weights"])
+        defaults = cls()
+        for key, value in data.items():
+            expected = type(getattr(defaults, key))
+            if expected in (int, float) and isinstance(value, bool):
+                raise PatrolError(f"{source}: {key} must be a number, got {value!r}")
+            if expected is float and isinstance(value, int):
+                data[key] = float(value)
+            elif expected in (int, float, bool, str) and not isinstance(data[key], expected):
+                raise PatrolError(f"{source}: {key} must be {expected.__name__}, got {value!r}")
+        try:
+            return cls(**data).validate()
+        except TypeError as exc:
+            raise PatrolError(f"{source}: {exc}") from None
+
+
+PRESETS: dict[str, dict[str, Any]] = {
+    # Tuned on this project's 2-core machine: see docs/training.md.
+    "default": {},
+    # The paper's settings: clip 0.01, lr 1e-4 decaying exponentially, gamma 0.99, 30 games.
+    "paper": {
+        "clip_eps": 0.01,
+        "lr": 1e-4,
+        "lr_schedule": "exponential",
+        "gamma": 0.99,
+        "num_envs": 30,
+        "num_steps": 256,
+        "num_minibatches": 4,
+        "update_epochs": 10,
+        "ent_coef": 0.0,
+        "normalize_reward": False,
+    },
+}
+
+
+def load_config_file(path: str | Path) -> dict[str, Any]:
+    """Settings from a JSON file (a run's ``config.json`` works too)."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise PatrolError(f"--config: {path}: no such file") from None
+    except json.JSONDecodeError as exc:
+        raise PatrolError(
+            f"--config: {path}: not valid JSON ({exc.msg}, line {exc.lineno})"
+        ) from None
+    if not isinstance(data, dict):
+        raise PatrolError(f"--config: {path}: expected a JSON object of settings")
+    data.pop("instance", None)
+    return data
+
+
+def resolve_config(
+    preset: str = "default", file_settings: dict[str, Any] | None = None, **overrides: Any
+) -> TrainConfig:
+    """Preset, then a config file's settings, then explicit overrides (None = not given)."""
+    if preset not in PRESETS:
+        raise PatrolError(f"--preset: unknown preset {preset!r} (choose from {', '.join(PRESETS)})")
+    settings: dict[str, Any] = dict(PRESETS[preset])
+    settings.update(file_settings or {})
+    settings.update({k: v for k, v in overrides.items() if v is not None})
+    return TrainConfig.from_dict(settings, source="config")

@@ -1,0 +1,408 @@
+"""Clipped PPO with domain randomization over attacker models, jitted end to end.
+
+In PureJaxRL's manner, :func:`make_learner` returns a pure ``init(rng)`` and a pure
+``update(learner)`` (one rollout, GAE and the update epochs), and :func:`make_train` returns
+a pure ``train(rng)`` that scans ``update`` over the whole run; both vmap over seeds and over
+attacker settings (:class:`DRSetting`), so several runs train in one program.
+
+Unlike PureJaxRL, time-limit truncation is bootstrapped with the critic's value of the final
+observation; only termination (an attack that succeeded) cuts the return.
+
+The trainer sees each game's attacker model (the policy never does). It logs returns,
+captures and lengths per model, and its sampling weights can be rebalanced each update:
+equal shares of steps per model (``balanced``) or towards the weakest model (``adaptive``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from flax import struct
+from flax.training.train_state import TrainState
+
+from patrolrl.game.env import attacker_weights, make_params, reset, step_autoreset
+from patrolrl.game.types import EnvParams, EnvState, ObsConfig
+from patrolrl.instances import Instance
+from patrolrl.training.config import TrainConfig
+from patrolrl.training.gae import compute_gae
+from patrolrl.training.networks import ActorCritic
+from patrolrl.training.normalization import RewardScaler, RunningStats
+
+DR_MODES = {"uniform": 0, "balanced": 1, "adaptive": 2}
+EMA = 0.1
+
+
+@struct.dataclass
+class DRSetting:
+    """How games draw their attacker model; data, so settings vmap."""
+
+    base_weights: jax.Array  # (A,) the user's weights over models
+    mode: jax.Array  # 0 uniform, 1 balanced, 2 adaptive
+    per_model_advantages: jax.Array  # bool
+    temperature: jax.Array
+    floor: jax.Array
+
+    @staticmethod
+    def from_config(config: TrainConfig) -> DRSetting:
+        spec: Any = config.attacker
+        if config.attacker_weights is not None:
+            names = [a.strip() for a in config.attacker.split(",")]
+            if config.attacker.lower() in ("dr", "all"):
+                from patrolrl.game.attackers import attacker_names
+
+                names = attacker_names()
+            if len(names) != len(config.attacker_weights):
+                from patrolrl.errors import PatrolError
+
+                raise PatrolError(
+                    f"config: {len(config.attacker_weights)} attacker_weights for {len(names)} models"
+                )
+            spec = dict(zip(names, config.attacker_weights, strict=True))
+        return DRSetting(
+            base_weights=jnp.asarray(attacker_weights(spec), jnp.float32),
+            mode=jnp.asarray(DR_MODES[config.dr_mode], jnp.int32),
+            per_model_advantages=jnp.asarray(config.per_model_advantages),
+            temperature=jnp.asarray(config.adaptive_temperature, jnp.float32),
+            floor=jnp.asarray(config.adaptive_floor, jnp.float32),
+        )
+
+
+@struct.dataclass
+class ModelStats:
+    """Moving averages, per attacker model, of finished games' returns and lengths."""
+
+    returns: jax.Array
+    lengths: jax.Array
+    seen: jax.Array
+
+
+@struct.dataclass
+class Learner:
+    """Everything a training run carries from one update to the next (and checkpoints)."""
+
+    train_state: TrainState
+    obs_stats: RunningStats
+    reward_scaler: RewardScaler
+    env_state: EnvState
+    obs: jax.Array
+    ep_return: jax.Array
+    model_stats: ModelStats
+    weights: jax.Array
+    rng: jax.Array
+    updates: jax.Array
+    env_steps: jax.Array
+
+
+def obs_config(config: TrainConfig) -> ObsConfig:
+    return ObsConfig(
+        include_time=config.include_time,
+        include_history=config.include_history,
+        include_idleness=config.include_idleness,
+        one_hot_history=config.one_hot_history,
+    )
+
+
+def env_params_for(config: TrainConfig, instance: Instance, pad_to: int | None = None) -> EnvParams:
+    """The game parameters a config trains on."""
+    return make_params(
+        instance,
+        "dr",
+        capture_reward=config.capture_reward,
+        failure_penalty=config.failure_penalty,
+        horizon=config.horizon,
+        obs=obs_config(config),
+        pad_to=pad_to,
+    )
+
+
+def lr_schedule(config: TrainConfig) -> optax.Schedule | float:
+    total = config.num_updates * config.update_epochs * config.num_minibatches
+    if config.lr_schedule == "linear":
+        return optax.linear_schedule(config.lr, 0.0, total)
+    if config.lr_schedule == "exponential":
+        return optax.exponential_decay(config.lr, total, config.lr_decay_rate)
+    return config.lr
+
+
+def sampling_weights(dr: DRSetting, stats: ModelStats) -> jax.Array:
+    """The per-game model weights for the next rollout."""
+    base = dr.base_weights
+    active = base > 0
+    seen = stats.seen & active
+    mean_len = jnp.sum(jnp.where(seen, stats.lengths, 0.0)) / jnp.maximum(jnp.sum(seen), 1)
+    lengths = jnp.where(seen, stats.lengths, jnp.where(jnp.any(seen), mean_len, 1.0))
+    balanced = base / jnp.maximum(lengths, 1.0)
+    mean_ret = jnp.sum(jnp.where(seen, stats.returns, 0.0)) / jnp.maximum(jnp.sum(seen), 1)
+    rel = jnp.where(seen, stats.returns, mean_ret) / (jnp.abs(mean_ret) + 1e-3)
+    tilt = jnp.where(
+        active, jnp.exp(-dr.temperature * (rel - jnp.min(jnp.where(active, rel, jnp.inf)))), 0.0
+    )
+    adaptive = balanced * tilt
+    w = jnp.stack([base, balanced, adaptive])[dr.mode]
+    w = w / jnp.sum(w)
+    mixed = (1.0 - dr.floor) * w + dr.floor * base
+    return jnp.where(dr.mode == DR_MODES["uniform"], base, mixed)
+
+
+def _segment_mean(x: jax.Array, mask: jax.Array) -> jax.Array:
+    """Mean of ``x`` over ``mask`` (True entries) for each of the A masks ``(A, ...)``."""
+    n = jnp.sum(mask, axis=tuple(range(1, mask.ndim)))
+    s = jnp.sum(jnp.where(mask, x[None], 0.0), axis=tuple(range(1, mask.ndim)))
+    return s / jnp.maximum(n, 1), n
+
+
+def make_learner(
+    config: TrainConfig, env_params: EnvParams
+) -> tuple[
+    Callable[[jax.Array, DRSetting], Learner], Callable[[Learner, DRSetting], tuple[Learner, dict]]
+]:
+    """``(init(rng, dr), update(learner, dr))``: pure, jittable and vmappable."""
+    config.validate()
+    n_envs, n_steps = config.num_envs, config.num_steps
+    num_models = env_params.attacker_weights.shape[-1]
+    net = ActorCritic(env_params.num_vertices, tuple(config.hidden), config.activation)
+    tx = optax.chain(
+        optax.clip_by_global_norm(config.max_grad_norm),
+        optax.adam(lr_schedule(config), eps=1e-5),
+    )
+    action_mask = env_params.vertex_mask
+    v_reset = jax.vmap(reset, in_axes=(0, None))
+    v_step = jax.vmap(step_autoreset, in_axes=(0, 0, 0, None))
+
+    def normalize(stats: RunningStats, obs: jax.Array) -> jax.Array:
+        return stats.normalize(obs, config.obs_clip) if config.normalize_obs else obs
+
+    def init(rng: jax.Array, dr: DRSetting) -> Learner:
+        rng, k_net, k_env = jax.random.split(rng, 3)
+        obs_dim = env_params.observation_size
+        net_params = net.init(k_net, jnp.zeros((obs_dim,)), action_mask)
+        ts = TrainState.create(apply_fn=net.apply, params=net_params, tx=tx)
+        weights = dr.base_weights
+        obs, env_state = v_reset(
+            jax.random.split(k_env, n_envs), env_params.replace(attacker_weights=weights)
+        )
+        zeros = jnp.zeros(num_models)
+        return Learner(
+            train_state=ts,
+            obs_stats=RunningStats.create((obs_dim,)),
+            reward_scaler=RewardScaler.create(n_envs),
+            env_state=env_state,
+            obs=obs,
+            ep_return=jnp.zeros(n_envs),
+            model_stats=ModelStats(zeros, zeros, jnp.zeros(num_models, bool)),
+            weights=weights,
+            rng=rng,
+            updates=jnp.zeros((), jnp.int32),
+            env_steps=jnp.zeros((), jnp.int32),
+        )
+
+    def update(learner: Learner, dr: DRSetting) -> tuple[Learner, dict[str, jax.Array]]:
+        ts = learner.train_state
+        params_env = env_params.replace(attacker_weights=learner.weights)
+        obs_stats = learner.obs_stats
+
+        # ---------------------------------------------------------- rollout
+        def env_step(carry, _):
+            env_state, obs, rng, ep_ret = carry
+            rng, k_act, k_env = jax.random.split(rng, 3)
+            logits, value = net.apply(ts.params, normalize(obs_stats, obs), action_mask)
+            action = jax.random.categorical(k_act, logits)
+            logp = jnp.take_along_axis(jax.nn.log_softmax(logits), action[:, None], 1)[:, 0]
+            attacker = env_state.attacker
+            next_obs, env_state, reward, term, trunc, info = v_step(
+                jax.random.split(k_env, n_envs), env_state, action, params_env
+            )
+            done = term | trunc
+            ep_ret = ep_ret + reward
+            out = {
+                "obs": obs,
+                "action": action,
+                "logp": logp,
+                "value": value,
+                "reward": reward,
+                "terminated": term,
+                "done": done,
+                "final_obs": info["final_obs"],
+                "attacker": attacker,
+                "ep_return": ep_ret,
+                "ep_length": info["length"],
+                "ep_captures": info["captures"],
+            }
+            return (env_state, next_obs, rng, jnp.where(done, 0.0, ep_ret)), out
+
+        carry = (learner.env_state, learner.obs, learner.rng, learner.ep_return)
+        (env_state, last_obs, rng, ep_ret), traj = jax.lax.scan(env_step, carry, None, n_steps)
+
+        # ---------------------------------------------------------- advantages
+        obs_n = normalize(obs_stats, traj["obs"])
+        _, next_values = net.apply(ts.params, normalize(obs_stats, traj["final_obs"]), action_mask)
+        if config.normalize_reward:
+            rewards = learner.reward_scaler.scale(traj["reward"])
+            scaler = learner.reward_scaler.update(traj["reward"], traj["done"], config.gamma)
+        else:
+            rewards, scaler = traj["reward"], learner.reward_scaler
+        adv, targets = compute_gae(
+            rewards,
+            traj["value"],
+            next_values,
+            traj["terminated"],
+            traj["done"],
+            config.gamma,
+            config.gae_lambda,
+        )
+        model_masks = traj["attacker"][None] == jnp.arange(num_models)[:, None, None]
+        adv_mean, _ = _segment_mean(adv, model_masks)
+        adv_sq, _ = _segment_mean(adv**2, model_masks)
+        adv_std = jnp.sqrt(jnp.maximum(adv_sq - adv_mean**2, 0.0))
+        per_model = (adv - adv_mean[traj["attacker"]]) / (adv_std[traj["attacker"]] + 1e-8)
+        global_norm = (adv - adv.mean()) / (adv.std() + 1e-8)
+        adv = jnp.where(dr.per_model_advantages, per_model, global_norm)
+
+        # ---------------------------------------------------------- update epochs
+        batch = {
+            "obs": obs_n.reshape(-1, obs_n.shape[-1]),
+            "action": traj["action"].reshape(-1),
+            "logp": traj["logp"].reshape(-1),
+            "value": traj["value"].reshape(-1),
+            "adv": adv.reshape(-1),
+            "target": targets.reshape(-1),
+        }
+
+        def loss_fn(params, mb):
+            logits, value = net.apply(params, mb["obs"], action_mask)
+            logp_all = jax.nn.log_softmax(logits)
+            logp = jnp.take_along_axis(logp_all, mb["action"][:, None], 1)[:, 0]
+            ratio = jnp.exp(logp - mb["logp"])
+            a = mb["adv"]
+            actor = -jnp.mean(
+                jnp.minimum(
+                    ratio * a, jnp.clip(ratio, 1 - config.clip_eps, 1 + config.clip_eps) * a
+                )
+            )
+            if config.clip_value:
+                v_clip = mb["value"] + jnp.clip(
+                    value - mb["value"], -config.clip_eps, config.clip_eps
+                )
+                v_loss = 0.5 * jnp.mean(
+                    jnp.maximum((value - mb["target"]) ** 2, (v_clip - mb["target"]) ** 2)
+                )
+            else:
+                v_loss = 0.5 * jnp.mean((value - mb["target"]) ** 2)
+            probs = jnp.exp(logp_all)
+            entropy = -jnp.mean(jnp.sum(jnp.where(probs > 0, probs * logp_all, 0.0), -1))
+            total = actor + config.vf_coef * v_loss - config.ent_coef * entropy
+            kl = jnp.mean((ratio - 1) - (logp - mb["logp"]))
+            clip_frac = jnp.mean(jnp.abs(ratio - 1) > config.clip_eps)
+            return total, {
+                "loss": total,
+                "actor_loss": actor,
+                "value_loss": v_loss,
+                "entropy": entropy,
+                "approx_kl": kl,
+                "clip_frac": clip_frac,
+            }
+
+        grad_fn = jax.value_and_grad(loss_fn, has_aux=True)
+
+        def epoch(carry, _):
+            ts, rng = carry
+            rng, k_perm = jax.random.split(rng)
+            perm = jax.random.permutation(k_perm, config.batch_size)
+            mbs = jax.tree.map(
+                lambda x: x[perm].reshape((config.num_minibatches, -1) + x.shape[1:]), batch
+            )
+
+            def minibatch(ts, mb):
+                (_, aux), grads = grad_fn(ts.params, mb)
+                return ts.apply_gradients(grads=grads), aux
+
+            ts, aux = jax.lax.scan(minibatch, ts, mbs)
+            return (ts, rng), aux
+
+        (ts, rng), losses = jax.lax.scan(epoch, (ts, rng), None, config.update_epochs)
+
+        # ---------------------------------------------------------- statistics
+        finished = traj["done"][None] & model_masks
+        m_ret, m_eps = _segment_mean(traj["ep_return"], finished)
+        m_len, _ = _segment_mean(traj["ep_length"].astype(jnp.float32), finished)
+        m_cap, _ = _segment_mean(traj["ep_captures"].astype(jnp.float32), finished)
+        share = jnp.mean(model_masks, axis=(1, 2))
+        got = m_eps > 0
+        old = learner.model_stats
+        stats = ModelStats(
+            returns=jnp.where(
+                got, jnp.where(old.seen, (1 - EMA) * old.returns + EMA * m_ret, m_ret), old.returns
+            ),
+            lengths=jnp.where(
+                got, jnp.where(old.seen, (1 - EMA) * old.lengths + EMA * m_len, m_len), old.lengths
+            ),
+            seen=old.seen | got,
+        )
+        n_done = jnp.sum(traj["done"])
+        new_obs_stats = obs_stats.update(traj["obs"]) if config.normalize_obs else obs_stats
+        new = Learner(
+            train_state=ts,
+            obs_stats=new_obs_stats,
+            reward_scaler=scaler,
+            env_state=env_state,
+            obs=last_obs,
+            ep_return=ep_ret,
+            model_stats=stats,
+            weights=sampling_weights(dr, stats),
+            rng=rng,
+            updates=learner.updates + 1,
+            env_steps=learner.env_steps + config.batch_size,
+        )
+        metrics = {k: v.mean() for k, v in losses.items()}
+        metrics.update(
+            env_steps=new.env_steps,
+            episodes=n_done,
+            mean_return=jnp.sum(jnp.where(traj["done"], traj["ep_return"], 0.0))
+            / jnp.maximum(n_done, 1),
+            model_return=m_ret,
+            model_captures=m_cap,
+            model_length=m_len,
+            model_episodes=m_eps,
+            model_step_share=share,
+            model_weight=learner.weights,
+        )
+        return new, metrics
+
+    return init, update
+
+
+def make_train(
+    config: TrainConfig, env_params: EnvParams
+) -> Callable[[jax.Array, DRSetting], tuple[Learner, dict]]:
+    """A pure ``train(rng, dr) -> (learner, metrics per update)`` for the whole run."""
+    init, update = make_learner(config, env_params)
+
+    def train(rng: jax.Array, dr: DRSetting):
+        learner = init(rng, dr)
+        return jax.lax.scan(lambda lr, _: update(lr, dr), learner, None, config.num_updates)
+
+    return train
+
+
+def policy_logits(config: TrainConfig, env_params: EnvParams):
+    """``logits(net_params, obs_stats, obs)`` of a trained network, for playing."""
+    net = ActorCritic(env_params.num_vertices, tuple(config.hidden), config.activation)
+
+    def logits(net_params: Any, obs_stats: RunningStats, obs: jax.Array) -> jax.Array:
+        x = obs_stats.normalize(obs, config.obs_clip) if config.normalize_obs else obs
+        return net.apply(net_params, x, env_params.vertex_mask)[0]
+
+    return logits
+
+
+def stack_settings(settings: list[DRSetting]) -> DRSetting:
+    return jax.tree.map(lambda *xs: jnp.stack(xs), *settings)
+
+
+def to_numpy(tree: Any) -> Any:
+    return jax.tree.map(np.asarray, jax.device_get(tree))

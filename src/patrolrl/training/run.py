@@ -1,0 +1,199 @@
+"""A training run on disk: the host loop around the jitted PPO update.
+
+``RUN_DIR`` holds ``config.json`` (the resolved config, enough to rerun), ``instance.json``,
+``metrics.csv`` and ``tb/`` (TensorBoard), ``checkpoint.msgpack`` (the latest, written
+atomically) and periodic ones under ``checkpoints/``, ``policy.msgpack`` (the final policy)
+and ``status.json``. An interrupted run (Ctrl-C, or a killed process) resumes from its last
+checkpoint; resuming gives the same numbers as an uninterrupted run.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import jax
+import numpy as np
+from rich.progress import TextColumn
+
+from patrolrl.errors import PatrolError
+from patrolrl.game.attackers import attacker_names
+from patrolrl.instances import Instance, load_instance_json
+from patrolrl.instances.instance import atomic_write_text
+from patrolrl.progress import progress_bar
+from patrolrl.provenance import git_commit, machine_info
+from patrolrl.training.checkpoint import load_tree, save_tree
+from patrolrl.training.config import TrainConfig
+from patrolrl.training.logger import MetricsLogger, flatten
+from patrolrl.training.ppo import DRSetting, Learner, env_params_for, make_learner
+
+CHECKPOINT = "checkpoint.msgpack"
+POLICY = "policy.msgpack"
+
+
+@dataclass
+class RunResult:
+    run_dir: Path
+    env_steps: int
+    wall_time: float
+    finished: bool
+    last_metrics: dict[str, float]
+
+
+def _write_json(path: Path, data: Any) -> None:
+    atomic_write_text(path, json.dumps(data, indent=1) + "\n")
+
+
+def read_run(run_dir: str | Path) -> tuple[TrainConfig, Instance]:
+    """The config and instance of an existing run directory."""
+    run_dir = Path(run_dir)
+    cfg_path = run_dir / "config.json"
+    if not cfg_path.exists():
+        raise PatrolError(f"{run_dir}: not a run directory (no config.json)")
+    try:
+        data = json.loads(cfg_path.read_text())
+    except json.JSONDecodeError as exc:
+        raise PatrolError(f"{cfg_path}: not valid JSON ({exc.msg})") from None
+    config = TrainConfig.from_dict(data.get("config", {}), source=str(cfg_path))
+    return config, load_instance_json(run_dir / "instance.json")
+
+
+def policy_tree(learner: Learner) -> dict[str, Any]:
+    return {"params": learner.train_state.params, "obs_stats": learner.obs_stats}
+
+
+def train_run(
+    config: TrainConfig,
+    instance: Instance,
+    run_dir: str | Path,
+    *,
+    resume: bool = False,
+    show_progress: bool = True,
+    command: str | None = None,
+) -> RunResult:
+    """Train (or resume) the run in ``run_dir``."""
+    run_dir = Path(run_dir)
+    if resume:
+        config, instance = read_run(run_dir)
+    elif (run_dir / CHECKPOINT).exists() or (run_dir / "config.json").exists():
+        raise PatrolError(
+            f"--out: {run_dir} already holds a run; use --resume {run_dir} or another --out"
+        )
+    config.validate()
+    models = attacker_names()
+    dr = DRSetting.from_config(config)
+    present = np.asarray(dr.base_weights) > 0
+    env_params = env_params_for(config, instance)
+    init, update = make_learner(config, env_params)
+    init_j = jax.jit(init)
+    update_j = jax.jit(update)
+    learner = init_j(jax.random.key(config.seed), dr)
+    status: dict[str, Any] = {"wall_time": 0.0, "finished": False}
+    if resume:
+        if not (run_dir / CHECKPOINT).exists():
+            raise PatrolError(f"--resume: {run_dir} has no checkpoint to resume from")
+        learner = load_tree(run_dir / CHECKPOINT, learner)
+        status.update(
+            json.loads((run_dir / "status.json").read_text())
+            if (run_dir / "status.json").exists()
+            else {}
+        )
+        if status.get("finished"):
+            raise PatrolError(f"--resume: {run_dir} has finished ({status.get('env_steps')} steps)")
+    else:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        instance.save(run_dir / "instance.json")
+        _write_json(
+            run_dir / "config.json",
+            {
+                "config": config.to_dict(),
+                "instance": instance.name,
+                "command": command,
+                "commit": git_commit(),
+                "machine": machine_info(),
+            },
+        )
+    start_steps = int(learner.env_steps)
+    logger = MetricsLogger(run_dir, models, present, resume_steps=start_steps if resume else None)
+    wall_before = float(status.get("wall_time", 0.0))
+    t_start = time.perf_counter()
+    next_ckpt = (start_steps // config.checkpoint_every_steps + 1) * config.checkpoint_every_steps
+    last_row: dict[str, float] = {}
+    compile_time = None
+
+    def save_checkpoint(finished: bool = False) -> None:
+        steps = int(learner.env_steps)
+        save_tree(run_dir / CHECKPOINT, learner)
+        status.update(
+            env_steps=steps,
+            updates=int(learner.updates),
+            finished=finished,
+            wall_time=wall_before + time.perf_counter() - t_start,
+            compile_seconds=compile_time,
+        )
+        _write_json(run_dir / "status.json", status)
+        logger.flush()
+
+    info_col = TextColumn("{task.fields[info]}")
+    total = config.num_updates * config.batch_size
+    interrupted = False
+    try:
+        with progress_bar(show_progress, info_col) as bar:
+            task = bar.add_task("training", total=total, completed=start_steps, info="compiling")
+            window: list[tuple[float, int]] = []
+            while int(learner.updates) < config.num_updates:
+                t0 = time.perf_counter()
+                new, metrics = update_j(learner, dr)
+                metrics = jax.device_get(metrics)
+                learner = new
+                now = time.perf_counter()
+                if compile_time is None:
+                    compile_time = now - t0
+                window = (window + [(now, int(metrics["env_steps"]))])[-20:]
+                if len(window) > 1:
+                    sps = (window[-1][1] - window[0][1]) / max(window[-1][0] - window[0][0], 1e-9)
+                else:
+                    sps = config.batch_size / max(now - t0, 1e-9)
+                metrics["sps"] = sps
+                metrics["wall_time"] = wall_before + now - t_start
+                row = flatten(metrics, models, present)
+                if (
+                    int(learner.updates) % config.log_every == 0
+                    or int(learner.updates) == config.num_updates
+                ):
+                    logger.log(row)
+                last_row = row
+                caps = np.nanmean(
+                    [
+                        row.get(f"captures/{m}", np.nan)
+                        for m, p in zip(models, present, strict=True)
+                        if p
+                    ]
+                )
+                bar.update(
+                    task,
+                    completed=int(metrics["env_steps"]),
+                    info=f"{sps / 1e3:.0f}k steps/s  return {row['mean_return']:.1f}  captures {caps:.2f}",
+                )
+                if int(learner.env_steps) >= next_ckpt:
+                    save_checkpoint()
+                    save_tree(
+                        run_dir / "checkpoints" / f"step_{int(learner.env_steps):010d}.msgpack",
+                        learner,
+                    )
+                    next_ckpt += config.checkpoint_every_steps
+    except KeyboardInterrupt:
+        interrupted = True
+    finished = int(learner.updates) >= config.num_updates
+    save_checkpoint(finished=finished)
+    if finished:
+        save_tree(run_dir / POLICY, policy_tree(learner))
+    logger.close()
+    if interrupted:
+        raise KeyboardInterrupt
+    return RunResult(
+        run_dir, int(learner.env_steps), float(status["wall_time"]), finished, last_row
+    )
