@@ -63,7 +63,8 @@ _register_optional()
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI; bad input gives one line on stderr and exit status 2."""
     try:
-        app(args=argv, prog_name="patrolrl", standalone_mode=False)
+        # Without standalone mode, click returns the code of a typer.Exit instead of raising.
+        code = app(args=argv, prog_name="patrolrl", standalone_mode=False)
     except _NO_ARGS as exc:
         exc.show()  # type: ignore[attr-defined]
         return 0
@@ -79,7 +80,7 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     except _EXIT as exc:
         return int(getattr(exc, "exit_code", 0))
-    return 0
+    return code if isinstance(code, int) else 0
 
 
 if __name__ == "__main__":

@@ -36,7 +36,8 @@ def train(
     dr_mode: str | None = typer.Option(
         None,
         "--dr-mode",
-        help="uniform (per game, the paper's), balanced (equal steps per model) or adaptive (towards the weakest).",
+        help="uniform (per game, the paper's), balanced (equal steps per model) "
+        "or adaptive (towards the weakest).",
     ),
     per_model_advantages: bool | None = typer.Option(
         None,

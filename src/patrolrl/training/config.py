@@ -111,7 +111,7 @@ class TrainConfig:
                 f"config: dr_mode must be uniform, balanced or adaptive, not {self.dr_mode!r}"
             )
         if self.lr_schedule not in ("linear", "exponential", "constant"):
-            raise PatrolError(f"config: lr_schedule must be linear, exponential or constant")
+            raise PatrolError("config: lr_schedule must be linear, exponential or constant")
         if not 0 < self.gamma <= 1 or not 0 <= self.gae_lambda <= 1:
             raise PatrolError("config: gamma must be in (0, 1] and gae_lambda in [0, 1]")
         if self.lr <= 0 or self.clip_eps <= 0:

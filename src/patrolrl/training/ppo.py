@@ -25,6 +25,8 @@ import optax
 from flax import struct
 from flax.training.train_state import TrainState
 
+from patrolrl.errors import PatrolError
+from patrolrl.game.attackers import attacker_names
 from patrolrl.game.env import attacker_weights, make_params, reset, step_autoreset
 from patrolrl.game.types import EnvParams, EnvState, ObsConfig
 from patrolrl.instances import Instance
@@ -53,14 +55,11 @@ class DRSetting:
         if config.attacker_weights is not None:
             names = [a.strip() for a in config.attacker.split(",")]
             if config.attacker.lower() in ("dr", "all"):
-                from patrolrl.game.attackers import attacker_names
-
                 names = attacker_names()
             if len(names) != len(config.attacker_weights):
-                from patrolrl.errors import PatrolError
-
                 raise PatrolError(
-                    f"config: {len(config.attacker_weights)} attacker_weights for {len(names)} models"
+                    f"config: {len(config.attacker_weights)} attacker_weights "
+                    f"for {len(names)} models"
                 )
             spec = dict(zip(names, config.attacker_weights, strict=True))
         return DRSetting(
@@ -147,6 +146,23 @@ def sampling_weights(dr: DRSetting, stats: ModelStats) -> jax.Array:
     w = w / jnp.sum(w)
     mixed = (1.0 - dr.floor) * w + dr.floor * base
     return jnp.where(dr.mode == DR_MODES["uniform"], base, mixed)
+
+
+def clipped_surrogate(ratio: jax.Array, adv: jax.Array, clip_eps: float) -> jax.Array:
+    """PPO's clipped policy loss: ``-mean(min(r A, clip(r, 1-eps, 1+eps) A))``."""
+    clipped = jnp.clip(ratio, 1 - clip_eps, 1 + clip_eps)
+    return -jnp.mean(jnp.minimum(ratio * adv, clipped * adv))
+
+
+def value_loss(
+    value: jax.Array, old_value: jax.Array, target: jax.Array, clip_eps: float, clip: bool
+) -> jax.Array:
+    """Half the squared error, with PPO's optional clipping of the value change."""
+    err = (value - target) ** 2
+    if clip:
+        v_clip = old_value + jnp.clip(value - old_value, -clip_eps, clip_eps)
+        err = jnp.maximum(err, (v_clip - target) ** 2)
+    return 0.5 * jnp.mean(err)
 
 
 def _segment_mean(x: jax.Array, mask: jax.Array) -> jax.Array:

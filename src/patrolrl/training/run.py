@@ -73,8 +73,13 @@ def train_run(
     resume: bool = False,
     show_progress: bool = True,
     command: str | None = None,
+    stop_after_steps: int | None = None,
 ) -> RunResult:
-    """Train (or resume) the run in ``run_dir``."""
+    """Train (or resume) the run in ``run_dir``.
+
+    ``stop_after_steps`` stops early (with a checkpoint) once that many env steps are done,
+    to train in pieces; ``--resume`` continues.
+    """
     run_dir = Path(run_dir)
     if resume:
         config, instance = read_run(run_dir)
@@ -176,7 +181,8 @@ def train_run(
                 bar.update(
                     task,
                     completed=int(metrics["env_steps"]),
-                    info=f"{sps / 1e3:.0f}k steps/s  return {row['mean_return']:.1f}  captures {caps:.2f}",
+                    info=f"{sps / 1e3:.0f}k steps/s  return {row['mean_return']:.1f}  "
+                    f"captures {caps:.2f}",
                 )
                 if int(learner.env_steps) >= next_ckpt:
                     save_checkpoint()
@@ -185,6 +191,8 @@ def train_run(
                         learner,
                     )
                     next_ckpt += config.checkpoint_every_steps
+                if stop_after_steps is not None and int(learner.env_steps) >= stop_after_steps:
+                    break
     except KeyboardInterrupt:
         interrupted = True
     finished = int(learner.updates) >= config.num_updates

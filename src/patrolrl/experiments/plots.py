@@ -1,0 +1,126 @@
+"""Figures: learning curves of training runs, and heatmaps of evaluation tables.
+
+Curves are smoothed with an exponential moving average (TensorBoard's smoothing, as in
+the paper's Fig. 2), debiased at the start so the first points are not pulled to zero.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from patrolrl.errors import PatrolError  # noqa: E402
+from patrolrl.training.logger import read_metrics  # noqa: E402
+
+
+def smooth(y: np.ndarray, weight: float = 0.9) -> np.ndarray:
+    """Debiased exponential moving average that skips NaNs (updates with no finished game)."""
+    out = np.full_like(y, np.nan, dtype=float)
+    acc, norm = 0.0, 0.0
+    for i, v in enumerate(y):
+        if not np.isnan(v):
+            acc = weight * acc + (1 - weight) * v
+            norm = weight * norm + (1 - weight)
+        if norm > 0:
+            out[i] = acc / norm
+    return out
+
+
+def run_label(run_dir: Path) -> str:
+    """The run's attacker setting, as a legend label."""
+    cfg = json.loads((run_dir / "config.json").read_text())["config"]
+    label = cfg["attacker"] if cfg["attacker"].lower() not in ("dr", "all") else "DR"
+    if cfg.get("dr_mode", "uniform") != "uniform" or cfg.get("per_model_advantages"):
+        extra = cfg["dr_mode"] + ("+per-model-adv" if cfg.get("per_model_advantages") else "")
+        label = f"{label} ({extra})"
+    return label
+
+
+def plot_curves(
+    run_dirs: Sequence[str | Path],
+    out: str | Path,
+    labels: Sequence[str] | None = None,
+    per_model: bool = True,
+    smoothing: float = 0.9,
+    title: str | None = None,
+) -> Path:
+    """Return against env steps (left) and wall time (right); one line per run, plus dashed
+    per-model lines for runs against several models."""
+    fig, axes = plt.subplots(1, 2, figsize=(13, 4.8), sharey=True)
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for n, rd in enumerate(run_dirs):
+        rd = Path(rd)
+        if not (rd / "metrics.csv").exists():
+            raise PatrolError(f"{rd}: no metrics.csv (not a run directory?)")
+        m = read_metrics(rd / "metrics.csv")
+        if not m:
+            raise PatrolError(f"{rd}/metrics.csv: no rows yet")
+        label = labels[n] if labels else run_label(rd)
+        color = colors[n % len(colors)]
+        models = [k.split("/", 1)[1] for k in m if k.startswith("return/")]
+        for ax, x in zip(axes, (m["env_steps"], m["wall_time"]), strict=True):
+            ax.plot(x, smooth(m["mean_return"], smoothing), color=color, lw=2, label=label)
+            if per_model and len(models) > 1:
+                styles = ["--", ":", "-.", (0, (5, 1)), (0, (1, 1)), (0, (3, 1, 1, 1))]
+                for i, model in enumerate(models):
+                    ax.plot(
+                        x,
+                        smooth(m[f"return/{model}"], smoothing),
+                        color=color,
+                        lw=1,
+                        ls=styles[i % len(styles)],
+                        alpha=0.8,
+                        label=f"{label}: vs {model}",
+                    )
+    axes[0].set_xlabel("environment steps")
+    axes[1].set_xlabel("wall time (s)")
+    axes[0].set_ylabel("mean return of finished games (smoothed)")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    axes[1].legend(fontsize=7, loc="upper left", ncol=2)
+    fig.suptitle(title or "Learning curves")
+    fig.tight_layout()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out
+
+
+def plot_heatmap(
+    table: np.ndarray, rows: Sequence[str], cols: Sequence[str], out: str | Path, title: str
+) -> Path:
+    """A (patroller x attacker) table of mean returns as a heatmap, values written in."""
+    fig, ax = plt.subplots(figsize=(1.2 * len(cols) + 2.5, 0.55 * len(rows) + 1.6))
+    shown = np.log1p(np.maximum(table, 0))
+    im = ax.imshow(shown, cmap="viridis", aspect="auto")
+    ax.set_xticks(range(len(cols)), cols)
+    ax.set_yticks(range(len(rows)), rows)
+    ax.set_xlabel("attacker")
+    for i in range(len(rows)):
+        for j in range(len(cols)):
+            ax.text(
+                j,
+                i,
+                f"{table[i, j]:.1f}",
+                ha="center",
+                va="center",
+                fontsize=8,
+                color="white" if shown[i, j] < shown.max() * 0.6 else "black",
+            )
+    fig.colorbar(im, ax=ax, label="log(1 + mean return)")
+    ax.set_title(title)
+    fig.tight_layout()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out

@@ -1,0 +1,257 @@
+"""The PPO trainer: GAE, the clipped objective, normalization, checkpoints, runs and resume."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from patrolrl.errors import PatrolError
+from patrolrl.instances import generate_instance
+from patrolrl.training.checkpoint import load_tree, save_tree
+from patrolrl.training.config import TrainConfig, resolve_config
+from patrolrl.training.gae import compute_gae
+from patrolrl.training.normalization import RewardScaler, RunningStats
+from patrolrl.training.ppo import (
+    DRSetting,
+    ModelStats,
+    clipped_surrogate,
+    env_params_for,
+    make_learner,
+    sampling_weights,
+    value_loss,
+)
+from patrolrl.training.run import read_run, train_run
+
+TINY = dict(
+    num_envs=8,
+    num_steps=16,
+    num_minibatches=2,
+    update_epochs=2,
+    total_steps=1024,
+    checkpoint_every_steps=256,
+    horizon=50,
+)
+
+
+def test_gae_bootstraps_truncation_and_cuts_termination():
+    # Step 0 ordinary, step 1 truncated (final obs valued 9), step 2 terminated.
+    r = jnp.array([1.0, 2.0, 3.0])
+    v = jnp.array([0.5, 0.6, 0.7])
+    nv = jnp.array([0.6, 9.0, 0.8])
+    term = jnp.array([False, False, True])
+    done = jnp.array([False, True, True])
+    adv, ret = compute_gae(r, v, nv, term, done, gamma=0.9, lam=0.8)
+    # d0 = 1 + .9*.6 - .5 = 1.04; d1 = 2 + .9*9 - .6 = 9.5; d2 = 3 - .7 = 2.3
+    # A2 = 2.3; A1 = 9.5 (the game ended there); A0 = 1.04 + .72 * 9.5 = 7.88
+    np.testing.assert_allclose(adv, [7.88, 9.5, 2.3], rtol=1e-6)
+    np.testing.assert_allclose(ret, [8.38, 10.1, 3.0], rtol=1e-6)
+    # Treating the truncation as a termination would have lost the bootstrap.
+    adv_wrong, _ = compute_gae(r, v, nv, done, done, gamma=0.9, lam=0.8)
+    assert float(adv_wrong[1]) == pytest.approx(1.4)
+
+
+def test_gae_batched_over_games():
+    r = jnp.ones((4, 2))
+    z = jnp.zeros((4, 2), bool)
+    adv, _ = compute_gae(r, jnp.zeros((4, 2)), jnp.zeros((4, 2)), z, z, gamma=1.0, lam=1.0)
+    np.testing.assert_allclose(adv[:, 0], [4, 3, 2, 1])
+
+
+def test_clipped_surrogate_and_value_loss():
+    ratio = jnp.array([0.5, 1.5, 1.0, 1.5])
+    adv = jnp.array([1.0, -1.0, 2.0, 1.0])
+    # terms: min(.5, .8) = .5; min(-1.5, -1.2) = -1.5; 2; min(1.5, 1.2) = 1.2
+    assert float(clipped_surrogate(ratio, adv, 0.2)) == pytest.approx(-(0.5 - 1.5 + 2 + 1.2) / 4)
+    v, old, target = jnp.array([2.0]), jnp.array([1.0]), jnp.array([3.0])
+    assert float(value_loss(v, old, target, 0.2, clip=False)) == pytest.approx(0.5)
+    # clipped value 1.2: error max(1, 3.24) = 3.24
+    assert float(value_loss(v, old, target, 0.2, clip=True)) == pytest.approx(0.5 * 3.24)
+
+
+def test_running_stats_match_numpy():
+    rng = np.random.default_rng(0)
+    a, b = rng.normal(3, 2, (500, 3)), rng.normal(-1, 0.5, (300, 3))
+    s = RunningStats.create((3,)).update(jnp.asarray(a)).update(jnp.asarray(b))
+    both = np.concatenate([a, b])
+    np.testing.assert_allclose(s.mean, both.mean(0), rtol=1e-3, atol=1e-3)
+    np.testing.assert_allclose(s.var, both.var(0), rtol=1e-3)
+    x = s.normalize(jnp.asarray(both))
+    np.testing.assert_allclose(np.asarray(x).mean(0), 0, atol=1e-3)
+
+
+def test_reward_scaler_tracks_discounted_returns():
+    rewards = jnp.ones((3, 1))
+    dones = jnp.array([[False], [False], [True]])
+    sc = RewardScaler.create(1).update(rewards, dones, gamma=0.5)
+    # returns seen: 1, 1.5, 1.75; then reset to 0 after the done
+    assert float(sc.returns[0]) == 0.0
+    assert float(sc.stats.mean) == pytest.approx(np.mean([1, 1.5, 1.75]), rel=1e-3)
+
+
+def test_sampling_weights_balance_steps():
+    dr = DRSetting.from_config(
+        TrainConfig(attacker="MIA,MVA", dr_mode="balanced", adaptive_floor=0.0)
+    )
+    stats = ModelStats(
+        jnp.zeros(6),
+        jnp.array([10.0, 0, 0, 0, 1000.0, 0]),
+        jnp.array([True, False, False, False, True, False]),
+    )
+    w = np.asarray(sampling_weights(dr, stats))
+    # Games against MVA are 100 times longer, so they are drawn 100 times less often.
+    assert w[0] / w[4] == pytest.approx(100.0) and w.sum() == pytest.approx(1.0)
+    assert np.all(w[[1, 2, 3, 5]] == 0)
+    uniform = DRSetting.from_config(TrainConfig(attacker="MIA,MVA"))
+    np.testing.assert_allclose(sampling_weights(uniform, stats), [0.5, 0, 0, 0, 0.5, 0])
+    adaptive = DRSetting.from_config(
+        TrainConfig(attacker="MIA,MVA", dr_mode="adaptive", adaptive_floor=0.0)
+    )
+    stats2 = stats.replace(returns=jnp.array([1.0, 0, 0, 0, 400.0, 0]))
+    wa = np.asarray(sampling_weights(adaptive, stats2))
+    assert wa[0] / wa[4] > 100.0  # tilted further towards the weak model
+
+
+def test_checkpoint_round_trip(tmp_path):
+    cfg = TrainConfig(attacker="dr", **TINY)
+    params = env_params_for(cfg, generate_instance(5, 0))
+    init, update = make_learner(cfg, params)
+    dr = DRSetting.from_config(cfg)
+    learner, _ = jax.jit(update)(jax.jit(init)(jax.random.key(1), dr), dr)
+    save_tree(tmp_path / "c.msgpack", learner)
+    back = load_tree(tmp_path / "c.msgpack", jax.jit(init)(jax.random.key(2), dr))
+    for a, b in zip(jax.tree.leaves(learner), jax.tree.leaves(back), strict=True):
+        if jax.dtypes.issubdtype(a.dtype, jax.dtypes.prng_key):
+            a, b = jax.random.key_data(a), jax.random.key_data(b)
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    (tmp_path / "bad.msgpack").write_bytes(b"garbage")
+    with pytest.raises(PatrolError, match="not a checkpoint"):
+        load_tree(tmp_path / "bad.msgpack", learner)
+
+
+def _rows(run_dir):
+    with open(run_dir / "metrics.csv") as fh:
+        return [
+            {k: v for k, v in r.items() if k not in ("wall_time", "sps")}
+            for r in csv.DictReader(fh)
+        ]
+
+
+def test_smoke_run_resume_and_determinism(tmp_path):
+    cfg = TrainConfig(attacker="dr", **TINY)
+    inst = generate_instance(6, 1)
+    full = train_run(cfg, inst, tmp_path / "full", show_progress=False)
+    assert full.finished and full.env_steps == 1024
+    rows = _rows(tmp_path / "full")
+    assert len(rows) == 8 and all(np.isfinite(float(r["loss"])) for r in rows)
+    assert (tmp_path / "full" / "policy.msgpack").exists()
+    assert list((tmp_path / "full" / "checkpoints").glob("step_*.msgpack"))
+    assert list((tmp_path / "full" / "tb").iterdir())
+    # Same seed, same metrics.
+    train_run(cfg, inst, tmp_path / "again", show_progress=False)
+    assert _rows(tmp_path / "again") == rows
+    # Stop half-way, then resume: the step count continues and the numbers are the same.
+    part = train_run(cfg, inst, tmp_path / "split", show_progress=False, stop_after_steps=512)
+    assert not part.finished and part.env_steps == 512
+    rest = train_run(None, None, tmp_path / "split", resume=True, show_progress=False)
+    assert rest.finished and rest.env_steps == 1024
+    assert _rows(tmp_path / "split") == rows
+    with pytest.raises(PatrolError, match="already holds a run"):
+        train_run(cfg, inst, tmp_path / "full", show_progress=False)
+    with pytest.raises(PatrolError, match="has finished"):
+        train_run(None, None, tmp_path / "full", resume=True, show_progress=False)
+    assert read_run(tmp_path / "full")[0] == cfg
+
+
+def test_learned_patroller_plays(tmp_path):
+    from patrolrl.experiments.evaluate import evaluate
+    from patrolrl.game import make_params
+    from patrolrl.patrollers import get_patroller
+    from patrolrl.patrollers.learned import load_policy
+
+    cfg = TrainConfig(attacker="MVA", **TINY)
+    inst = generate_instance(5, 2)
+    train_run(cfg, inst, tmp_path / "run", show_progress=False)
+    spec = get_patroller(tmp_path / "run")
+    params = make_params(inst, "MVA", obs=spec.obs, horizon=50)
+    cells = evaluate(spec.act, params, ["MVA", "PA"], episodes=20, show_progress=False)
+    assert [c.attacker for c in cells] == ["MVA", "PA"]
+    greedy = get_patroller(tmp_path / "run", greedy=True)
+    g1 = evaluate(greedy.act, params, ["MVA"], episodes=20, seed=1, show_progress=False)
+    assert g1 == evaluate(greedy.act, params, ["MVA"], episodes=20, seed=1, show_progress=False)
+    import gymnasium as gym
+
+    env = gym.make("patrolrl/Patrol-v0", instance=inst, attacker="MVA", horizon=50)
+    policy = load_policy(tmp_path / "run")
+    obs, _ = env.reset(seed=0)
+    action = policy(obs)
+    assert 0 <= action < inst.num_vertices
+    env.step(action)
+
+
+def test_config_presets_and_validation(tmp_path):
+    paper = resolve_config("paper")
+    assert (paper.clip_eps, paper.lr, paper.lr_schedule, paper.gamma, paper.num_envs) == (
+        0.01,
+        1e-4,
+        "exponential",
+        0.99,
+        30,
+    )
+    assert resolve_config("default", {"lr": 1e-3}, lr=None).lr == 1e-3
+    with pytest.raises(PatrolError, match="unknown setting 'lrr'"):
+        resolve_config("default", {"lrr": 1})
+    with pytest.raises(PatrolError, match="num_minibatches"):
+        resolve_config("default", num_envs=3, num_steps=3, num_minibatches=2)
+    with pytest.raises(PatrolError, match="--preset"):
+        resolve_config("fast")
+    assert TrainConfig.from_dict(TrainConfig().to_dict()) == TrainConfig()
+
+
+def test_ctrl_c_saves_a_checkpoint_that_resumes(tmp_path):
+    out = tmp_path / "run"
+    cmd = [
+        sys.executable,
+        "-m",
+        "patrolrl.cli.main",
+        "train",
+        "--vertices",
+        "5",
+        "--attacker",
+        "MIA",
+        "--steps",
+        "20000000",
+        "--out",
+        str(out),
+        "--no-progress",
+    ]
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        if (out / "metrics.csv").exists() and len(
+            (out / "metrics.csv").read_text().splitlines()
+        ) > 3:
+            break
+        time.sleep(0.5)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "--resume" in err and "Traceback" not in err
+    status = (out / "status.json").read_text()
+    assert '"finished": false' in status
+    assert (out / "checkpoint.msgpack").exists()
+    steps_done = int(json.loads(status)["env_steps"])
+    assert steps_done > 0 and os.path.getsize(out / "checkpoint.msgpack") > 1000
+    more = train_run(
+        None, None, out, resume=True, show_progress=False, stop_after_steps=steps_done + 1
+    )
+    assert more.env_steps > steps_done and not more.finished
