@@ -1,8 +1,9 @@
 """The Gymnasium interface: ``gymnasium.make("patrolrl/Patrol-v0", ...)``.
 
 A single game wrapped as a :class:`gymnasium.Env`. Each ``step`` is one call of a jitted
-function (compiled once per env) and one device-to-host transfer of its outputs; the game
-state stays on the device. For thousands of games at once, use the pure functions in
+function and one device-to-host transfer of its outputs; the game state stays on the device.
+The jitted functions take the params as an argument, so all envs of one shape (a vector of
+them, say) share one compilation. For thousands of games at once, use the pure functions in
 :mod:`patrolrl.game` directly.
 """
 
@@ -22,6 +23,33 @@ from patrolrl.game.types import ObsConfig
 from patrolrl.instances import Instance, generate_instance, load_instance
 
 _NUM_SCALARS = 8
+
+
+@jax.jit
+def _reset_fn(key: jax.Array, params):
+    key, sub = jax.random.split(key)
+    obs, state = reset(sub, params)
+    return key, state, obs
+
+
+@jax.jit
+def _step_fn(key: jax.Array, state, action: jax.Array, params):
+    key, sub = jax.random.split(key)
+    obs, state, reward, term, trunc, info = step(sub, state, action, params)
+    # One packed vector, so that a step costs one device-to-host transfer.
+    scalars = jnp.stack(
+        [
+            reward,
+            term,
+            trunc,
+            info["captured"],
+            info["attack_succeeded"],
+            state.captures,
+            state.n,
+            state.attacker,
+        ]
+    )
+    return key, state, jnp.concatenate([obs, scalars.astype(jnp.float32)])
 
 
 class PatrolEnv(gym.Env):
@@ -79,33 +107,6 @@ class PatrolEnv(gym.Env):
             low=0.0, high=np.inf, shape=(self.params.observation_size,), dtype=np.float32
         )
         self.action_space = gym.spaces.Discrete(k)
-        params = self.params
-
-        def _reset(key):
-            key, sub = jax.random.split(key)
-            obs, state = reset(sub, params)
-            return key, state, obs
-
-        def _step(key, state, action):
-            key, sub = jax.random.split(key)
-            obs, state, reward, term, trunc, info = step(sub, state, action, params)
-            # One packed vector, so that a step costs one device-to-host transfer.
-            scalars = jnp.stack(
-                [
-                    reward,
-                    term,
-                    trunc,
-                    info["captured"],
-                    info["attack_succeeded"],
-                    state.captures,
-                    state.n,
-                    state.attacker,
-                ]
-            )
-            return key, state, jnp.concatenate([obs, scalars.astype(jnp.float32)])
-
-        self._reset_fn = jax.jit(_reset)
-        self._step_fn = jax.jit(_step)
         self._key: jax.Array | None = None
         self._state = None
         self._names = attacker_names()
@@ -116,14 +117,16 @@ class PatrolEnv(gym.Env):
         super().reset(seed=seed)
         if seed is not None or self._key is None:
             self._key = jax.random.key(int(self.np_random.integers(2**31 - 1)))
-        self._key, self._state, obs = self._reset_fn(self._key)
+        self._key, self._state, obs = _reset_fn(self._key, self.params)
         obs, attacker = jax.device_get((obs, self._state.attacker))
         return np.asarray(obs), {"attacker": self._names[int(attacker)]}
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._state is None:
             raise RuntimeError("call reset() before step()")
-        self._key, self._state, out = self._step_fn(self._key, self._state, np.int32(action))
+        self._key, self._state, out = _step_fn(
+            self._key, self._state, np.int32(action), self.params
+        )
         packed = np.asarray(out)
         obs, (reward, term, trunc, captured, failed, captures, n, attacker) = (
             packed[:-_NUM_SCALARS],
