@@ -51,6 +51,7 @@ def plot_curves(
     per_model: bool = True,
     smoothing: float = 0.9,
     title: str | None = None,
+    logy: bool = False,
 ) -> Path:
     """Return against env steps (left) and wall time (right); one line per run, plus dashed
     per-model lines for runs against several models."""
@@ -85,12 +86,44 @@ def plot_curves(
     axes[0].set_ylabel("mean return of finished games (smoothed)")
     for ax in axes:
         ax.grid(alpha=0.3)
+        if logy:
+            ax.set_yscale("symlog", linthresh=1.0)
     axes[1].legend(fontsize=7, loc="upper left", ncol=2)
     fig.suptitle(title or "Learning curves")
     fig.tight_layout()
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out
+
+
+def plot_dr_per_model(
+    run_dirs: Sequence[str | Path], names: Sequence[str], out: str | Path, smoothing: float = 0.9
+) -> Path:
+    """One panel per DR run: return against each model (solid) and each model's share of
+    the training steps (dashed, right axis), to show where the training went."""
+    fig, axes = plt.subplots(1, len(run_dirs), figsize=(4.6 * len(run_dirs), 4.2), squeeze=False)
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for ax, rd, name in zip(axes[0], run_dirs, names, strict=True):
+        m = read_metrics(Path(rd) / "metrics.csv")
+        models = [k.split("/", 1)[1] for k in m if k.startswith("return/")]
+        twin = ax.twinx()
+        for i, model in enumerate(models):
+            c = colors[i % len(colors)]
+            ax.plot(m["env_steps"], smooth(m[f"return/{model}"], smoothing), color=c, label=model)
+            twin.plot(m["env_steps"], m[f"step_share/{model}"], color=c, ls="--", lw=0.8, alpha=0.6)
+        ax.set_yscale("symlog", linthresh=1.0)
+        twin.set_ylim(0, 1)
+        twin.set_ylabel("share of training steps (dashed)", fontsize=8)
+        ax.set_title(name, fontsize=10)
+        ax.set_xlabel("environment steps")
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("mean return per attacker (smoothed)")
+    axes[0][0].legend(fontsize=7, loc="upper left")
+    fig.tight_layout()
+    out = Path(out)
+    fig.savefig(out, dpi=110)
     plt.close(fig)
     return out
 

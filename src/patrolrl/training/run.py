@@ -43,7 +43,7 @@ class RunResult:
     last_metrics: dict[str, float]
 
 
-def _write_json(path: Path, data: Any) -> None:
+def write_json(path: Path, data: Any) -> None:
     atomic_write_text(path, json.dumps(data, indent=1) + "\n")
 
 
@@ -111,7 +111,7 @@ def train_run(
     else:
         run_dir.mkdir(parents=True, exist_ok=True)
         instance.save(run_dir / "instance.json")
-        _write_json(
+        write_json(
             run_dir / "config.json",
             {
                 "config": config.to_dict(),
@@ -139,7 +139,7 @@ def train_run(
             wall_time=wall_before + time.perf_counter() - t_start,
             compile_seconds=compile_time,
         )
-        _write_json(run_dir / "status.json", status)
+        write_json(run_dir / "status.json", status)
         logger.flush()
 
     info_col = TextColumn("{task.fields[info]}")

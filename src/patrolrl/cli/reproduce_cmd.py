@@ -1,0 +1,122 @@
+"""`patrolrl reproduce table1|ablation`: the paper's experiments, one command each."""
+
+from __future__ import annotations
+
+import shlex
+import sys
+from pathlib import Path
+
+import typer
+
+from patrolrl.cli.common import check_positive, stderr
+from patrolrl.errors import PatrolError
+
+app = typer.Typer(help="Reproduce the paper's tables and figures.", no_args_is_help=True)
+
+
+def _seeds(text: str) -> list[int]:
+    try:
+        seeds = [int(s) for s in text.split(",") if s.strip()]
+    except ValueError:
+        raise PatrolError(
+            f"--instance-seeds: expected integers separated by commas, got {text!r}"
+        ) from None
+    if not seeds or len(set(seeds)) != len(seeds):
+        raise PatrolError("--instance-seeds: give distinct seeds, e.g. 0,1,2")
+    return seeds
+
+
+def _command() -> str:
+    return "patrolrl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+
+
+@app.command("table1")
+def table1(
+    out: Path = typer.Option(..., "--out", help="Directory for the tables, figures and runs."),
+    vertices: int = typer.Option(10, "--vertices", help="Vertices of the generated instance."),
+    instance_seed: int = typer.Option(0, "--instance-seed", help="Seed of the instance."),
+    instance_seeds: str | None = typer.Option(
+        None, "--instance-seeds", help="Several instances, e.g. 0,1,2: mean ± sd of every cell."
+    ),
+    steps: int | None = typer.Option(
+        None, "--steps", help="Env steps per specialist (default 3M)."
+    ),
+    dr_steps: int | None = typer.Option(
+        None, "--dr-steps", help="Env steps per DR run (default 8M)."
+    ),
+    episodes: int | None = typer.Option(None, "--episodes", help="Games per cell (default 5000)."),
+    seed: int = typer.Option(0, "--seed", help="Seed of training and evaluation."),
+    quick: bool = typer.Option(
+        False, "--quick", help="A tiny budget: a smoke test of the pipeline."
+    ),
+    progress: bool = typer.Option(True, "--progress/--no-progress", help="Show progress bars."),
+) -> None:
+    """Table I and II, Fig. 2 and a heatmap: 6 specialists, the DR variants and MI-P."""
+    from patrolrl.experiments.reproduce import reproduce_table1
+
+    for value, name in ((steps, "--steps"), (dr_steps, "--dr-steps"), (episodes, "--episodes")):
+        if value is not None:
+            check_positive(value, name)
+    seeds = _seeds(instance_seeds) if instance_seeds is not None else [instance_seed]
+    try:
+        res = reproduce_table1(
+            out,
+            vertices,
+            seeds,
+            steps,
+            dr_steps,
+            episodes,
+            quick,
+            seed,
+            show_progress=progress,
+            command=_command(),
+        )
+    except KeyboardInterrupt:
+        stderr("interrupted: finished trainings are kept; rerun the same command to continue")
+        raise typer.Exit(130) from None
+    first = out if len(seeds) == 1 else out / f"instance_seed_{seeds[0]}"
+    typer.echo((first / "table1.md").read_text())
+    typer.echo((first / "table2.md").read_text())
+    stderr(f"wrote {out} in {res['wall_seconds']:.0f} s")
+
+
+@app.command("ablation")
+def ablation(
+    out: Path = typer.Option(..., "--out", help="Directory for the CSV, figures and runs."),
+    vertices: int = typer.Option(10, "--vertices", help="Vertices of the generated instance."),
+    instance_seed: int = typer.Option(0, "--instance-seed", help="Seed of the instance."),
+    steps: int | None = typer.Option(None, "--steps", help="Env steps per run (default 3M)."),
+    episodes: int | None = typer.Option(
+        None, "--episodes", help="Games per evaluation (default 5000)."
+    ),
+    seed: int = typer.Option(0, "--seed", help="Seed of training and evaluation."),
+    quick: bool = typer.Option(False, "--quick", help="A tiny budget: a smoke test."),
+    progress: bool = typer.Option(True, "--progress/--no-progress", help="Show progress bars."),
+) -> None:
+    """The state ablation (Fig. 3 and 4): full state, no history, no idleness; vs MIA and PA."""
+    from patrolrl.experiments.reproduce import reproduce_ablation
+
+    for value, name in ((steps, "--steps"), (episodes, "--episodes")):
+        if value is not None:
+            check_positive(value, name)
+    try:
+        run = reproduce_ablation(
+            out,
+            vertices,
+            instance_seed,
+            steps=steps,
+            episodes=episodes,
+            quick=quick,
+            seed=seed,
+            show_progress=progress,
+            command=_command(),
+        )
+    except KeyboardInterrupt:
+        stderr("interrupted: finished trainings are kept; rerun the same command to continue")
+        raise typer.Exit(130) from None
+    typer.echo((out / "ablation.csv").read_text())
+    stderr(f"wrote {out} in {run['wall_seconds']:.0f} s")
+
+
+def register(root: typer.Typer) -> None:
+    root.add_typer(app, name="reproduce")

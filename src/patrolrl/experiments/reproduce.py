@@ -1,0 +1,380 @@
+"""The paper's experiments in one call each: Table I and II with Fig. 2, and the state ablation.
+
+:func:`reproduce_table1` trains the six specialists (one jitted program) and the
+domain-randomization variants (a second one) on an instance, evaluates them and MI-P against
+all six attackers, and writes the tables (CSV and Markdown), the figures and ``run.json``
+(command, commit, config, machine, wall time of each stage). Given several instance seeds it
+repeats this per instance and summarizes every cell as mean and sd across instances.
+:func:`reproduce_ablation` trains against MIA and PA with the full state, without the
+history, and without the idleness. Both skip trainings already finished in ``out``.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from patrolrl.experiments.evaluate import CellResult, evaluate
+from patrolrl.experiments.plots import plot_curves, plot_dr_per_model, plot_heatmap
+from patrolrl.game.attackers import attacker_names
+from patrolrl.game.env import make_params
+from patrolrl.instances import Instance, generate_instance
+from patrolrl.instances.instance import atomic_write_text
+from patrolrl.patrollers import get_patroller, max_idleness_patroller
+from patrolrl.provenance import git_commit, machine_info
+from patrolrl.training.config import TrainConfig
+from patrolrl.training.group import train_group
+from patrolrl.training.ppo import obs_config
+
+MODELS = ("MIA", "AIA", "MISA", "SIA", "MVA", "PA")
+DR_VARIANTS: dict[str, dict[str, Any]] = {
+    "DR-PPO-uniform": {"dr_mode": "uniform"},  # the paper's: a model drawn per game, uniformly
+    "DR-PPO-balanced": {"dr_mode": "balanced"},  # equal shares of steps per model
+    "DR-PPO-permodel": {"dr_mode": "uniform", "per_model_advantages": True},
+    "DR-PPO-adaptive": {"dr_mode": "adaptive"},  # balanced, tilted towards the weakest model
+}
+RECOMMENDED_DR = "DR-PPO-adaptive"
+PAPER_MIP = (17.3, 3.9, 3.1, 5.1, 0.4, 0.9)
+
+# Budgets (env steps per run), chosen from learning curves on this project's 2-core machine:
+# see docs/reproduction.md.
+FULL_BUDGET = {"specialist_steps": 3_000_000, "dr_steps": 8_000_000, "episodes": 5000}
+QUICK_BUDGET = {"specialist_steps": 8192, "dr_steps": 8192, "episodes": 100}
+QUICK_CONFIG = {"num_envs": 32, "num_steps": 32, "num_minibatches": 2, "update_epochs": 2}
+
+
+def _budget(
+    quick: bool, specialist_steps: int | None, dr_steps: int | None, episodes: int | None
+) -> dict[str, int]:
+    b = dict(QUICK_BUDGET if quick else FULL_BUDGET)
+    for key, value in (
+        ("specialist_steps", specialist_steps),
+        ("dr_steps", dr_steps),
+        ("episodes", episodes),
+    ):
+        if value is not None:
+            b[key] = value
+    return b
+
+
+def _base_config(quick: bool, seed: int, base: TrainConfig | None) -> TrainConfig:
+    cfg = base or TrainConfig()
+    cfg = cfg.replace(seed=seed)
+    return cfg.replace(**QUICK_CONFIG) if quick else cfg
+
+
+def _evaluate_run(
+    run_dir: Path,
+    instance: Instance,
+    config: TrainConfig,
+    episodes: int,
+    seed: int,
+    show_progress: bool,
+) -> list[CellResult]:
+    spec = get_patroller(run_dir)
+    params = make_params(
+        instance,
+        "dr",
+        obs=obs_config(config),
+        horizon=config.horizon,
+        capture_reward=config.capture_reward,
+        failure_penalty=config.failure_penalty,
+    )
+    return evaluate(
+        spec.act, params, MODELS, episodes, seed, name=run_dir.name, show_progress=show_progress
+    )
+
+
+def _write(path: Path, text: str) -> None:
+    atomic_write_text(path, text)
+
+
+def _table_csv(rows: dict[str, list[float]], header: str = "patroller") -> str:
+    lines = [",".join([header, *MODELS])]
+    for name, vals in rows.items():
+        lines.append(",".join([name] + [f"{v:.4f}" for v in vals]))
+    return "\n".join(lines) + "\n"
+
+
+def _table_md(rows: dict[str, list[float]], errs: dict[str, list[float]] | None = None) -> str:
+    names = list(rows)
+    table = np.array([rows[n] for n in names])
+    best = table.max(axis=0)
+    out = ["| patroller | " + " | ".join(MODELS) + " |", "|---" * (len(MODELS) + 1) + "|"]
+    for i, name in enumerate(names):
+        cells = []
+        for j in range(len(MODELS)):
+            text = f"{table[i, j]:.1f}"
+            if errs is not None:
+                text += f" ± {errs[name][j]:.1f}"
+            cells.append(f"**{text}**" if table[i, j] == best[j] else text)
+        out.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(out) + "\n"
+
+
+def _table2(rows: dict[str, list[float]]) -> tuple[str, str]:
+    csv_lines = ["patroller,average,worst_case,worst_attacker"]
+    md = ["| patroller | average | worst case (attacker) |", "|---|---|---|"]
+    avgs = {n: float(np.mean(v)) for n, v in rows.items()}
+    worsts = {n: float(np.min(v)) for n, v in rows.items()}
+    best_avg, best_worst = max(avgs.values()), max(worsts.values())
+    for n, v in rows.items():
+        wa = MODELS[int(np.argmin(v))]
+        csv_lines.append(f"{n},{avgs[n]:.4f},{worsts[n]:.4f},{wa}")
+        a = f"**{avgs[n]:.1f}**" if avgs[n] == best_avg else f"{avgs[n]:.1f}"
+        w = f"**{worsts[n]:.1f}**" if worsts[n] == best_worst else f"{worsts[n]:.1f}"
+        md.append(f"| {n} | {a} | {w} ({wa}) |")
+    return "\n".join(csv_lines) + "\n", "\n".join(md) + "\n"
+
+
+def reproduce_one(
+    out: Path,
+    instance: Instance,
+    budget: dict[str, int],
+    config: TrainConfig,
+    seed: int,
+    show_progress: bool,
+    command: str,
+) -> dict[str, Any]:
+    """Table I/II and figures for one instance into ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    stages: dict[str, float] = {}
+    runs = out / "runs"
+    t0 = time.perf_counter()
+    spec_cfg = config.replace(total_steps=budget["specialist_steps"])
+    specialists = {f"PPO-{m}": spec_cfg.replace(attacker=m) for m in MODELS}
+    info_spec = train_group(specialists, instance, runs, show_progress, "specialists")
+    stages["train_specialists"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    dr_cfg = config.replace(total_steps=budget["dr_steps"], attacker="dr")
+    variants = {name: dr_cfg.replace(**over) for name, over in DR_VARIANTS.items()}
+    info_dr = train_group(variants, instance, runs, show_progress, "domain-randomization")
+    stages["train_dr"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    episodes = budget["episodes"]
+    cells: dict[str, list[CellResult]] = {}
+    for name, cfg in {**specialists, **variants}.items():
+        cells[name] = _evaluate_run(runs / name, instance, cfg, episodes, seed, show_progress)
+    mip_params = make_params(
+        instance,
+        "dr",
+        horizon=config.horizon,
+        capture_reward=config.capture_reward,
+        failure_penalty=config.failure_penalty,
+    )
+    cells["MI-P"] = evaluate(
+        max_idleness_patroller,
+        mip_params,
+        MODELS,
+        episodes,
+        seed,
+        name="MI-P",
+        show_progress=show_progress,
+    )
+    stages["evaluate"] = time.perf_counter() - t0
+
+    order = [f"PPO-{m}" for m in MODELS] + ["MI-P", "DR-PPO"] + list(DR_VARIANTS)
+    source = {n: n for n in order}
+    source["DR-PPO"] = RECOMMENDED_DR
+    means = {n: [c.mean_return for c in cells[source[n]]] for n in order}
+    errs = {n: [c.stderr for c in cells[source[n]]] for n in order}
+    _write(out / "table1.csv", _table_csv(means))
+    _write(out / "table1_stderr.csv", _table_csv(errs))
+    _write(out / "table1.md", _table_md(means, errs))
+    t2_csv, t2_md = _table2(means)
+    _write(out / "table2.csv", t2_csv)
+    _write(out / "table2.md", t2_md)
+    _write(
+        out / "cells.json",
+        json.dumps({n: [c.as_dict() for c in v] for n, v in cells.items()}, indent=1) + "\n",
+    )
+
+    t0 = time.perf_counter()
+    curve_runs = [runs / f"PPO-{m}" for m in MODELS] + [runs / RECOMMENDED_DR]
+    plot_curves(
+        curve_runs,
+        out / "fig2_learning_curves.png",
+        labels=[f"PPO-{m}" for m in MODELS] + [f"DR-PPO ({RECOMMENDED_DR})"],
+        per_model=False,
+        logy=True,
+        title=f"Learning curves on {instance.name} (each against its training attacker)",
+    )
+    plot_dr_per_model(
+        [runs / n for n in DR_VARIANTS], list(DR_VARIANTS), out / "fig_dr_per_model.png"
+    )
+    table = np.array([means[n] for n in order])
+    plot_heatmap(
+        table,
+        order,
+        MODELS,
+        out / "table1_heatmap.png",
+        f"Mean return, {episodes} games per cell ({instance.name})",
+    )
+    stages["figures"] = time.perf_counter() - t0
+    run = {
+        "command": command,
+        "commit": git_commit(),
+        "instance": instance.name,
+        "budget": budget,
+        "config": config.to_dict(),
+        "dr_variants": DR_VARIANTS,
+        "recommended_dr": RECOMMENDED_DR,
+        "seed": seed,
+        "machine": machine_info(),
+        "stage_seconds": stages,
+        "training": {"specialists": info_spec, "dr": info_dr},
+        "wall_seconds": sum(stages.values()),
+    }
+    _write(out / "run.json", json.dumps(run, indent=1) + "\n")
+    return {"means": means, "errs": errs, "run": run}
+
+
+def reproduce_table1(
+    out: str | Path,
+    vertices: int = 10,
+    instance_seeds: Sequence[int] = (0,),
+    specialist_steps: int | None = None,
+    dr_steps: int | None = None,
+    episodes: int | None = None,
+    quick: bool = False,
+    seed: int = 0,
+    config: TrainConfig | None = None,
+    show_progress: bool = True,
+    command: str | None = None,
+) -> dict[str, Any]:
+    """Table I, Table II and the figures on one or several generated instances."""
+    out = Path(out)
+    budget = _budget(quick, specialist_steps, dr_steps, episodes)
+    cfg = _base_config(quick, seed, config)
+    command = command or " ".join(sys.argv)
+    t0 = time.perf_counter()
+    results = {}
+    for s in instance_seeds:
+        inst = generate_instance(vertices, s)
+        where = out if len(instance_seeds) == 1 else out / f"instance_seed_{s}"
+        results[s] = reproduce_one(where, inst, budget, cfg, seed, show_progress, command)
+    if len(instance_seeds) > 1:
+        _summarize(out, results, instance_seeds)
+    summary = {"wall_seconds": time.perf_counter() - t0, "instance_seeds": list(instance_seeds)}
+    if len(instance_seeds) > 1:
+        _write(
+            out / "run.json",
+            json.dumps(
+                {
+                    "command": command,
+                    "commit": git_commit(),
+                    "budget": budget,
+                    "config": cfg.to_dict(),
+                    "machine": machine_info(),
+                    **summary,
+                    "per_instance_seconds": {
+                        str(s): r["run"]["wall_seconds"] for s, r in results.items()
+                    },
+                },
+                indent=1,
+            )
+            + "\n",
+        )
+    return {"results": results, **summary}
+
+
+def _summarize(out: Path, results: dict[int, dict[str, Any]], seeds: Sequence[int]) -> None:
+    names = list(results[seeds[0]]["means"])
+    stack = {n: np.array([results[s]["means"][n] for s in seeds]) for n in names}
+    mean = {n: stack[n].mean(0).tolist() for n in names}
+    sd = {n: stack[n].std(0, ddof=1).tolist() for n in names}
+    _write(out / "table1_mean.csv", _table_csv(mean))
+    _write(out / "table1_sd.csv", _table_csv(sd))
+    md = [f"Mean ± sd across instance seeds {', '.join(map(str, seeds))}.", "", _table_md(mean, sd)]
+    avg = {n: [float(stack[n].mean(1).mean()), float(stack[n].mean(1).std(ddof=1))] for n in names}
+    worst = {n: [float(stack[n].min(1).mean()), float(stack[n].min(1).std(ddof=1))] for n in names}
+    md += ["", "| patroller | average | worst case |", "|---|---|---|"]
+    md += [
+        f"| {n} | {avg[n][0]:.1f} ± {avg[n][1]:.1f} | {worst[n][0]:.1f} ± {worst[n][1]:.1f} |"
+        for n in names
+    ]
+    _write(out / "table1_summary.md", "\n".join(md) + "\n")
+
+
+ABLATIONS: dict[str, dict[str, bool]] = {
+    "full": {},
+    "no-history": {"include_history": False},
+    "no-idleness": {"include_idleness": False},
+}
+
+
+def reproduce_ablation(
+    out: str | Path,
+    vertices: int = 10,
+    instance_seed: int = 0,
+    attackers: Sequence[str] = ("MIA", "PA"),
+    steps: int | None = None,
+    episodes: int | None = None,
+    quick: bool = False,
+    seed: int = 0,
+    config: TrainConfig | None = None,
+    show_progress: bool = True,
+    command: str | None = None,
+) -> dict[str, Any]:
+    """The state ablation (the paper's Fig. 3 and 4): one PNG per attacker and a CSV."""
+    out = Path(out)
+    budget = _budget(quick, steps, None, episodes)
+    cfg = _base_config(quick, seed, config).replace(total_steps=budget["specialist_steps"])
+    inst = generate_instance(vertices, instance_seed)
+    stages: dict[str, float] = {}
+    rows = ["attacker,state,mean_return,stderr,mean_captures,mean_length"]
+    for state, over in ABLATIONS.items():
+        t0 = time.perf_counter()
+        group = {f"{a}-{state}": cfg.replace(attacker=a, **over) for a in attackers}
+        train_group(group, inst, out / "runs", show_progress, f"ablation-{state}")
+        stages[f"train_{state}"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        for a in attackers:
+            run_dir = out / "runs" / f"{a}-{state}"
+            spec = get_patroller(run_dir)
+            params = make_params(inst, a, obs=spec.obs, horizon=cfg.horizon)
+            (cell,) = evaluate(
+                spec.act,
+                params,
+                [a],
+                budget["episodes"],
+                seed,
+                name=run_dir.name,
+                show_progress=show_progress,
+            )
+            rows.append(
+                f"{a},{state},{cell.mean_return:.4f},{cell.stderr:.4f},"
+                f"{cell.mean_captures:.4f},{cell.mean_length:.2f}"
+            )
+        stages[f"evaluate_{state}"] = time.perf_counter() - t0
+    _write(out / "ablation.csv", "\n".join(rows) + "\n")
+    for a in attackers:
+        plot_curves(
+            [out / "runs" / f"{a}-{s}" for s in ABLATIONS],
+            out / f"ablation_{a}.png",
+            labels=[f"{s}" for s in ABLATIONS],
+            per_model=False,
+            title=f"State ablation against {a} ({inst.name})",
+        )
+    run = {
+        "command": command or " ".join(sys.argv),
+        "commit": git_commit(),
+        "instance": inst.name,
+        "budget": budget,
+        "config": cfg.to_dict(),
+        "machine": machine_info(),
+        "stage_seconds": stages,
+        "wall_seconds": sum(stages.values()),
+    }
+    _write(out / "run.json", json.dumps(run, indent=1) + "\n")
+    return run
+
+
+__all__ = ["reproduce_ablation", "reproduce_table1", "attacker_names"]
