@@ -39,10 +39,10 @@ def table1(
         None, "--instance-seeds", help="Several instances, e.g. 0,1,2: mean ± sd of every cell."
     ),
     steps: int | None = typer.Option(
-        None, "--steps", help="Env steps per specialist (default 3M)."
+        None, "--steps", help="Env steps per specialist (default 4M)."
     ),
     dr_steps: int | None = typer.Option(
-        None, "--dr-steps", help="Env steps per DR run (default 8M)."
+        None, "--dr-steps", help="Env steps per DR run (default 16M)."
     ),
     episodes: int | None = typer.Option(None, "--episodes", help="Games per cell (default 5000)."),
     seed: int = typer.Option(0, "--seed", help="Seed of training and evaluation."),

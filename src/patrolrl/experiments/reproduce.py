@@ -44,7 +44,7 @@ PAPER_MIP = (17.3, 3.9, 3.1, 5.1, 0.4, 0.9)
 
 # Budgets (env steps per run), chosen from learning curves on this project's 2-core machine:
 # see docs/reproduction.md.
-FULL_BUDGET = {"specialist_steps": 3_000_000, "dr_steps": 8_000_000, "episodes": 5000}
+FULL_BUDGET = {"specialist_steps": 4_000_000, "dr_steps": 16_000_000, "episodes": 5000}
 QUICK_BUDGET = {"specialist_steps": 8192, "dr_steps": 8192, "episodes": 100}
 QUICK_CONFIG = {"num_envs": 32, "num_steps": 32, "num_minibatches": 2, "update_epochs": 2}
 
