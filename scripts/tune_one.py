@@ -29,13 +29,18 @@ init = jax.jit(init)
 update = jax.jit(update)
 t0 = time.time()
 L = init(jax.random.key(cfg.seed), dr)
-for i in range(cfg.num_updates):
+for _ in range(cfg.num_updates):
     L, m = update(L, dr)
 jax.block_until_ready(L)
 wall = time.time() - t0
 lf = policy_logits(cfg, ep)
 tree = (L.train_state.params, L.obs_stats)
-act = lambda k, o, s, p: jax.random.categorical(k, lf(tree[0], tree[1], o)).astype(jnp.int32)
+
+
+def act(k, o, s, p):
+    return jax.random.categorical(k, lf(tree[0], tree[1], o)).astype(jnp.int32)
+
+
 names = evals or ([cfg.attacker] if cfg.attacker in attacker_names() else attacker_names())
 res = evaluate(act, ep, names, 1000, show_progress=False)
 print(
