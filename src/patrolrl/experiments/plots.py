@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -19,6 +20,15 @@ import numpy as np  # noqa: E402
 
 from patrolrl.errors import PatrolError  # noqa: E402
 from patrolrl.training.logger import read_metrics  # noqa: E402
+
+
+def _save(fig: Any, out: str | Path) -> Path:
+    fig.tight_layout()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out
 
 
 def smooth(y: np.ndarray, weight: float = 0.9) -> np.ndarray:
@@ -90,12 +100,7 @@ def plot_curves(
             ax.set_yscale("symlog", linthresh=1.0)
     axes[1].legend(fontsize=7, loc="upper left", ncol=2)
     fig.suptitle(title or "Learning curves")
-    fig.tight_layout()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=120)
-    plt.close(fig)
-    return out
+    return _save(fig, out)
 
 
 def plot_dr_per_model(
@@ -121,11 +126,7 @@ def plot_dr_per_model(
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("mean return per attacker (smoothed)")
     axes[0][0].legend(fontsize=7, loc="upper left")
-    fig.tight_layout()
-    out = Path(out)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return _save(fig, out)
 
 
 def plot_heatmap(
@@ -151,9 +152,4 @@ def plot_heatmap(
             )
     fig.colorbar(im, ax=ax, label="log(1 + mean return)")
     ax.set_title(title)
-    fig.tight_layout()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=120)
-    plt.close(fig)
-    return out
+    return _save(fig, out)

@@ -22,10 +22,10 @@ import numpy as np
 
 from patrolrl.experiments.evaluate import CellResult, evaluate
 from patrolrl.experiments.plots import plot_curves, plot_dr_per_model, plot_heatmap
+from patrolrl.fileio import atomic_write_text
 from patrolrl.game.attackers import attacker_names
 from patrolrl.game.env import make_params
 from patrolrl.instances import Instance, generate_instance
-from patrolrl.instances.instance import atomic_write_text
 from patrolrl.patrollers import get_patroller, max_idleness_patroller
 from patrolrl.provenance import git_commit, machine_info
 from patrolrl.training.config import TrainConfig

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -20,6 +19,7 @@ import numpy as np
 from scipy.sparse.csgraph import connected_components, shortest_path
 
 from patrolrl.errors import InstanceError
+from patrolrl.fileio import atomic_write_text
 
 FORMAT = "patrolrl-instance/1"
 DEFAULT_DEADLINES: tuple[float, ...] = (100.0, 150.0, 200.0, 300.0)
@@ -145,22 +145,6 @@ class Instance:
 
 def _num(x: float) -> float | int:
     return int(x) if float(x).is_integer() else float(x)
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` so that readers see either the old or the new file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 # ------------------------------------------------------------------ building

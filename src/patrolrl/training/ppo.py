@@ -27,7 +27,7 @@ from flax.training.train_state import TrainState
 
 from patrolrl.errors import PatrolError
 from patrolrl.game.attackers import attacker_names
-from patrolrl.game.env import attacker_weights, make_params, reset, step_autoreset
+from patrolrl.game.env import attacker_weights, make_params, reset, stack_params, step_autoreset
 from patrolrl.game.types import EnvParams, EnvState, ObsConfig
 from patrolrl.instances import Instance
 from patrolrl.training.config import TrainConfig
@@ -417,7 +417,8 @@ def policy_logits(config: TrainConfig, env_params: EnvParams):
 
 
 def stack_settings(settings: list[DRSetting]) -> DRSetting:
-    return jax.tree.map(lambda *xs: jnp.stack(xs), *settings)
+    """Settings stacked along a new leading axis, for ``vmap`` over runs."""
+    return stack_params(settings)  # any pytrees of equal shapes stack alike
 
 
 def to_numpy(tree: Any) -> Any:

@@ -20,9 +20,9 @@ import numpy as np
 from rich.progress import TextColumn
 
 from patrolrl.errors import PatrolError
+from patrolrl.fileio import atomic_write_text
 from patrolrl.game.attackers import attacker_names
 from patrolrl.instances import Instance, load_instance_json
-from patrolrl.instances.instance import atomic_write_text
 from patrolrl.progress import progress_bar
 from patrolrl.provenance import git_commit, machine_info
 from patrolrl.training.checkpoint import load_tree, save_tree
