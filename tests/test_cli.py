@@ -138,3 +138,78 @@ def test_bad_instance_file_is_one_line(tmp_path, capsys):
     )
     code, _, err = run(capsys, "evaluate", "--instance", str(bad))
     assert code == 2 and str(bad) in err and "preference sums to 0.9" in err
+
+
+def test_train_evaluate_plot_from_the_command_line(tmp_path, capsys):
+    cfg = tmp_path / "tiny.json"
+    cfg.write_text(
+        json.dumps(
+            {
+                "num_envs": 8,
+                "num_steps": 16,
+                "num_minibatches": 2,
+                "update_epochs": 1,
+                "horizon": 40,
+            }
+        )
+    )
+    run_dir = tmp_path / "run"
+    code, _, err = run(
+        capsys,
+        "train",
+        "--vertices",
+        "4",
+        "--attacker",
+        "MIA",
+        "--steps",
+        "512",
+        "--config",
+        str(cfg),
+        "--out",
+        str(run_dir),
+        "--no-progress",
+    )
+    assert code == 0, err
+    saved = json.loads((run_dir / "config.json").read_text())
+    assert saved["config"]["num_envs"] == 8 and saved["config"]["total_steps"] == 512
+    assert saved["command"].startswith("patrolrl ")
+    code, out, err = run(
+        capsys,
+        "evaluate",
+        "--patroller",
+        str(run_dir),
+        "--episodes",
+        "10",
+        "--attacker",
+        "MIA,PA",
+        "--json",
+        "--no-progress",
+    )
+    assert code == 0, err
+    rows = json.loads(out)
+    assert [r["attacker"] for r in rows] == ["MIA", "PA"] and rows[0]["patroller"] == "run"
+    code, _, err = run(capsys, "plot", "curves", str(run_dir), "--out", str(tmp_path / "c.png"))
+    assert code == 0 and (tmp_path / "c.png").stat().st_size > 10_000
+    # A finished run cannot be resumed, an existing one not overwritten.
+    code, _, err = run(capsys, "train", "--resume", str(run_dir), "--no-progress")
+    assert code == 2 and "has finished" in err
+    code, _, err = run(capsys, "train", "--vertices", "4", "--out", str(run_dir), "--no-progress")
+    assert code == 2 and "already holds a run" in err
+
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["train", "--vertices", "4", "--attacker", "FOO", "--out", "x"], "--attacker"),
+        (["train", "--resume", "/nonexistent/run"], "not a run directory"),
+        (["train", "--vertices", "4"], "--out"),
+        (["train", "--preset", "fast", "--out", "x"], "--preset"),
+        (["train", "--config", "/nonexistent.json", "--out", "x"], "--config"),
+        (["reproduce", "table1", "--instance-seeds", "0,a", "--out", "x"], "--instance-seeds"),
+        (["plot", "curves", "/nonexistent", "--out", "x.png"], "/nonexistent"),
+    ],
+)
+def test_bad_training_input_is_one_line(capsys, argv, needle):
+    code, _, err = run(capsys, *argv)
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert code == 2 and len(lines) == 1 and needle in lines[0], err
