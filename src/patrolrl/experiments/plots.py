@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 import matplotlib
+import matplotlib.ticker
 
 matplotlib.use("Agg")
 
@@ -20,6 +21,12 @@ import numpy as np  # noqa: E402
 
 from patrolrl.errors import PatrolError  # noqa: E402
 from patrolrl.training.logger import read_metrics  # noqa: E402
+
+
+def _symlog(ax: Any) -> None:
+    """A y axis linear below 1 and logarithmic above, labelled with plain numbers."""
+    ax.set_yscale("symlog", linthresh=1.0)
+    ax.yaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(lambda v, _: f"{v:g}"))
 
 
 def _save(fig: Any, out: str | Path) -> Path:
@@ -97,7 +104,7 @@ def plot_curves(
     for ax in axes:
         ax.grid(alpha=0.3)
         if logy:
-            ax.set_yscale("symlog", linthresh=1.0)
+            _symlog(ax)
     axes[1].legend(fontsize=7, loc="upper left", ncol=2)
     fig.suptitle(title or "Learning curves")
     return _save(fig, out)
@@ -118,7 +125,7 @@ def plot_dr_per_model(
             c = colors[i % len(colors)]
             ax.plot(m["env_steps"], smooth(m[f"return/{model}"], smoothing), color=c, label=model)
             twin.plot(m["env_steps"], m[f"step_share/{model}"], color=c, ls="--", lw=0.8, alpha=0.6)
-        ax.set_yscale("symlog", linthresh=1.0)
+        _symlog(ax)
         twin.set_ylim(0, 1)
         twin.set_ylabel("share of training steps (dashed)", fontsize=8)
         ax.set_title(name, fontsize=10)
