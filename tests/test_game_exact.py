@@ -194,3 +194,15 @@ def test_shared_traces(path):
             assert math.isinf(float(state.end))
         else:
             assert float(state.end) == pytest.approx(expected["end"], abs=1e-6)
+
+
+def test_pass_through_option_visits_the_vertices_on_the_way():
+    inst = line(weights=(10.0, 10.0), values=(1, 1, 1), attack_times=(50, 50, 50), subset=(0,),
+                preference=(0.2, 0.3, 0.5))
+    direct = Game(inst, "MIA")
+    direct.move(2)
+    assert [float(x) for x in direct.state.last] == [0.0, 0.0, 20.0]  # the default, SPEC 2.1
+    passing = Game(inst, "MIA", pass_through=True)
+    passing.move(2)
+    assert [float(x) for x in passing.state.last] == [0.0, 10.0, 20.0]
+    assert passing.t == direct.t == 20.0
