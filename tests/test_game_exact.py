@@ -197,8 +197,13 @@ def test_shared_traces(path):
 
 
 def test_pass_through_option_visits_the_vertices_on_the_way():
-    inst = line(weights=(10.0, 10.0), values=(1, 1, 1), attack_times=(50, 50, 50), subset=(0,),
-                preference=(0.2, 0.3, 0.5))
+    inst = line(
+        weights=(10.0, 10.0),
+        values=(1, 1, 1),
+        attack_times=(50, 50, 50),
+        subset=(0,),
+        preference=(0.2, 0.3, 0.5),
+    )
     direct = Game(inst, "MIA")
     direct.move(2)
     assert [float(x) for x in direct.state.last] == [0.0, 0.0, 20.0]  # the default, SPEC 2.1

@@ -77,3 +77,30 @@ def test_stable_baselines3_runs_unchanged():
     model.learn(total_timesteps=256)
     action, _ = model.predict(venv.reset(), deterministic=True)
     assert action.shape == (2,)
+
+
+@pytest.mark.parametrize("name", ["MIA-0", "PA-1"])
+def test_shared_traces_replay_through_gymnasium(name):
+    import json
+
+    from conftest import SHARED
+
+    from patrolrl.instances import instance_from_dict
+
+    data = json.loads((SHARED / "traces" / f"{name}.json").read_text())
+    env = gym.make(
+        "patrolrl/Patrol-v0",
+        instance=instance_from_dict(data["instance"]),
+        attacker=data["attacker"],
+        horizon=data["horizon"],
+    )
+    obs, _ = env.reset(seed=0, options={"start": data["start"]})
+    assert obs[1 : 1 + 5].tolist() == [data["start"]] * 5
+    for action, expected in zip(data["actions"], data["steps"], strict=True):
+        obs, reward, term, trunc, info = env.step(action)
+        assert obs[0] == pytest.approx(expected["t"], abs=1e-4)
+        assert (reward, term, trunc) == (
+            expected["reward"],
+            expected["terminated"],
+            expected["truncated"],
+        )

@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from patrolrl.game.attackers import attacker_names
-from patrolrl.game.env import AttackerSpec, make_params, reset, step
+from patrolrl.game.env import AttackerSpec, make_params, observation, reset, step
 from patrolrl.game.types import ObsConfig
 from patrolrl.instances import Instance, generate_instance, load_instance
 
@@ -30,6 +30,13 @@ def _reset_fn(key: jax.Array, params):
     key, sub = jax.random.split(key)
     obs, state = reset(sub, params)
     return key, state, obs
+
+
+@jax.jit
+def _place_fn(state, start: jax.Array, params):
+    """The state at reset with the patroller put on ``start`` (its history filled with it)."""
+    state = state.replace(pos=start, history=jnp.full_like(state.history, start))
+    return state, observation(state, params)
 
 
 @jax.jit
@@ -63,6 +70,7 @@ class PatrolEnv(gym.Env):
         instance_seed: seed for the attributes of a ``.graph`` map.
         obs: the observation layout (:class:`ObsConfig` or a dict of its fields).
         render_mode: ``None`` or ``"rgb_array"``.
+        ``reset(options={"start": v})`` puts the patroller on vertex ``v``.
         Other keywords (``capture_reward``, ``failure_penalty``, ``horizon``, ``stay_scale``,
         ``pass_through``) are the game options of :func:`patrolrl.game.make_params`.
     """
@@ -118,6 +126,13 @@ class PatrolEnv(gym.Env):
         if seed is not None or self._key is None:
             self._key = jax.random.key(int(self.np_random.integers(2**31 - 1)))
         self._key, self._state, obs = _reset_fn(self._key, self.params)
+        start = (options or {}).get("start")
+        if start is not None:
+            if not 0 <= int(start) < self.instance.num_vertices:
+                raise ValueError(
+                    f"options['start'] must be a vertex 0..{self.instance.num_vertices - 1}"
+                )
+            self._state, obs = _place_fn(self._state, np.int32(start), self.params)
         obs, attacker = jax.device_get((obs, self._state.attacker))
         return np.asarray(obs), {"attacker": self._names[int(attacker)]}
 
