@@ -53,16 +53,16 @@ def evaluate(
     """
     if episodes < 1:
         raise ValueError("episodes must be >= 1")
-    init, advance = make_episode_runner(patroller, params, episodes, chunk)
+    init, advance = make_episode_runner(patroller, episodes, chunk)
     horizon = int(params.horizon)
     results = []
     with progress_bar(show_progress) as bar:
         for name_a in attackers:
             idx = attacker_index(name_a)
             task = bar.add_task(f"{name} vs {name_a}", total=episodes)
-            carry = init(jax.random.fold_in(jax.random.key(seed), idx), idx)
+            carry = init(jax.random.fold_in(jax.random.key(seed), idx), idx, params)
             for _ in range(0, horizon + chunk, chunk):
-                carry = advance(carry)
+                carry = advance(carry, params)
                 done = int(carry.done.sum())
                 bar.update(task, completed=done)
                 if done == episodes:

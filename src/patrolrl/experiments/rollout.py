@@ -10,7 +10,6 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -38,19 +37,21 @@ def _split_batch(key: jax.Array, n: int) -> tuple[jax.Array, jax.Array, jax.Arra
 
 
 def make_episode_runner(
-    patroller: Patroller, params: EnvParams, episodes: int, chunk: int = 64
-) -> tuple[Callable[[jax.Array, jax.Array], EpisodeCarry], Callable[[EpisodeCarry], EpisodeCarry]]:
-    """``(init(key, attacker_index), advance(carry))``: both jitted.
+    patroller: Patroller, episodes: int, chunk: int = 64
+) -> tuple[Callable[..., EpisodeCarry], Callable[..., EpisodeCarry]]:
+    """``(init(key, attacker_index, params), advance(carry, params))``: both jitted.
 
     ``init`` resets ``episodes`` games against the given model; ``advance`` plays ``chunk``
-    transitions of every unfinished game. Call ``advance`` until ``carry.done.all()``.
+    transitions of every unfinished game. Call ``advance`` until ``carry.done.all()``. The
+    params are an argument, not a constant, so one compilation serves every cell of a shape
+    (and XLA does not constant-fold the game's arrays).
     """
     v_reset = jax.vmap(reset, in_axes=(0, None))
     v_act = jax.vmap(patroller, in_axes=(0, 0, 0, None))
     v_step = jax.vmap(step, in_axes=(0, 0, 0, None))
 
     @jax.jit
-    def init(key: jax.Array, attacker: jax.Array) -> EpisodeCarry:
+    def init(key: jax.Array, attacker: jax.Array, params: EnvParams) -> EpisodeCarry:
         key, k_reset = jax.random.split(key)
         obs, state = v_reset(jax.random.split(k_reset, episodes), params)
         state = state.replace(attacker=jnp.full((episodes,), attacker, jnp.int32))
@@ -65,7 +66,7 @@ def make_episode_runner(
             lengths=zeros.astype(jnp.int32),
         )
 
-    def one(c: EpisodeCarry, _: Any) -> tuple[EpisodeCarry, None]:
+    def one(c: EpisodeCarry, params: EnvParams) -> tuple[EpisodeCarry, None]:
         key, k_act, k_step = _split_batch(c.key, episodes)
         action = v_act(k_act, c.obs, c.state, params)
         obs, state, reward, term, trunc, info = v_step(k_step, c.state, action, params)
@@ -82,8 +83,8 @@ def make_episode_runner(
         return c, None
 
     @jax.jit
-    def advance(carry: EpisodeCarry) -> EpisodeCarry:
-        return jax.lax.scan(one, carry, None, length=chunk)[0]
+    def advance(carry: EpisodeCarry, params: EnvParams) -> EpisodeCarry:
+        return jax.lax.scan(lambda c, _: one(c, params), carry, None, length=chunk)[0]
 
     return init, advance
 
