@@ -22,6 +22,7 @@ from rich.progress import TextColumn
 
 from patrolrl.errors import PatrolError
 from patrolrl.game.attackers import attacker_names
+from patrolrl.game.env import stack_params
 from patrolrl.instances import Instance
 from patrolrl.progress import progress_bar
 from patrolrl.provenance import git_commit
@@ -77,10 +78,13 @@ def train_group(
     present = [np.asarray(DRSetting.from_config(c).base_weights) > 0 for c in configs.values()]
     env_params = env_params_for(cfg0, instance)
     init, update = make_learner(cfg0, env_params)
-    init_v = jax.jit(jax.vmap(init))
     update_v = jax.jit(jax.vmap(update))
-    keys = jax.vmap(jax.random.key)(np.array([c.seed for c in configs.values()]))
-    learners = init_v(keys, settings)
+    # Each run is initialized on its own and the learners stacked: on the CPU backend a
+    # vmapped init of large batches of games was seen to wedge XLA's thread pool now and then.
+    init_j = jax.jit(init)
+    learners = stack_params([
+        init_j(jax.random.key(c.seed), DRSetting.from_config(c)) for c in configs.values()
+    ])
     ckpt = out_dir / f"group-{group}.msgpack"
     status_path = out_dir / f"group-{group}.json"
     resumed = ckpt.exists() and status_path.exists()
