@@ -23,7 +23,6 @@ import numpy as np
 from patrolrl.experiments.evaluate import CellResult, evaluate
 from patrolrl.experiments.plots import plot_curves, plot_dr_per_model, plot_heatmap
 from patrolrl.fileio import atomic_write_text
-from patrolrl.game.attackers import attacker_names
 from patrolrl.game.env import make_params
 from patrolrl.instances import Instance, generate_instance
 from patrolrl.patrollers import get_patroller, max_idleness_patroller
@@ -89,10 +88,6 @@ def _evaluate_run(
     return evaluate(
         spec.act, params, MODELS, episodes, seed, name=run_dir.name, show_progress=show_progress
     )
-
-
-def _write(path: Path, text: str) -> None:
-    atomic_write_text(path, text)
 
 
 def _table_csv(rows: dict[str, list[float]], header: str = "patroller") -> str:
@@ -185,13 +180,13 @@ def reproduce_one(
     source["DR-PPO"] = RECOMMENDED_DR
     means = {n: [c.mean_return for c in cells[source[n]]] for n in order}
     errs = {n: [c.stderr for c in cells[source[n]]] for n in order}
-    _write(out / "table1.csv", _table_csv(means))
-    _write(out / "table1_stderr.csv", _table_csv(errs))
-    _write(out / "table1.md", _table_md(means, errs))
+    atomic_write_text(out / "table1.csv", _table_csv(means))
+    atomic_write_text(out / "table1_stderr.csv", _table_csv(errs))
+    atomic_write_text(out / "table1.md", _table_md(means, errs))
     t2_csv, t2_md = _table2(means)
-    _write(out / "table2.csv", t2_csv)
-    _write(out / "table2.md", t2_md)
-    _write(
+    atomic_write_text(out / "table2.csv", t2_csv)
+    atomic_write_text(out / "table2.md", t2_md)
+    atomic_write_text(
         out / "cells.json",
         json.dumps({n: [c.as_dict() for c in v] for n, v in cells.items()}, indent=1) + "\n",
     )
@@ -232,7 +227,7 @@ def reproduce_one(
         "training": {"specialists": info_spec, "dr": info_dr},
         "wall_seconds": sum(stages.values()),
     }
-    _write(out / "run.json", json.dumps(run, indent=1) + "\n")
+    atomic_write_text(out / "run.json", json.dumps(run, indent=1) + "\n")
     return {"means": means, "errs": errs, "run": run}
 
 
@@ -264,7 +259,7 @@ def reproduce_table1(
         _summarize(out, results, instance_seeds)
     summary = {"wall_seconds": time.perf_counter() - t0, "instance_seeds": list(instance_seeds)}
     if len(instance_seeds) > 1:
-        _write(
+        atomic_write_text(
             out / "run.json",
             json.dumps(
                 {
@@ -290,8 +285,8 @@ def _summarize(out: Path, results: dict[int, dict[str, Any]], seeds: Sequence[in
     stack = {n: np.array([results[s]["means"][n] for s in seeds]) for n in names}
     mean = {n: stack[n].mean(0).tolist() for n in names}
     sd = {n: stack[n].std(0, ddof=1).tolist() for n in names}
-    _write(out / "table1_mean.csv", _table_csv(mean))
-    _write(out / "table1_sd.csv", _table_csv(sd))
+    atomic_write_text(out / "table1_mean.csv", _table_csv(mean))
+    atomic_write_text(out / "table1_sd.csv", _table_csv(sd))
     md = [f"Mean ± sd across instance seeds {', '.join(map(str, seeds))}.", "", _table_md(mean, sd)]
     avg = {n: [float(stack[n].mean(1).mean()), float(stack[n].mean(1).std(ddof=1))] for n in names}
     worst = {n: [float(stack[n].min(1).mean()), float(stack[n].min(1).std(ddof=1))] for n in names}
@@ -300,7 +295,7 @@ def _summarize(out: Path, results: dict[int, dict[str, Any]], seeds: Sequence[in
         f"| {n} | {avg[n][0]:.1f} ± {avg[n][1]:.1f} | {worst[n][0]:.1f} ± {worst[n][1]:.1f} |"
         for n in names
     ]
-    _write(out / "table1_summary.md", "\n".join(md) + "\n")
+    atomic_write_text(out / "table1_summary.md", "\n".join(md) + "\n")
 
 
 ABLATIONS: dict[str, dict[str, bool]] = {
@@ -354,7 +349,7 @@ def reproduce_ablation(
                 f"{cell.mean_captures:.4f},{cell.mean_length:.2f}"
             )
         stages[f"evaluate_{state}"] = time.perf_counter() - t0
-    _write(out / "ablation.csv", "\n".join(rows) + "\n")
+    atomic_write_text(out / "ablation.csv", "\n".join(rows) + "\n")
     for a in attackers:
         plot_curves(
             [out / "runs" / f"{a}-{s}" for s in ABLATIONS],
@@ -373,8 +368,8 @@ def reproduce_ablation(
         "stage_seconds": stages,
         "wall_seconds": sum(stages.values()),
     }
-    _write(out / "run.json", json.dumps(run, indent=1) + "\n")
+    atomic_write_text(out / "run.json", json.dumps(run, indent=1) + "\n")
     return run
 
 
-__all__ = ["reproduce_ablation", "reproduce_table1", "attacker_names"]
+__all__ = ["reproduce_ablation", "reproduce_table1"]

@@ -82,9 +82,9 @@ def train_group(
     # Each run is initialized on its own and the learners stacked: on the CPU backend a
     # vmapped init of large batches of games was seen to wedge XLA's thread pool now and then.
     init_j = jax.jit(init)
-    learners = stack_params([
-        init_j(jax.random.key(c.seed), DRSetting.from_config(c)) for c in configs.values()
-    ])
+    learners = stack_params(
+        [init_j(jax.random.key(c.seed), DRSetting.from_config(c)) for c in configs.values()]
+    )
     ckpt = out_dir / f"group-{group}.msgpack"
     status_path = out_dir / f"group-{group}.json"
     resumed = ckpt.exists() and status_path.exists()
