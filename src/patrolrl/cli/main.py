@@ -6,7 +6,7 @@ import sys
 
 import typer
 
-from patrolrl.cli import evaluate_cmd, instance_cmd
+from patrolrl.cli import evaluate_cmd, instance_cmd, plot_cmd, reproduce_cmd, train_cmd
 from patrolrl.errors import PatrolError
 
 
@@ -39,25 +39,8 @@ app.add_typer(instance_cmd.app, name="instance")
 app.command("evaluate")(evaluate_cmd.evaluate)
 
 
-def _register_optional() -> None:
-    """Commands of later layers (training, plots, reproduction), added when present."""
-    from importlib import import_module
-
-    for module, attr in (
-        ("patrolrl.cli.train_cmd", "register"),
-        ("patrolrl.cli.plot_cmd", "register"),
-        ("patrolrl.cli.reproduce_cmd", "register"),
-    ):
-        try:
-            mod = import_module(module)
-        except ModuleNotFoundError as exc:
-            if exc.name == module:
-                continue
-            raise
-        getattr(mod, attr)(app)
-
-
-_register_optional()
+for _module in (train_cmd, plot_cmd, reproduce_cmd):
+    _module.register(app)
 
 
 def main(argv: list[str] | None = None) -> int:
