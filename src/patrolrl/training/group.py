@@ -74,8 +74,9 @@ def train_group(
     cfg0 = _check_compatible(configs).validate()
     names = list(configs)
     models = attacker_names()
-    settings = stack_settings([DRSetting.from_config(c) for c in configs.values()])
-    present = [np.asarray(DRSetting.from_config(c).base_weights) > 0 for c in configs.values()]
+    drs = [DRSetting.from_config(c) for c in configs.values()]
+    settings = stack_settings(drs)
+    present = [np.asarray(d.base_weights) > 0 for d in drs]
     env_params = env_params_for(cfg0, instance)
     init, update = make_learner(cfg0, env_params)
     update_v = jax.jit(jax.vmap(update))
@@ -83,7 +84,7 @@ def train_group(
     # vmapped init of large batches of games was seen to wedge XLA's thread pool now and then.
     init_j = jax.jit(init)
     learners = stack_params(
-        [init_j(jax.random.key(c.seed), DRSetting.from_config(c)) for c in configs.values()]
+        [init_j(jax.random.key(c.seed), d) for c, d in zip(configs.values(), drs, strict=True)]
     )
     ckpt = out_dir / f"group-{group}.msgpack"
     status_path = out_dir / f"group-{group}.json"

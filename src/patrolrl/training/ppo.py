@@ -20,7 +20,6 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 import optax
 from flax import struct
 from flax.training.train_state import TrainState
@@ -419,7 +418,3 @@ def policy_logits(config: TrainConfig, env_params: EnvParams):
 def stack_settings(settings: list[DRSetting]) -> DRSetting:
     """Settings stacked along a new leading axis, for ``vmap`` over runs."""
     return stack_params(settings)  # any pytrees of equal shapes stack alike
-
-
-def to_numpy(tree: Any) -> Any:
-    return jax.tree.map(np.asarray, jax.device_get(tree))
