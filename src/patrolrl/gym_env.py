@@ -68,6 +68,8 @@ class PatrolEnv(gym.Env):
         attacker: a model name (``MIA`` ... ``PA``), ``"dr"`` for domain randomization over
             all models, a list of names, or a ``{name: weight}`` mapping.
         instance_seed: seed for the attributes of a ``.graph`` map.
+        deadlines: a map's deadline set, ``"scaled"`` by ``m / 27.3`` (the default) or
+            ``"absolute"`` (SPEC section 1); JSON instances keep their own.
         obs: the observation layout (:class:`ObsConfig` or a dict of its fields).
         render_mode: ``None`` or ``"rgb_array"``.
         ``reset(options={"start": v})`` puts the patroller on vertex ``v``.
@@ -83,6 +85,7 @@ class PatrolEnv(gym.Env):
         attacker: AttackerSpec = "dr",
         *,
         instance_seed: int = 0,
+        deadlines: str = "scaled",
         obs: ObsConfig | dict[str, Any] | None = None,
         render_mode: str | None = None,
         capture_reward: float = 5.0,
@@ -97,7 +100,7 @@ class PatrolEnv(gym.Env):
         self.instance = (
             generate_instance(10, 0)
             if instance is None
-            else load_instance(instance, seed=instance_seed)
+            else load_instance(instance, seed=instance_seed, deadlines=deadlines)  # type: ignore[arg-type]
         )
         obs_cfg = ObsConfig(**obs) if isinstance(obs, dict) else (obs or ObsConfig())
         self.params = make_params(

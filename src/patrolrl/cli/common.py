@@ -10,23 +10,35 @@ from typing import Any
 import typer
 
 from patrolrl.errors import PatrolError
-from patrolrl.instances import Instance, generate_instance, load_instance
+from patrolrl.instances import Instance, check_deadline_mode, generate_instance, load_instance
 
 INSTANCE_HELP = (
     "Instance: a .json file, a .graph map, or a bundled map name (see `patrolrl instance maps`)."
 )
 VERTICES_HELP = "Generate an instance with this many vertices instead of --instance."
 INSTANCE_SEED_HELP = "Seed of the generated instance (or of a .graph map's attributes)."
+DEADLINES_HELP = (
+    "Deadlines of a map: scaled (D = {100, 150, 200, 300} * m / 27.3, the default) or "
+    "absolute (D as it is). JSON instances keep the deadlines they hold."
+)
 
 
 def resolve_instance(
-    instance: str | None, vertices: int | None, instance_seed: int, topology: str = "delaunay"
+    instance: str | None,
+    vertices: int | None,
+    instance_seed: int,
+    topology: str = "delaunay",
+    deadlines: str = "scaled",
 ) -> Instance:
-    """The instance named by ``--instance`` or by ``--vertices/--instance-seed``."""
+    """The instance named by ``--instance`` or by ``--vertices/--instance-seed``.
+
+    ``deadlines`` (``--deadlines``) applies to maps: ``scaled`` or ``absolute``.
+    """
+    mode = check_deadline_mode(deadlines)
     if instance is not None and vertices is not None:
         raise PatrolError("--instance and --vertices are exclusive: give one")
     if instance is not None:
-        return load_instance(instance, seed=instance_seed)
+        return load_instance(instance, seed=instance_seed, deadlines=mode)
     return generate_instance(vertices if vertices is not None else 10, instance_seed, topology)  # type: ignore[arg-type]
 
 

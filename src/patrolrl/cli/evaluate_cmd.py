@@ -9,6 +9,7 @@ from rich.console import Console
 from rich.table import Table
 
 from patrolrl.cli.common import (
+    DEADLINES_HELP,
     INSTANCE_HELP,
     INSTANCE_SEED_HELP,
     VERTICES_HELP,
@@ -47,6 +48,7 @@ def evaluate(
     instance: str | None = typer.Option(None, "--instance", help=INSTANCE_HELP),
     vertices: int | None = typer.Option(None, "--vertices", help=VERTICES_HELP),
     instance_seed: int = typer.Option(0, "--instance-seed", help=INSTANCE_SEED_HELP),
+    deadlines: str = typer.Option("scaled", "--deadlines", help=DEADLINES_HELP),
     patroller: str = typer.Option(
         "mip", "--patroller", help="mip, random, or a training run directory."
     ),
@@ -76,7 +78,7 @@ def evaluate(
     if spec.instance is not None and instance is None and vertices is None:
         inst = spec.instance  # a learned patroller plays on its training instance by default
     else:
-        inst = resolve_instance(instance, vertices, instance_seed)
+        inst = resolve_instance(instance, vertices, instance_seed, deadlines=deadlines)
     obs_cfg = spec.obs if spec.obs is not None else ObsConfig()
     if (
         spec.observation_size is not None

@@ -9,6 +9,7 @@ from pathlib import Path
 import typer
 
 from patrolrl.cli.common import (
+    DEADLINES_HELP,
     INSTANCE_HELP,
     INSTANCE_SEED_HELP,
     VERTICES_HELP,
@@ -24,6 +25,7 @@ def train(
     instance: str | None = typer.Option(None, "--instance", help=INSTANCE_HELP),
     vertices: int | None = typer.Option(None, "--vertices", help=VERTICES_HELP),
     instance_seed: int = typer.Option(0, "--instance-seed", help=INSTANCE_SEED_HELP),
+    deadlines: str = typer.Option("scaled", "--deadlines", help=DEADLINES_HELP),
     attacker: str | None = typer.Option(
         None, "--attacker", help="MIA, AIA, MISA, SIA, MVA, PA, or dr (all six)."
     ),
@@ -104,7 +106,7 @@ def train(
         "include_idleness": False if no_idleness else None,
     }
     cfg = resolve_config(preset, settings, **overrides)
-    inst = resolve_instance(instance, vertices, instance_seed)
+    inst = resolve_instance(instance, vertices, instance_seed, deadlines=deadlines)
     result = _run(lambda: train_run(cfg, inst, out, show_progress=progress, command=command))
     stderr(
         f"{result.run_dir}: {result.env_steps} steps in {result.wall_time:.0f} s; "

@@ -12,7 +12,16 @@ from importlib import resources
 from pathlib import Path
 
 from patrolrl.errors import InstanceError
-from patrolrl.instances.generator import AttributeOptions, draw_attributes, generate_instance
+from patrolrl.instances.generator import (
+    DEADLINE_MODES,
+    REFERENCE_MEAN_DISTANCE,
+    AttributeOptions,
+    DeadlineMode,
+    check_deadline_mode,
+    draw_attributes,
+    generate_instance,
+    map_deadlines,
+)
 from patrolrl.instances.graphfile import load_graph_map
 from patrolrl.instances.instance import (
     Instance,
@@ -23,7 +32,12 @@ from patrolrl.instances.instance import (
 from patrolrl.instances.nx import from_networkx, to_networkx
 
 __all__ = [
+    "DEADLINE_MODES",
+    "REFERENCE_MEAN_DISTANCE",
     "AttributeOptions",
+    "DeadlineMode",
+    "check_deadline_mode",
+    "map_deadlines",
     "Instance",
     "draw_attributes",
     "example_maps",
@@ -56,22 +70,32 @@ def load_instance(
     spec: Instance | str | os.PathLike[str],
     seed: int = 0,
     options: AttributeOptions = AttributeOptions(),
+    deadlines: DeadlineMode = "scaled",
 ) -> Instance:
     """Resolve an instance argument.
 
     ``spec`` may be an :class:`Instance`; a ``.json`` instance file; a ``.graph`` map (its
     attributes drawn from ``seed``); or the name of a bundled example map such as ``"grid"``.
+    ``deadlines`` applies to maps only (``scaled`` by default, or ``absolute``, SPEC
+    section 1): a JSON instance keeps exactly the deadlines it holds.
     """
+    check_deadline_mode(deadlines, "deadlines")
     if isinstance(spec, Instance):
         return spec
     text = os.fspath(spec)
     path = Path(text)
     if path.suffix == ".graph":
-        return load_graph_map(path, seed=seed, options=options)
+        return load_graph_map(path, seed=seed, options=options, deadlines=deadlines)
     if path.suffix == ".json" or path.exists():
         return load_instance_json(path)
     if text in example_maps():
-        return load_graph_map(map_path(text), seed=seed, options=options, name=f"{text}-seed{seed}")
+        return load_graph_map(
+            map_path(text),
+            seed=seed,
+            options=options,
+            name=f"{text}-seed{seed}",
+            deadlines=deadlines,
+        )
     raise InstanceError(
         text, f"no such file, and not an example map (available: {', '.join(example_maps())})"
     )

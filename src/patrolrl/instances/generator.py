@@ -21,10 +21,17 @@ from patrolrl.instances.instance import (
     _closure,
     _weight_matrix,
     make_instance,
+    mean_pairwise_distance,
 )
 
 Topology = Literal["delaunay", "complete"]
+DeadlineMode = Literal["scaled", "absolute"]
+DEADLINE_MODES: tuple[str, ...] = ("scaled", "absolute")
 GRID_SIZE = 50
+# Mean of m over generated 10-vertex instances (SPEC section 1: sd 3.5 over 200 seeds). Maps
+# scale the deadline set by m / REFERENCE_MEAN_DISTANCE, so that the first attack comes after
+# as many moves as on the paper's instances.
+REFERENCE_MEAN_DISTANCE = 27.3
 
 
 @dataclass(frozen=True)
@@ -44,18 +51,43 @@ class AttributeOptions:
     deadlines: tuple[float, ...] = DEFAULT_DEADLINES
 
 
+def check_deadline_mode(mode: str, option: str = "--deadlines") -> DeadlineMode:
+    """``mode`` if it is ``scaled`` or ``absolute``; a one-line error naming ``option`` if not."""
+    if mode not in DEADLINE_MODES:
+        raise PatrolError(f"{option}: unknown mode {mode!r} (scaled or absolute)")
+    return mode  # type: ignore[return-value]
+
+
+def map_deadlines(
+    mean_distance: float,
+    mode: DeadlineMode = "scaled",
+    base: tuple[float, ...] = DEFAULT_DEADLINES,
+) -> np.ndarray:
+    """The deadline set of a map or networkx graph whose mean pairwise distance is ``m``.
+
+    ``scaled`` (the SPEC's default for maps) is ``base * m / 27.3``; ``absolute`` is ``base``.
+    """
+    check_deadline_mode(mode, "deadlines")
+    factor = mean_distance / REFERENCE_MEAN_DISTANCE if mode == "scaled" else 1.0
+    return np.asarray(base, dtype=np.float64) * factor
+
+
 def draw_attributes(
     edges: np.ndarray,
     num_vertices: int,
     rng: np.random.Generator,
     options: AttributeOptions = AttributeOptions(),
+    deadlines: DeadlineMode = "absolute",
 ) -> dict[str, np.ndarray]:
-    """Draw values, attack times, subset and preference for a connected graph (SPEC 1.4-1.8)."""
+    """Draw values, attack times, subset and preference for a connected graph (SPEC 1.4-1.8).
+
+    ``deadlines`` is ``absolute`` for generated instances (``options.deadlines`` as it is) and
+    ``scaled`` for maps and networkx graphs (``options.deadlines * m / 27.3``, SPEC section 1).
+    """
     k = num_vertices
     dist = _closure(_weight_matrix(k, edges))
     values = rng.uniform(options.value_low, options.value_high, size=k)
-    iu = np.triu_indices(k, k=1)
-    m = float(dist[iu].mean())
+    m = mean_pairwise_distance(dist)
     spread = m / options.attack_spread
     attack_times = options.attack_factor * rng.uniform(m - spread, m + spread, size=k)
     subset = np.sort(rng.choice(k, size=k // 2, replace=False))
@@ -67,7 +99,7 @@ def draw_attributes(
         "attack_times": attack_times,
         "subset": subset,
         "preference": preference,
-        "deadlines": np.asarray(options.deadlines, dtype=np.float64),
+        "deadlines": map_deadlines(m, deadlines, options.deadlines),
     }
 
 

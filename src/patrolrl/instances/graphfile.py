@@ -15,7 +15,7 @@ from typing import Literal
 import numpy as np
 
 from patrolrl.errors import InstanceError
-from patrolrl.instances.generator import AttributeOptions, draw_attributes
+from patrolrl.instances.generator import AttributeOptions, DeadlineMode, draw_attributes
 from patrolrl.instances.instance import Instance, check_graph, make_instance
 
 Asymmetric = Literal["min", "max", "mean"]
@@ -78,8 +78,13 @@ def load_graph_map(
     options: AttributeOptions = AttributeOptions(),
     asymmetric: Asymmetric = "min",
     name: str | None = None,
+    deadlines: DeadlineMode = "scaled",
 ) -> Instance:
-    """Load a ``.graph`` map and draw its attributes from ``seed``."""
+    """Load a ``.graph`` map and draw its attributes from ``seed``.
+
+    ``deadlines="scaled"`` (the default, SPEC section 1) multiplies the deadline set by
+    ``m / 27.3``, ``m`` the map's mean pairwise distance; ``"absolute"`` keeps it as it is.
+    """
     source = str(path)
     try:
         text = Path(path).read_text()
@@ -90,7 +95,7 @@ def load_graph_map(
     coords, edges = parse_graph_text(text, source, asymmetric)
     k = coords.shape[0]
     check_graph(k, edges, source)  # before drawing attributes on it
-    attrs = draw_attributes(edges, k, np.random.default_rng(seed), options)
+    attrs = draw_attributes(edges, k, np.random.default_rng(seed), options, deadlines)
     return make_instance(
         edges=edges,
         coords=coords,

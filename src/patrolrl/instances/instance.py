@@ -79,9 +79,8 @@ class Instance:
 
     @property
     def mean_distance(self) -> float:
-        """Mean of ``d[i][j]`` over unordered pairs ``i < j``."""
-        iu = np.triu_indices(self.num_vertices, k=1)
-        return float(self.dist[iu].mean())
+        """``m``: the mean of ``d[i][j]`` over unordered pairs ``i < j``."""
+        return mean_pairwise_distance(self.dist)
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Instance):
@@ -136,6 +135,7 @@ class Instance:
             "diameter": float(self.dist.max()),
             "value_range": [float(self.values.min()), float(self.values.max())],
             "attack_time_range": [float(self.attack_times.min()), float(self.attack_times.max())],
+            "attack_times": [float(v) for v in self.attack_times],
             "deadlines": [float(v) for v in self.deadlines],
             "subset": [int(v) for v in self.subset],
             "preferred_vertex": int(np.argmax(self.preference)),
@@ -257,6 +257,12 @@ def _weight_matrix(k: int, edges: np.ndarray) -> np.ndarray:
         wt = wt if cur == 0 else min(cur, wt)
         w[i, j] = w[j, i] = wt
     return w
+
+
+def mean_pairwise_distance(dist: np.ndarray) -> float:
+    """``m``: the mean of ``d[i][j]`` over unordered pairs ``i < j`` of a closure."""
+    iu = np.triu_indices(dist.shape[0], k=1)
+    return float(dist[iu].mean())
 
 
 def _closure(weights: np.ndarray) -> np.ndarray:

@@ -4,6 +4,8 @@
 node attributes ``value``, ``attack_time``, ``preference``, ``in_subset`` and ``pos``, graph
 attribute ``deadlines``. :func:`from_networkx` reads such a graph back exactly; given any other
 connected weighted graph and a ``seed``, it draws the attributes by the SPEC's rules instead.
+A graph without a ``deadlines`` attribute gets the map rule: ``{100, 150, 200, 300} * m / 27.3``
+(``deadlines="scaled"``), or the set as it is (``"absolute"``).
 """
 
 from __future__ import annotations
@@ -12,8 +14,20 @@ import networkx as nx
 import numpy as np
 
 from patrolrl.errors import InstanceError
-from patrolrl.instances.generator import AttributeOptions, draw_attributes
-from patrolrl.instances.instance import Instance, check_graph, make_instance
+from patrolrl.instances.generator import (
+    AttributeOptions,
+    DeadlineMode,
+    draw_attributes,
+    map_deadlines,
+)
+from patrolrl.instances.instance import (
+    Instance,
+    _closure,
+    _weight_matrix,
+    check_graph,
+    make_instance,
+    mean_pairwise_distance,
+)
 
 _NODE_ATTRS = ("value", "attack_time", "preference")
 
@@ -43,12 +57,15 @@ def from_networkx(
     options: AttributeOptions = AttributeOptions(),
     weight: str = "weight",
     name: str | None = None,
+    deadlines: DeadlineMode = "scaled",
 ) -> Instance:
     """Build an instance from a connected undirected graph.
 
     Nodes are numbered in ``graph.nodes`` order. If every node carries ``value``,
     ``attack_time`` and ``preference`` (as :func:`to_networkx` writes them) and ``seed`` is
-    None, the attributes are read; otherwise they are drawn from ``seed``.
+    None, the attributes are read; otherwise they are drawn from ``seed``. The graph attribute
+    ``deadlines`` is the deadline set when present; without it, ``deadlines`` chooses between
+    the scaled and the absolute set (SPEC section 1).
     """
     source = f"networkx graph {graph.name!r}" if graph.name else "networkx graph"
     if graph.is_directed():
@@ -75,12 +92,16 @@ def from_networkx(
             "attack_times": [graph.nodes[v]["attack_time"] for v in nodes],
             "preference": [graph.nodes[v]["preference"] for v in nodes],
             "subset": [i for i, v in enumerate(nodes) if graph.nodes[v].get("in_subset", False)],
-            "deadlines": graph.graph.get("deadlines", list(options.deadlines)),
         }
     else:
         if seed is None:
             raise InstanceError(source, "the nodes carry no attributes; give a seed to draw them")
         attrs = draw_attributes(edges, k, np.random.default_rng(seed), options)
+    if "deadlines" in graph.graph:
+        attrs["deadlines"] = graph.graph["deadlines"]
+    else:
+        m = mean_pairwise_distance(_closure(_weight_matrix(k, edges)))
+        attrs["deadlines"] = map_deadlines(m, deadlines, options.deadlines)
     return make_instance(
         edges=edges, coords=coords, name=name or graph.name or "graph", source=source, **attrs
     )
