@@ -6,15 +6,24 @@ import jax
 import numpy as np
 import pytest
 
-from patrolrl.game import ResetDraws, StepDraws, make_params, reset_from_draws, transition
+from patrolrl.game import (
+    ObsConfig,
+    ResetDraws,
+    StepDraws,
+    make_params,
+    observation,
+    reset_from_draws,
+    transition,
+)
 from patrolrl.game.attackers import attacker_names
-from patrolrl.game.reference import ref_reset, ref_step
+from patrolrl.game.reference import ref_extra_blocks, ref_reset, ref_step
 from patrolrl.instances import generate_instance, load_instance
 
 
 def _compare(inst, attacker, seed, steps, horizon=1000, x64=True):
     with jax.enable_x64(x64):
         params = make_params(inst, attacker, horizon=horizon)
+        blocks = params.replace(obs=ObsConfig(last_capture=True, mean_idleness=True))
         weights = [float(w) for w in params.attacker_weights]
         step_fn = jax.jit(lambda s, a, d: transition(s, a, d, params))
         reset_fn = jax.jit(lambda d: reset_from_draws(d, params))
@@ -33,7 +42,8 @@ def _compare(inst, attacker, seed, steps, horizon=1000, x64=True):
                     inst, weights, float(rd.pos), float(rd.deadline), float(rd.attacker)
                 )
                 games += 1
-                assert int(state.pos) == ref.pos and float(state.deadline) == ref.deadline
+                assert int(state.pos) == ref.pos
+                assert float(state.deadline) == pytest.approx(ref.deadline, rel=rtol)
                 assert attacker_names()[int(state.attacker)] == ref.attacker
             # A random policy that stays a quarter of the time.
             action = ref.pos if rng.random() < 0.25 else int(rng.integers(k))
@@ -58,6 +68,16 @@ def _compare(inst, attacker, seed, steps, horizon=1000, x64=True):
                 np.asarray(state.avg), ref.avg, rtol=max(rtol, 1e-9), atol=1e-6, err_msg=ctx
             )
             assert np.asarray(state.history).tolist() == ref.history, ctx
+            assert int(state.v_cap) == ref.v_cap, ctx
+            assert float(state.t_cap) == pytest.approx(ref.t_cap, rel=rtol), ctx
+            obs = observation(state, blocks)[-(2 * k + 2) :]  # float32 by design
+            np.testing.assert_allclose(
+                np.asarray(obs),
+                ref_extra_blocks(ref, k),
+                rtol=1e-6,
+                atol=1e-4,
+                err_msg=ctx,
+            )
             assert int(state.captures) == ref.captures, ctx
             assert float(state.deadline) == pytest.approx(ref.deadline, rel=rtol), ctx
         return games

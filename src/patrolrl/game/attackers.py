@@ -1,7 +1,10 @@
 """The attacker models (SPEC section 3) and their registry.
 
 An attacker model is a jittable function ``pick(view) -> (target, can_pick)`` that chooses a
-vertex to attack from what the attacker sees. Ties go to the lowest vertex index and the
+vertex to attack from what the attacker sees. A stochastic model also registers its
+``distribution(view) -> (K,)``: the probability of starting an attack on each vertex at this
+transition (the rest of the mass waits), which the patroller's belief filter reads
+(:mod:`patrolrl.game.belief`); a deterministic model's distribution is the one-hot of its pick. Ties go to the lowest vertex index and the
 occupied vertex is never picked. The game dispatches on the model index of each game with
 ``lax.switch``, so adding a model is one function and one call to :func:`register_attacker`::
 
@@ -41,19 +44,29 @@ class AttackerView(NamedTuple):
 
 
 AttackerFn = Callable[[AttackerView], tuple[jax.Array, jax.Array]]
+DistributionFn = Callable[[AttackerView], jax.Array]
 
 _REGISTRY: dict[str, AttackerFn] = {}
 _DESCRIPTIONS: dict[str, str] = {}
+_DISTRIBUTIONS: dict[str, DistributionFn] = {}
 
 
-def register_attacker(name: str, description: str = "") -> Callable[[AttackerFn], AttackerFn]:
-    """Decorator that adds an attacker model under ``name`` (its index is its order)."""
+def register_attacker(
+    name: str, description: str = "", distribution: DistributionFn | None = None
+) -> Callable[[AttackerFn], AttackerFn]:
+    """Decorator that adds an attacker model under ``name`` (its index is its order).
+
+    ``distribution`` is required for a stochastic model (one that reads ``view.draw``), so
+    that the belief filter knows its odds; a deterministic model needs none.
+    """
 
     def deco(fn: AttackerFn) -> AttackerFn:
         if name in _REGISTRY:
             raise ValueError(f"attacker {name!r} is already registered")
         _REGISTRY[name] = fn
         _DESCRIPTIONS[name] = description or (fn.__doc__ or "").strip().splitlines()[0]
+        if distribution is not None:
+            _DISTRIBUTIONS[name] = distribution
         return fn
 
     return deco
@@ -112,10 +125,32 @@ def max_value(view: AttackerView):
     return best, best != view.pos
 
 
-@register_attacker("PA", "Preference: a vertex drawn from a fixed distribution; waits if occupied")
+def _preference_distribution(view: AttackerView) -> jax.Array:
+    # A draw of the occupied vertex waits (and draws again at the next transition).
+    return jnp.where(view.allowed, view.preference, 0.0)
+
+
+@register_attacker(
+    "PA",
+    "Preference: a vertex drawn from a fixed distribution; waits if occupied",
+    distribution=_preference_distribution,
+)
 def preference(view: AttackerView):
     target = categorical_from_uniform(view.draw, jnp.where(view.vertex_mask, view.preference, 0.0))
     return target, target != view.pos
+
+
+def target_distributions(view: AttackerView) -> jax.Array:
+    """``(A, K)``: each registered model's probability of attacking each vertex now."""
+    rows = []
+    k = view.vertex_mask.shape[-1]
+    for name, fn in _REGISTRY.items():
+        if name in _DISTRIBUTIONS:
+            rows.append(_DISTRIBUTIONS[name](view).astype(view.idle.dtype))
+        else:
+            target, ok = fn(view)
+            rows.append(jax.nn.one_hot(target, k, dtype=view.idle.dtype) * ok)
+    return jnp.stack(rows)
 
 
 def pick_target(model: jax.Array, view: AttackerView) -> tuple[jax.Array, jax.Array]:

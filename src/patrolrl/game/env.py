@@ -23,6 +23,7 @@ from scipy.sparse.csgraph import shortest_path
 
 from patrolrl.errors import PatrolError
 from patrolrl.game.attackers import AttackerView, attacker_index, attacker_names, pick_target
+from patrolrl.game.belief import belief_posterior, init_belief, update_belief
 from patrolrl.game.types import (
     EnvParams,
     EnvState,
@@ -154,6 +155,7 @@ def with_attacker(params: EnvParams, attacker: AttackerSpec) -> EnvParams:
 def observation(state: EnvState, params: EnvParams) -> jax.Array:
     """The patroller's observation vector (SPEC section 4), float32."""
     cfg = params.obs
+    k = params.num_vertices
     parts = []
     if cfg.include_time:
         parts.append(state.t[None])
@@ -164,6 +166,14 @@ def observation(state: EnvState, params: EnvParams) -> jax.Array:
             parts.append(state.history.astype(state.t.dtype))
     if cfg.include_idleness:
         parts.append(jnp.where(params.vertex_mask, state.t - state.last, 0.0))
+    if cfg.last_capture:
+        count = jnp.minimum(state.captures, cfg.capture_cap).astype(state.t.dtype)
+        parts.append(jnp.stack([state.t - state.t_cap, count]))
+        parts.append(jax.nn.one_hot(state.v_cap, k, dtype=state.t.dtype))  # zeros for -1
+    if cfg.mean_idleness:
+        parts.append(jnp.where(params.vertex_mask, state.avg, 0.0))
+    if cfg.belief:
+        parts.extend(belief_posterior(state.belief, params))
     return jnp.concatenate(parts).astype(jnp.float32)
 
 
@@ -187,6 +197,9 @@ def reset_from_draws(draws: ResetDraws, params: EnvParams) -> EnvState:
         attacker=categorical_from_uniform(draws.attacker, params.attacker_weights),
         history=jnp.full(params.history_length, pos, jnp.int32),
         captures=jnp.zeros((), jnp.int32),
+        t_cap=jnp.zeros((), fdt),
+        v_cap=jnp.full((), -1, jnp.int32),
+        belief=init_belief(params) if params.obs.belief else None,
     )
 
 
@@ -255,6 +268,9 @@ def transition(
         failed, params.failure_penalty, 0.0
     )
     history = jnp.concatenate([state.history[1:], j[None]])
+    belief = None
+    if params.obs.belief:
+        belief = update_belief(state.belief, t, view, captured, params)
     new_state = EnvState(
         t=t,
         pos=j,
@@ -267,6 +283,9 @@ def transition(
         attacker=state.attacker,
         history=history,
         captures=state.captures + captured.astype(jnp.int32),
+        t_cap=jnp.where(captured, t, state.t_cap),
+        v_cap=jnp.where(captured, j, state.v_cap),
+        belief=belief,
     )
     info = {
         "captured": captured,

@@ -30,6 +30,8 @@ class RefState:
     target: int = -1
     end: float | None = None
     captures: int = 0
+    t_cap: float = 0.0
+    v_cap: int = -1
     done: bool = field(default=False)
 
 
@@ -100,6 +102,13 @@ def ref_pick(s: RefState, inst: Instance, idle: list[float], u_target: float) ->
     raise ValueError(s.attacker)
 
 
+def ref_extra_blocks(s: RefState, k: int, capture_cap: int = 50) -> list[float]:
+    """The optional observation blocks of SPEC section 4, in order: last capture, then mean
+    idleness."""
+    one_hot = [1.0 if i == s.v_cap else 0.0 for i in range(k)]
+    return [s.t - s.t_cap, float(min(s.captures, capture_cap))] + one_hot + list(s.avg)
+
+
 def ref_step(
     s: RefState,
     inst: Instance,
@@ -137,6 +146,7 @@ def ref_step(
         if s.pos == s.target and s.t <= s.end:
             reward = capture_reward
             s.captures += 1
+            s.t_cap, s.v_cap = s.t, s.pos
             s.target, s.end = -1, None
             s.deadline = s.t + deadlines[uniform_index(u_deadline, len(deadlines))]
         elif s.t > s.end:

@@ -9,6 +9,7 @@ static field, since it fixes shapes. ``EnvState`` is one game's state (SPEC sect
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -21,6 +22,18 @@ class ObsConfig:
 
     The vector is ``[t] + history + idleness``; ``history_length`` (M) defaults to K.
     ``one_hot_history`` encodes each history entry as a K-vector instead of an index.
+
+    Optional blocks, off by default, appended in this order when on:
+
+    - ``last_capture`` (SPEC section 4, length ``K + 2``): ``t - t_cap``, the number of
+      captures so far capped at ``capture_cap``, and the one-hot of the last capture's vertex;
+    - ``mean_idleness`` (SPEC section 4, length ``K``): ``avg``;
+    - ``belief`` (beyond the SPEC, length ``A + K``): the posterior over the ``A`` registered
+      attacker models given everything the patroller has seen, and the posterior probability
+      that an attack is under way at each vertex (:mod:`patrolrl.game.belief`). It is
+      *model-aware*: it assumes the attacker is one of the known models.
+
+    None of them holds the model, the deadline or an attack under way.
     """
 
     include_time: bool = True
@@ -28,14 +41,26 @@ class ObsConfig:
     include_idleness: bool = True
     one_hot_history: bool = False
     history_length: int | None = None
+    last_capture: bool = False
+    mean_idleness: bool = False
+    belief: bool = False
+    capture_cap: int = 50
 
     def size(self, num_vertices: int) -> int:
         m = self.history_length or num_vertices
         hist = m * (num_vertices if self.one_hot_history else 1)
+        belief = 0
+        if self.belief:
+            from patrolrl.game.attackers import attacker_names
+
+            belief = len(attacker_names()) + num_vertices
         return (
             int(self.include_time)
             + (hist if self.include_history else 0)
             + (num_vertices if self.include_idleness else 0)
+            + (num_vertices + 2 if self.last_capture else 0)
+            + (num_vertices if self.mean_idleness else 0)
+            + belief
         )
 
 
@@ -94,7 +119,12 @@ class EnvParams:
 
 @struct.dataclass
 class EnvState:
-    """One game's state (SPEC section 2). ``target == -1`` means no attack is under way."""
+    """One game's state (SPEC section 2). ``target == -1`` means no attack is under way.
+
+    ``t_cap`` and ``v_cap`` are the time and vertex of the last capture (0 and -1 before the
+    first, SPEC section 4). ``belief`` is the patroller's Bayes filter over the attacker
+    models when the observation has the belief block, else None.
+    """
 
     t: jax.Array
     pos: jax.Array
@@ -107,6 +137,9 @@ class EnvState:
     attacker: jax.Array
     history: jax.Array
     captures: jax.Array
+    t_cap: jax.Array
+    v_cap: jax.Array
+    belief: Any = None
 
     @property
     def idleness(self) -> jax.Array:
