@@ -58,11 +58,17 @@ def test_evaluate_json_and_table(tmp_path, capsys):
         "stderr",
         "mean_captures",
         "mean_length",
+        "first_catch_rate",
+        "captures_given_first",
     }
     assert all(set(r) == keys and r["episodes"] == 50 and r["patroller"] == "MI-P" for r in rows)
     for r in rows:
         assert r["mean_return"] == pytest.approx(5 * r["mean_captures"])
         assert r["mean_length"] >= 1
+        # Every game with a capture caught its first attack: the two figures give the mean.
+        assert r["first_catch_rate"] * r["captures_given_first"] == pytest.approx(
+            r["mean_captures"]
+        )
     # Same seed, same numbers.
     assert (
         json.loads(

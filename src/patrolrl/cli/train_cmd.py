@@ -64,6 +64,33 @@ def train(
     no_idleness: bool = typer.Option(
         False, "--no-idleness", help="Ablation: drop the idleness from the state."
     ),
+    last_capture: bool = typer.Option(
+        False, "--last-capture", help="Add the last-capture block to the state (SPEC 4)."
+    ),
+    mean_idleness: bool = typer.Option(
+        False, "--mean-idleness", help="Add the mean-idleness block to the state (SPEC 4)."
+    ),
+    belief: bool = typer.Option(
+        False,
+        "--belief",
+        help="Add the belief block: a Bayes filter's posterior over the known attacker models "
+        "(model-aware: it assumes the attacker is one of them).",
+    ),
+    teachers: list[Path] | None = typer.Option(
+        None,
+        "--teachers",
+        help="Distill from specialist runs (repeat, or a folder of runs such as a table1 "
+        "runs folder): each game's student imitates its model's specialist.",
+    ),
+    distill_coef: float | None = typer.Option(
+        None, "--distill-coef", help="Weight of the distillation loss (default 1)."
+    ),
+    distill_when: str | None = typer.Option(
+        None,
+        "--distill-when",
+        help="after-first-capture (default), belief (weighted by the posterior of the "
+        "game's model) or always.",
+    ),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
 ) -> None:
     """Train a patroller with Clipped PPO; Ctrl-C saves a checkpoint, --resume continues."""
@@ -104,6 +131,12 @@ def train(
         "seed": seed,
         "include_history": False if no_history else None,
         "include_idleness": False if no_idleness else None,
+        "last_capture": True if last_capture else None,
+        "mean_idleness": True if mean_idleness else None,
+        "belief": True if belief else None,
+        "teachers": [str(t.resolve()) for t in teachers] if teachers else None,
+        "distill_coef": distill_coef,
+        "distill_when": distill_when,
     }
     cfg = resolve_config(preset, settings, **overrides)
     inst = resolve_instance(instance, vertices, instance_seed, deadlines=deadlines)

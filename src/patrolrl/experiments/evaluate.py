@@ -31,6 +31,8 @@ class CellResult:
     stderr: float
     mean_captures: float
     mean_length: float
+    first_catch_rate: float  # share of games whose first attack was caught
+    captures_given_first: float  # mean captures over the games that caught the first attack
 
     def as_dict(self) -> dict[str, float | int | str]:
         return asdict(self)
@@ -68,6 +70,8 @@ def evaluate(
                 if done == episodes:
                     break
             returns = np.asarray(carry.returns, dtype=np.float64)
+            captures = np.asarray(carry.captures)
+            first = captures > 0
             results.append(
                 CellResult(
                     patroller=name,
@@ -75,8 +79,10 @@ def evaluate(
                     episodes=episodes,
                     mean_return=float(returns.mean()),
                     stderr=float(returns.std(ddof=1) / np.sqrt(episodes)) if episodes > 1 else 0.0,
-                    mean_captures=float(np.mean(np.asarray(carry.captures))),
+                    mean_captures=float(np.mean(captures)),
                     mean_length=float(np.mean(np.asarray(carry.lengths))),
+                    first_catch_rate=float(np.mean(first)),
+                    captures_given_first=float(captures[first].mean()) if first.any() else 0.0,
                 )
             )
     return results

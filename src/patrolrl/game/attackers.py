@@ -4,7 +4,8 @@ An attacker model is a jittable function ``pick(view) -> (target, can_pick)`` th
 vertex to attack from what the attacker sees. A stochastic model also registers its
 ``distribution(view) -> (K,)``: the probability of starting an attack on each vertex at this
 transition (the rest of the mass waits), which the patroller's belief filter reads
-(:mod:`patrolrl.game.belief`); a deterministic model's distribution is the one-hot of its pick. Ties go to the lowest vertex index and the
+(:mod:`patrolrl.game.belief`); a deterministic model's distribution is the one-hot of its pick.
+Ties go to the lowest vertex index and the
 occupied vertex is never picked. The game dispatches on the model index of each game with
 ``lax.switch``, so adding a model is one function and one call to :func:`register_attacker`::
 

@@ -16,27 +16,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from patrolrl.errors import PatrolError
-
 
 def _load(run_dir: str | os.PathLike[str]):
-    from patrolrl.training.checkpoint import load_tree
-    from patrolrl.training.ppo import DRSetting, env_params_for, make_learner, policy_logits
-    from patrolrl.training.run import CHECKPOINT, POLICY, policy_tree, read_run
+    from patrolrl.training.policy import load_trained
 
-    run_dir = Path(run_dir)
-    config, instance = read_run(run_dir)
-    env_params = env_params_for(config, instance)
-    init, _ = make_learner(config, env_params)
-    template = jax.jit(init)(jax.random.key(0), DRSetting.from_config(config))
-    if (run_dir / POLICY).exists():
-        tree = load_tree(run_dir / POLICY, policy_tree(template))
-    elif (run_dir / CHECKPOINT).exists():  # an unfinished run: play its latest checkpoint
-        tree = policy_tree(load_tree(run_dir / CHECKPOINT, template))
-    else:
-        raise PatrolError(f"{run_dir}: the run has no policy or checkpoint yet")
-    logits_fn = policy_logits(config, env_params)
-    return config, instance, env_params, tree, logits_fn
+    p = load_trained(run_dir)
+    return p.config, p.instance, p.env_params, p.tree, p.logits
 
 
 def load_patroller(run_dir: str | os.PathLike[str], greedy: bool = False):

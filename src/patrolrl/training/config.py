@@ -32,6 +32,13 @@ class TrainConfig:
     - ``adaptive``: balanced, then tilted towards the models with the lowest returns.
 
     ``per_model_advantages`` normalizes advantages within each model's samples.
+
+    Observation: ``last_capture``, ``mean_idleness`` (SPEC section 4) and ``belief`` (a
+    model-aware Bayes filter over the attacker models) add blocks to the paper's state.
+
+    Distillation: ``teachers`` names specialist runs (or a folder of them); the student then
+    also minimizes ``distill_coef`` times the KL from the teacher of each game's model,
+    where ``distill_when`` says (see :mod:`patrolrl.training.distill`).
     """
 
     # instance and game
@@ -48,6 +55,13 @@ class TrainConfig:
     include_history: bool = True
     include_idleness: bool = True
     one_hot_history: bool = False
+    last_capture: bool = False
+    mean_idleness: bool = False
+    belief: bool = False
+    # distillation from specialist teachers
+    teachers: tuple[str, ...] = ()
+    distill_coef: float = 1.0
+    distill_when: str = "after-first-capture"
     # PPO
     total_steps: int = 2_000_000
     num_envs: int = 256
@@ -110,6 +124,13 @@ class TrainConfig:
             raise PatrolError(
                 f"config: dr_mode must be uniform, balanced or adaptive, not {self.dr_mode!r}"
             )
+        if self.distill_when not in ("after-first-capture", "belief", "always"):
+            raise PatrolError(
+                "config: distill_when must be after-first-capture, belief or always, "
+                f"not {self.distill_when!r}"
+            )
+        if self.distill_when == "belief" and self.teachers and not self.belief:
+            raise PatrolError("config: distill_when 'belief' needs the belief block (--belief)")
         if self.lr_schedule not in ("linear", "exponential", "constant"):
             raise PatrolError("config: lr_schedule must be linear, exponential or constant")
         if not 0 < self.gamma <= 1 or not 0 <= self.gae_lambda <= 1:
@@ -127,6 +148,7 @@ class TrainConfig:
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
         d["hidden"] = list(self.hidden)
+        d["teachers"] = list(self.teachers)
         if self.attacker_weights is not None:
             d["attacker_weights"] = list(self.attacker_weights)
         return d
@@ -142,6 +164,10 @@ class TrainConfig:
         data = dict(data)
         if "hidden" in data:
             data["hidden"] = tuple(int(h) for h in data["hidden"])
+        if "teachers" in data:
+            if isinstance(data["teachers"], str) or not isinstance(data["teachers"], list | tuple):
+                raise PatrolError(f"{source}: teachers must be a list of run directories")
+            data["teachers"] = tuple(str(t) for t in data["teachers"])
         if data.get("attacker_weights") is not None:
             data["attacker_weights"] = tuple(float(w) for w in data["attacker_weights"])
         defaults = cls()

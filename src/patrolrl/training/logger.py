@@ -25,10 +25,13 @@ SCALARS = (
     "entropy",
     "approx_kl",
     "clip_frac",
+    "distill_loss",
+    "distill_share",
 )
 PER_MODEL = {
     "model_return": "return",
     "model_captures": "captures",
+    "model_first_catch": "first_catch",
     "model_length": "length",
     "model_episodes": "episodes",
     "model_step_share": "step_share",
@@ -55,7 +58,7 @@ def flatten(metrics: dict[str, Any], models: list[str], present: np.ndarray) -> 
             if present[i]:
                 v = float(values[i])
                 if (
-                    key in ("model_return", "model_captures", "model_length")
+                    key in ("model_return", "model_captures", "model_first_catch", "model_length")
                     and metrics["model_episodes"][i] == 0
                 ):
                     v = math.nan

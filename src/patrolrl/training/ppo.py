@@ -30,6 +30,12 @@ from patrolrl.game.env import attacker_weights, make_params, reset, stack_params
 from patrolrl.game.types import EnvParams, EnvState, ObsConfig
 from patrolrl.instances import Instance
 from patrolrl.training.config import TrainConfig
+from patrolrl.training.distill import (
+    Teachers,
+    distill_weight,
+    kl_to_teacher,
+    teacher_log_probs,
+)
 from patrolrl.training.gae import compute_gae
 from patrolrl.training.networks import ActorCritic
 from patrolrl.training.normalization import RewardScaler, RunningStats
@@ -102,6 +108,9 @@ def obs_config(config: TrainConfig) -> ObsConfig:
         include_history=config.include_history,
         include_idleness=config.include_idleness,
         one_hot_history=config.one_hot_history,
+        last_capture=config.last_capture,
+        mean_idleness=config.mean_idleness,
+        belief=config.belief,
     )
 
 
@@ -172,11 +181,15 @@ def _segment_mean(x: jax.Array, mask: jax.Array) -> jax.Array:
 
 
 def make_learner(
-    config: TrainConfig, env_params: EnvParams
+    config: TrainConfig, env_params: EnvParams, teachers: Teachers | None = None
 ) -> tuple[
     Callable[[jax.Array, DRSetting], Learner], Callable[[Learner, DRSetting], tuple[Learner, dict]]
 ]:
-    """``(init(rng, dr), update(learner, dr))``: pure, jittable and vmappable."""
+    """``(init(rng, dr), update(learner, dr))``: pure, jittable and vmappable.
+
+    With ``teachers``, the loss adds the distillation term of
+    :mod:`patrolrl.training.distill`.
+    """
     config.validate()
     n_envs, n_steps = config.num_envs, config.num_steps
     num_models = env_params.attacker_weights.shape[-1]
@@ -229,6 +242,11 @@ def make_learner(
             action = jax.random.categorical(k_act, logits)
             logp = jnp.take_along_axis(jax.nn.log_softmax(logits), action[:, None], 1)[:, 0]
             attacker = env_state.attacker
+            if teachers is not None:
+                t_logp, has = teacher_log_probs(teachers, env_state, params_env)
+                d_w = distill_weight(config.distill_when, env_state, has, params_env)
+            else:
+                t_logp, d_w = jnp.zeros((n_envs, 1)), jnp.zeros(n_envs)
             next_obs, env_state, reward, term, trunc, info = v_step(
                 jax.random.split(k_env, n_envs), env_state, action, params_env
             )
@@ -247,6 +265,8 @@ def make_learner(
                 "ep_return": ep_ret,
                 "ep_length": info["length"],
                 "ep_captures": info["captures"],
+                "teacher_logp": t_logp,
+                "distill_w": d_w,
             }
             return (env_state, next_obs, rng, jnp.where(done, 0.0, ep_ret)), out
 
@@ -286,6 +306,8 @@ def make_learner(
             "value": traj["value"].reshape(-1),
             "adv": adv.reshape(-1),
             "target": targets.reshape(-1),
+            "teacher_logp": traj["teacher_logp"].reshape((-1, traj["teacher_logp"].shape[-1])),
+            "distill_w": traj["distill_w"].reshape(-1),
         }
 
         def loss_fn(params, mb):
@@ -293,24 +315,18 @@ def make_learner(
             logp_all = jax.nn.log_softmax(logits)
             logp = jnp.take_along_axis(logp_all, mb["action"][:, None], 1)[:, 0]
             ratio = jnp.exp(logp - mb["logp"])
-            a = mb["adv"]
-            actor = -jnp.mean(
-                jnp.minimum(
-                    ratio * a, jnp.clip(ratio, 1 - config.clip_eps, 1 + config.clip_eps) * a
-                )
+            actor = clipped_surrogate(ratio, mb["adv"], config.clip_eps)
+            v_loss = value_loss(
+                value, mb["value"], mb["target"], config.clip_eps, config.clip_value
             )
-            if config.clip_value:
-                v_clip = mb["value"] + jnp.clip(
-                    value - mb["value"], -config.clip_eps, config.clip_eps
-                )
-                v_loss = 0.5 * jnp.mean(
-                    jnp.maximum((value - mb["target"]) ** 2, (v_clip - mb["target"]) ** 2)
-                )
-            else:
-                v_loss = 0.5 * jnp.mean((value - mb["target"]) ** 2)
             probs = jnp.exp(logp_all)
             entropy = -jnp.mean(jnp.sum(jnp.where(probs > 0, probs * logp_all, 0.0), -1))
             total = actor + config.vf_coef * v_loss - config.ent_coef * entropy
+            if teachers is not None:
+                distill = jnp.mean(mb["distill_w"] * kl_to_teacher(mb["teacher_logp"], logp_all))
+                total = total + config.distill_coef * distill
+            else:
+                distill = jnp.zeros(())
             kl = jnp.mean((ratio - 1) - (logp - mb["logp"]))
             clip_frac = jnp.mean(jnp.abs(ratio - 1) > config.clip_eps)
             return total, {
@@ -320,6 +336,8 @@ def make_learner(
                 "entropy": entropy,
                 "approx_kl": kl,
                 "clip_frac": clip_frac,
+                "distill_loss": distill,
+                "distill_share": jnp.mean(mb["distill_w"]),
             }
 
         grad_fn = jax.value_and_grad(loss_fn, has_aux=True)
@@ -346,6 +364,7 @@ def make_learner(
         m_ret, m_eps = _segment_mean(traj["ep_return"], finished)
         m_len, _ = _segment_mean(traj["ep_length"].astype(jnp.float32), finished)
         m_cap, _ = _segment_mean(traj["ep_captures"].astype(jnp.float32), finished)
+        m_first, _ = _segment_mean((traj["ep_captures"] > 0).astype(jnp.float32), finished)
         share = jnp.mean(model_masks, axis=(1, 2))
         got = m_eps > 0
         old = learner.model_stats
@@ -381,6 +400,7 @@ def make_learner(
             / jnp.maximum(n_done, 1),
             model_return=m_ret,
             model_captures=m_cap,
+            model_first_catch=m_first,
             model_length=m_len,
             model_episodes=m_eps,
             model_step_share=share,

@@ -22,16 +22,17 @@ from rich.progress import TextColumn
 from patrolrl.errors import PatrolError
 from patrolrl.fileio import atomic_write_text
 from patrolrl.game.attackers import attacker_names
-from patrolrl.instances import Instance, load_instance_json
+from patrolrl.instances import Instance
 from patrolrl.progress import progress_bar
 from patrolrl.provenance import git_commit, machine_info
 from patrolrl.training.checkpoint import load_tree, save_tree
 from patrolrl.training.config import TrainConfig
+from patrolrl.training.distill import load_teachers
 from patrolrl.training.logger import MetricsLogger, flatten
-from patrolrl.training.ppo import DRSetting, Learner, env_params_for, make_learner
+from patrolrl.training.policy import CHECKPOINT, POLICY, policy_tree, read_run
+from patrolrl.training.ppo import DRSetting, env_params_for, make_learner
 
-CHECKPOINT = "checkpoint.msgpack"
-POLICY = "policy.msgpack"
+__all__ = ["CHECKPOINT", "POLICY", "RunResult", "policy_tree", "read_run", "train_run"]
 
 
 @dataclass
@@ -45,24 +46,6 @@ class RunResult:
 
 def write_json(path: Path, data: Any) -> None:
     atomic_write_text(path, json.dumps(data, indent=1) + "\n")
-
-
-def read_run(run_dir: str | Path) -> tuple[TrainConfig, Instance]:
-    """The config and instance of an existing run directory."""
-    run_dir = Path(run_dir)
-    cfg_path = run_dir / "config.json"
-    if not cfg_path.exists():
-        raise PatrolError(f"{run_dir}: not a run directory (no config.json)")
-    try:
-        data = json.loads(cfg_path.read_text())
-    except json.JSONDecodeError as exc:
-        raise PatrolError(f"{cfg_path}: not valid JSON ({exc.msg})") from None
-    config = TrainConfig.from_dict(data.get("config", {}), source=str(cfg_path))
-    return config, load_instance_json(run_dir / "instance.json")
-
-
-def policy_tree(learner: Learner) -> dict[str, Any]:
-    return {"params": learner.train_state.params, "obs_stats": learner.obs_stats}
 
 
 def train_run(
@@ -92,7 +75,8 @@ def train_run(
     dr = DRSetting.from_config(config)
     present = np.asarray(dr.base_weights) > 0
     env_params = env_params_for(config, instance)
-    init, update = make_learner(config, env_params)
+    teachers = load_teachers(config.teachers, instance, env_params) if config.teachers else None
+    init, update = make_learner(config, env_params, teachers)
     init_j = jax.jit(init)
     update_j = jax.jit(update)
     learner = init_j(jax.random.key(config.seed), dr)

@@ -1,0 +1,157 @@
+"""Distillation from specialist teachers: in each game the student imitates the specialist of
+that game's attacker model, on the student's own visits (DAgger-style), with a KL loss.
+
+Teachers are trained runs, one per model (a ``table1`` runs folder gives all six), on the
+student's instance. Each teacher reads its own observation layout, computed from the game
+state, so a student with extra observation blocks learns from teachers trained on the
+paper's state. The student never sees the model: only the training signal uses it, to pick
+the teacher. The distillation term applies where the student can know the model
+(``distill_when``):
+
+- ``after-first-capture`` (the default): once the game has had a capture. Before it the
+  patroller has seen no attack, so it cannot tell its opponent, and imitating then would
+  teach the teachers' average, which is no hedge against the first attack;
+- ``belief``: weighted by the belief block's posterior of the game's model (needs
+  ``belief``);
+- ``always``: on every step (the oracle's setting, where the student sees the model).
+
+This follows policy distillation (Rusu et al. 2016: a KL from the teacher's distribution to
+the student's on the student's own states) and the imitation gap of teacher-student
+learning under partial observability (Weihs et al. 2021; Walsman et al. 2022): a privileged
+teacher is imitated only where the student's information can support it, and RL on every
+step fills the rest.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from patrolrl.errors import PatrolError
+from patrolrl.game.attackers import attacker_names
+from patrolrl.game.env import observation
+from patrolrl.game.types import EnvParams, EnvState
+from patrolrl.instances import Instance
+
+if TYPE_CHECKING:  # the policy module imports the trainer, which imports this one
+    from patrolrl.training.policy import TrainedPolicy
+
+DISTILL_WHEN = ("after-first-capture", "belief", "always")
+
+
+@dataclass(frozen=True)
+class Teachers:
+    """One trained policy per attacker model (None where a model has no teacher)."""
+
+    policies: tuple[TrainedPolicy | None, ...]
+
+    @property
+    def present(self) -> np.ndarray:
+        return np.array([p is not None for p in self.policies])
+
+
+def teacher_dirs(paths: Sequence[str | Path]) -> list[Path]:
+    """Run directories named by ``paths``: each is a run, or a folder of runs (such as a
+    ``table1`` runs folder), of which the single-model runs are taken."""
+    found: list[Path] = []
+    for path in map(Path, paths):
+        if (path / "config.json").exists():
+            found.append(path)
+        elif path.is_dir():
+            models = set(attacker_names())
+            for sub in sorted(path.iterdir()):
+                if (sub / "config.json").exists() and _model_of(sub) in models:
+                    found.append(sub)
+        else:
+            raise PatrolError(f"--teachers: {path}: no such run directory")
+    if not found:
+        raise PatrolError(f"--teachers: no single-model runs under {', '.join(map(str, paths))}")
+    return found
+
+
+def _model_of(run_dir: Path) -> str:
+    import json
+
+    data = json.loads((run_dir / "config.json").read_text())
+    return str(data.get("config", {}).get("attacker", "")).upper()
+
+
+def load_teachers(
+    paths: Sequence[str | Path], instance: Instance, env_params: EnvParams
+) -> Teachers:
+    """The teachers named by ``paths``, checked against the student's instance and game."""
+    from patrolrl.training.policy import load_trained
+
+    names = attacker_names()
+    policies: list[TrainedPolicy | None] = [None] * len(names)
+    for run_dir in teacher_dirs(paths):
+        p = load_trained(run_dir)
+        model = p.config.attacker.upper()
+        if model not in names:
+            raise PatrolError(
+                f"--teachers: {run_dir} was trained against {p.config.attacker!r}; "
+                "a teacher must be a single-model specialist"
+            )
+        if policies[names.index(model)] is not None:
+            raise PatrolError(f"--teachers: two teachers for {model}")
+        if p.instance != instance:
+            raise PatrolError(
+                f"--teachers: {run_dir} was trained on {p.instance.name}, "
+                f"not on the student's instance {instance.name}"
+            )
+        if p.env_params.obs.belief and not env_params.obs.belief:
+            raise PatrolError(f"--teachers: {run_dir} reads the belief block; give --belief")
+        policies[names.index(model)] = p
+    return Teachers(tuple(policies))
+
+
+def teacher_log_probs(
+    teachers: Teachers, state: EnvState, env_params: EnvParams
+) -> tuple[jax.Array, jax.Array]:
+    """``(log-probabilities (n, K) of the teacher of each game's model, has a teacher (n,))``.
+
+    ``state`` is a batch of ``n`` games; each teacher reads its own observation of them.
+    """
+    v_obs = jax.vmap(observation, in_axes=(0, None))
+    n, k = state.pos.shape[0], env_params.num_vertices
+    rows = []
+    for p in teachers.policies:
+        if p is None:
+            rows.append(jnp.zeros((n, k)))
+            continue
+        obs = v_obs(state, env_params.replace(obs=p.env_params.obs))
+        logits = p.logits(p.tree["params"], p.tree["obs_stats"], obs)
+        rows.append(jax.nn.log_softmax(logits))
+    stacked = jnp.stack(rows)  # (A, n, K)
+    logp = jnp.take_along_axis(stacked, state.attacker[None, :, None], 0)[0]
+    return logp, jnp.asarray(teachers.present)[state.attacker]
+
+
+def distill_weight(
+    when: str, state: EnvState, has_teacher: jax.Array, env_params: EnvParams
+) -> jax.Array:
+    """Per game, how much the distillation term counts at this step (0 without a teacher)."""
+    if when == "always":
+        w = jnp.ones(state.pos.shape[0])
+    elif when == "after-first-capture":
+        w = (state.captures > 0).astype(jnp.float32)
+    elif when == "belief":
+        from patrolrl.game.belief import belief_posterior
+
+        post, _ = jax.vmap(belief_posterior, in_axes=(0, None))(state.belief, env_params)
+        w = jnp.take_along_axis(post, state.attacker[:, None], 1)[:, 0]
+    else:
+        raise PatrolError(f"config: distill_when must be one of {', '.join(DISTILL_WHEN)}")
+    return jnp.where(has_teacher, w, 0.0)
+
+
+def kl_to_teacher(teacher_logp: jax.Array, student_logp: jax.Array) -> jax.Array:
+    """``KL(teacher || student)`` per sample, over the last axis."""
+    p = jnp.exp(teacher_logp)
+    return jnp.sum(jnp.where(p > 0, p * (teacher_logp - student_logp), 0.0), axis=-1)

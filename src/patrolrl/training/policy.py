@@ -1,0 +1,75 @@
+"""A trained policy on disk: reading a run directory's config, instance and policy weights.
+
+:func:`read_run` gives a run's config and instance; :func:`load_trained` also gives its
+policy (the final ``policy.msgpack``, or the latest checkpoint of an unfinished run) and the
+``logits(net_params, obs_stats, obs)`` function that plays it. Learned patrollers and the
+teachers of distillation both read runs through it.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import jax
+
+from patrolrl.errors import PatrolError
+from patrolrl.game.types import EnvParams
+from patrolrl.instances import Instance, load_instance_json
+from patrolrl.training.checkpoint import load_tree
+from patrolrl.training.config import TrainConfig
+from patrolrl.training.ppo import DRSetting, Learner, env_params_for, make_learner, policy_logits
+
+CHECKPOINT = "checkpoint.msgpack"
+POLICY = "policy.msgpack"
+
+
+def read_run(run_dir: str | Path) -> tuple[TrainConfig, Instance]:
+    """The config and instance of an existing run directory."""
+    run_dir = Path(run_dir)
+    cfg_path = run_dir / "config.json"
+    if not cfg_path.exists():
+        raise PatrolError(f"{run_dir}: not a run directory (no config.json)")
+    try:
+        data = json.loads(cfg_path.read_text())
+    except json.JSONDecodeError as exc:
+        raise PatrolError(f"{cfg_path}: not valid JSON ({exc.msg})") from None
+    config = TrainConfig.from_dict(data.get("config", {}), source=str(cfg_path))
+    return config, load_instance_json(run_dir / "instance.json")
+
+
+def policy_tree(learner: Learner) -> dict[str, Any]:
+    """The part of a learner that plays: network parameters and observation statistics."""
+    return {"params": learner.train_state.params, "obs_stats": learner.obs_stats}
+
+
+@dataclass(frozen=True)
+class TrainedPolicy:
+    """A run's policy: ``logits(tree["params"], tree["obs_stats"], obs)`` plays it."""
+
+    run_dir: Path
+    config: TrainConfig
+    instance: Instance
+    env_params: EnvParams
+    tree: dict[str, Any]
+    logits: Any
+
+
+def load_trained(run_dir: str | Path) -> TrainedPolicy:
+    """The policy of a finished run, or the latest checkpoint of an unfinished one."""
+    run_dir = Path(run_dir)
+    config, instance = read_run(run_dir)
+    env_params = env_params_for(config, instance)
+    init, _ = make_learner(config, env_params)
+    template = jax.jit(init)(jax.random.key(0), DRSetting.from_config(config))
+    if (run_dir / POLICY).exists():
+        tree = load_tree(run_dir / POLICY, policy_tree(template))
+    elif (run_dir / CHECKPOINT).exists():  # an unfinished run: play its latest checkpoint
+        tree = policy_tree(load_tree(run_dir / CHECKPOINT, template))
+    else:
+        raise PatrolError(f"{run_dir}: the run has no policy or checkpoint yet")
+    return TrainedPolicy(
+        run_dir, config, instance, env_params, tree, policy_logits(config, env_params)
+    )
