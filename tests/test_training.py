@@ -106,6 +106,7 @@ def test_sampling_weights_balance_steps():
         jnp.zeros(6),
         jnp.array([10.0, 0, 0, 0, 1000.0, 0]),
         jnp.array([True, False, False, False, True, False]),
+        jnp.zeros(6),
     )
     w = np.asarray(sampling_weights(dr, stats))
     # Games against MVA are 100 times longer, so they are drawn 100 times less often.
@@ -119,6 +120,33 @@ def test_sampling_weights_balance_steps():
     stats2 = stats.replace(returns=jnp.array([1.0, 0, 0, 0, 400.0, 0]))
     wa = np.asarray(sampling_weights(adaptive, stats2))
     assert wa[0] / wa[4] > 100.0  # tilted further towards the weak model
+
+
+def test_regret_weights_follow_the_normalized_return():
+    # Equal game lengths; MIA returns 50 of a reference 250 (0.2), MVA 400 of 500 (0.8).
+    stats = ModelStats(
+        jnp.array([50.0, 0, 0, 0, 400.0, 0]),
+        jnp.array([10.0, 0, 0, 0, 10.0, 0]),
+        jnp.array([True, False, False, False, True, False]),
+        jnp.array([60.0, 0, 0, 0, 800.0, 0]),
+    )
+    ref = (250.0, 1.0, 1.0, 1.0, 500.0, 1.0)
+    cfg = TrainConfig(
+        attacker="MIA,MVA", dr_mode="regret", adaptive_temperature=2.0, adaptive_floor=0.0
+    )
+    w = np.asarray(sampling_weights(DRSetting.from_config(cfg.replace(dr_reference=ref)), stats))
+    # exp(-2 * (0.2 - 0.2)) : exp(-2 * (0.8 - 0.2)) for MIA : MVA.
+    assert w[0] / w[4] == pytest.approx(np.exp(1.2), rel=1e-5)
+    assert w.sum() == pytest.approx(1.0) and np.all(w[[1, 2, 3, 5]] == 0)
+    # Without a reference, the running best: 50 / 60 against 400 / 800.
+    w2 = np.asarray(sampling_weights(DRSetting.from_config(cfg), stats))
+    assert w2[0] / w2[4] == pytest.approx(np.exp(-2 * (50 / 60 - 0.5)), rel=1e-5)
+    # The floor mixes in the base weights.
+    floored = DRSetting.from_config(cfg.replace(dr_reference=ref, adaptive_floor=0.5))
+    w3 = np.asarray(sampling_weights(floored, stats))
+    np.testing.assert_allclose(w3, 0.5 * w + 0.5 * np.array([0.5, 0, 0, 0, 0.5, 0]), rtol=1e-6)
+    with pytest.raises(PatrolError, match="dr_reference"):
+        cfg.replace(dr_reference=(1.0, 2.0)).validate()
 
 
 def test_checkpoint_round_trip(tmp_path):
@@ -255,3 +283,18 @@ def test_ctrl_c_saves_a_checkpoint_that_resumes(tmp_path):
         None, None, out, resume=True, show_progress=False, stop_after_steps=steps_done + 1
     )
     assert more.env_steps > steps_done and not more.finished
+
+
+def test_regret_reference_is_a_tables_specialist_diagonal(tmp_path):
+    from patrolrl.training.config import reference_from_table
+
+    table = tmp_path / "table1.csv"
+    rows = ["patroller,MIA,AIA,MISA,SIA,MVA,PA"]
+    for i, m in enumerate(["MIA", "AIA", "MISA", "SIA", "MVA", "PA"]):
+        rows.append(f"PPO-{m}," + ",".join(str(10 * (i + 1) if j == i else 1) for j in range(6)))
+    rows.append("MI-P,99,99,99,99,99,99")
+    table.write_text("\n".join(rows) + "\n")
+    assert reference_from_table(table) == (10.0, 20.0, 30.0, 40.0, 50.0, 60.0)
+    table.write_text("\n".join(rows[:3]) + "\n")
+    with pytest.raises(PatrolError, match="no positive PPO-MISA entry"):
+        reference_from_table(table)

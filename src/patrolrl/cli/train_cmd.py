@@ -18,7 +18,12 @@ from patrolrl.cli.common import (
 )
 from patrolrl.errors import PatrolError
 from patrolrl.game.env import attacker_weights
-from patrolrl.training.config import PRESETS, load_config_file, resolve_config
+from patrolrl.training.config import (
+    PRESETS,
+    load_config_file,
+    reference_from_table,
+    resolve_config,
+)
 
 
 def train(
@@ -38,8 +43,20 @@ def train(
     dr_mode: str | None = typer.Option(
         None,
         "--dr-mode",
-        help="uniform (per game, the paper's), balanced (equal steps per model) "
-        "or adaptive (towards the weakest).",
+        help="uniform (per game, the paper's), balanced (equal steps per model), "
+        "adaptive (towards the weakest) or regret (towards the lowest return / reference).",
+    ),
+    dr_reference: Path | None = typer.Option(
+        None,
+        "--dr-reference",
+        help="regret: a table1.csv whose specialist diagonal is the per-model reference "
+        "(default: the best return seen against each model).",
+    ),
+    dr_temperature: float | None = typer.Option(
+        None, "--dr-temperature", help="adaptive/regret: how hard the weights tilt (default 1)."
+    ),
+    dr_floor: float | None = typer.Option(
+        None, "--dr-floor", help="adaptive/regret: share of the base weights kept (default 0.05)."
     ),
     per_model_advantages: bool | None = typer.Option(
         None,
@@ -126,6 +143,9 @@ def train(
         "attacker": spec,
         "attacker_weights": w,
         "dr_mode": dr_mode,
+        "dr_reference": reference_from_table(dr_reference) if dr_reference else None,
+        "adaptive_temperature": dr_temperature,
+        "adaptive_floor": dr_floor,
         "per_model_advantages": per_model_advantages,
         "total_steps": steps,
         "seed": seed,

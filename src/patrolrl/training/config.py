@@ -15,7 +15,7 @@ from typing import Any, Literal
 
 from patrolrl.errors import PatrolError
 
-DRMode = Literal["uniform", "balanced", "adaptive"]
+DRMode = Literal["uniform", "balanced", "adaptive", "regret"]
 Schedule = Literal["linear", "exponential", "constant"]
 
 
@@ -29,7 +29,11 @@ class TrainConfig:
     - ``uniform``: per game, with the given weights (the paper's domain randomization);
     - ``balanced``: per game, with weights adjusted so every model gets an equal share of
       the training steps (long games are drawn less often);
-    - ``adaptive``: balanced, then tilted towards the models with the lowest returns.
+    - ``adaptive``: balanced, then tilted towards the models with the lowest returns;
+    - ``regret``: balanced, then tilted towards the lowest *normalized* return, return ÷ a
+      per-model reference: ``dr_reference`` (six numbers, e.g. the specialists' returns of
+      a ``table1.csv``) or, without it, the best return seen against that model so far.
+      ``adaptive_temperature`` and ``adaptive_floor`` set the tilt and the floor.
 
     ``per_model_advantages`` normalizes advantages within each model's samples.
 
@@ -48,6 +52,7 @@ class TrainConfig:
     per_model_advantages: bool = False
     adaptive_temperature: float = 1.0
     adaptive_floor: float = 0.05
+    dr_reference: tuple[float, ...] | None = None
     horizon: int = 1000
     capture_reward: float = 5.0
     failure_penalty: float = 0.0
@@ -120,10 +125,17 @@ class TrainConfig:
                 f"config: num_envs x num_steps ({self.batch_size}) must divide into "
                 f"num_minibatches ({self.num_minibatches})"
             )
-        if self.dr_mode not in ("uniform", "balanced", "adaptive"):
+        if self.dr_mode not in ("uniform", "balanced", "adaptive", "regret"):
             raise PatrolError(
-                f"config: dr_mode must be uniform, balanced or adaptive, not {self.dr_mode!r}"
+                "config: dr_mode must be uniform, balanced, adaptive or regret, "
+                f"not {self.dr_mode!r}"
             )
+        if self.dr_reference is not None:
+            from patrolrl.game.attackers import attacker_names
+
+            n = len(attacker_names())
+            if len(self.dr_reference) != n or any(not r > 0 for r in self.dr_reference):
+                raise PatrolError(f"config: dr_reference must be {n} numbers > 0, one per model")
         if self.distill_when not in ("after-first-capture", "belief", "always"):
             raise PatrolError(
                 "config: distill_when must be after-first-capture, belief or always, "
@@ -151,6 +163,8 @@ class TrainConfig:
         d["teachers"] = list(self.teachers)
         if self.attacker_weights is not None:
             d["attacker_weights"] = list(self.attacker_weights)
+        if self.dr_reference is not None:
+            d["dr_reference"] = list(self.dr_reference)
         return d
 
     @classmethod
@@ -168,8 +182,9 @@ class TrainConfig:
             if isinstance(data["teachers"], str) or not isinstance(data["teachers"], list | tuple):
                 raise PatrolError(f"{source}: teachers must be a list of run directories")
             data["teachers"] = tuple(str(t) for t in data["teachers"])
-        if data.get("attacker_weights") is not None:
-            data["attacker_weights"] = tuple(float(w) for w in data["attacker_weights"])
+        for key in ("attacker_weights", "dr_reference"):
+            if data.get(key) is not None:
+                data[key] = tuple(float(w) for w in data[key])
         defaults = cls()
         for key, value in data.items():
             expected = type(getattr(defaults, key))
@@ -218,6 +233,31 @@ def load_config_file(path: str | Path) -> dict[str, Any]:
         raise PatrolError(f"--config: {path}: expected a JSON object of settings")
     data.pop("instance", None)
     return data
+
+
+def reference_from_table(path: str | Path, option: str = "--dr-reference") -> tuple[float, ...]:
+    """The specialist diagonal of a ``table1.csv``: row ``PPO-<MODEL>``, column ``MODEL``,
+    for every registered model, in model order."""
+    import csv
+
+    from patrolrl.game.attackers import attacker_names
+
+    try:
+        with Path(path).open() as fh:
+            rows = {r.get("patroller", ""): r for r in csv.DictReader(fh)}
+    except OSError as exc:
+        raise PatrolError(f"{option}: {path}: cannot read ({exc.strerror or exc})") from None
+    out = []
+    for model in attacker_names():
+        row = rows.get(f"PPO-{model}")
+        try:
+            value = float(row[model]) if row is not None else float("nan")
+        except (KeyError, ValueError):
+            value = float("nan")
+        if not value > 0:
+            raise PatrolError(f"{option}: {path}: no positive PPO-{model} entry in column {model}")
+        out.append(value)
+    return tuple(out)
 
 
 def resolve_config(

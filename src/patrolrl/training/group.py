@@ -40,6 +40,7 @@ _DATA_FIELDS = {
     "seed",
     "adaptive_temperature",
     "adaptive_floor",
+    "dr_reference",
     "extra",
 }
 

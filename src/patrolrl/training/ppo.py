@@ -10,7 +10,9 @@ observation; only termination (an attack that succeeded) cuts the return.
 
 The trainer sees each game's attacker model (the policy never does). It logs returns,
 captures and lengths per model, and its sampling weights can be rebalanced each update:
-equal shares of steps per model (``balanced``) or towards the weakest model (``adaptive``).
+equal shares of steps per model (``balanced``), towards the weakest model (``adaptive``), or
+towards the model with the lowest normalized return, return / a per-model reference
+(``regret``).
 """
 
 from __future__ import annotations
@@ -40,7 +42,7 @@ from patrolrl.training.gae import compute_gae
 from patrolrl.training.networks import ActorCritic
 from patrolrl.training.normalization import RewardScaler, RunningStats
 
-DR_MODES = {"uniform": 0, "balanced": 1, "adaptive": 2}
+DR_MODES = {"uniform": 0, "balanced": 1, "adaptive": 2, "regret": 3}
 EMA = 0.1
 
 
@@ -49,10 +51,11 @@ class DRSetting:
     """How games draw their attacker model; data, so settings vmap."""
 
     base_weights: jax.Array  # (A,) the user's weights over models
-    mode: jax.Array  # 0 uniform, 1 balanced, 2 adaptive
+    mode: jax.Array  # 0 uniform, 1 balanced, 2 adaptive, 3 regret
     per_model_advantages: jax.Array  # bool
     temperature: jax.Array
     floor: jax.Array
+    reference: jax.Array  # (A,) regret's per-model reference returns; 0: the running best
 
     @staticmethod
     def from_config(config: TrainConfig) -> DRSetting:
@@ -73,16 +76,21 @@ class DRSetting:
             per_model_advantages=jnp.asarray(config.per_model_advantages),
             temperature=jnp.asarray(config.adaptive_temperature, jnp.float32),
             floor=jnp.asarray(config.adaptive_floor, jnp.float32),
+            reference=jnp.asarray(
+                config.dr_reference or (0.0,) * len(attacker_names()), jnp.float32
+            ),
         )
 
 
 @struct.dataclass
 class ModelStats:
-    """Moving averages, per attacker model, of finished games' returns and lengths."""
+    """Moving averages, per attacker model, of finished games' returns and lengths, and the
+    best moving average of the return so far."""
 
     returns: jax.Array
     lengths: jax.Array
     seen: jax.Array
+    best: jax.Array
 
 
 @struct.dataclass
@@ -150,10 +158,23 @@ def sampling_weights(dr: DRSetting, stats: ModelStats) -> jax.Array:
         active, jnp.exp(-dr.temperature * (rel - jnp.min(jnp.where(active, rel, jnp.inf)))), 0.0
     )
     adaptive = balanced * tilt
-    w = jnp.stack([base, balanced, adaptive])[dr.mode]
+    w = jnp.stack([base, balanced, adaptive, balanced * regret_tilt(dr, stats)])[dr.mode]
     w = w / jnp.sum(w)
     mixed = (1.0 - dr.floor) * w + dr.floor * base
     return jnp.where(dr.mode == DR_MODES["uniform"], base, mixed)
+
+
+def regret_tilt(dr: DRSetting, stats: ModelStats) -> jax.Array:
+    """``exp(-T (n_m - min n))`` over the active models, ``n_m`` = return / reference.
+
+    The reference is ``dr.reference`` where given (> 0), else the best moving-average
+    return seen against that model so far. Models not yet seen count as normalized 0.
+    """
+    active = dr.base_weights > 0
+    ref = jnp.where(dr.reference > 0, dr.reference, stats.best)
+    norm = jnp.where(stats.seen & (ref > 0), stats.returns / jnp.maximum(ref, 1e-6), 0.0)
+    lowest = jnp.min(jnp.where(active, norm, jnp.inf))
+    return jnp.where(active, jnp.exp(-dr.temperature * (norm - lowest)), 0.0)
 
 
 def clipped_surrogate(ratio: jax.Array, adv: jax.Array, clip_eps: float) -> jax.Array:
@@ -222,7 +243,7 @@ def make_learner(
             env_state=env_state,
             obs=obs,
             ep_return=jnp.zeros(n_envs),
-            model_stats=ModelStats(zeros, zeros, jnp.zeros(num_models, bool)),
+            model_stats=ModelStats(zeros, zeros, jnp.zeros(num_models, bool), zeros),
             weights=weights,
             rng=rng,
             updates=jnp.zeros((), jnp.int32),
@@ -368,14 +389,16 @@ def make_learner(
         share = jnp.mean(model_masks, axis=(1, 2))
         got = m_eps > 0
         old = learner.model_stats
+        returns = jnp.where(
+            got, jnp.where(old.seen, (1 - EMA) * old.returns + EMA * m_ret, m_ret), old.returns
+        )
         stats = ModelStats(
-            returns=jnp.where(
-                got, jnp.where(old.seen, (1 - EMA) * old.returns + EMA * m_ret, m_ret), old.returns
-            ),
+            returns=returns,
             lengths=jnp.where(
                 got, jnp.where(old.seen, (1 - EMA) * old.lengths + EMA * m_len, m_len), old.lengths
             ),
             seen=old.seen | got,
+            best=jnp.where(got, jnp.maximum(old.best, returns), old.best),
         )
         n_done = jnp.sum(traj["done"])
         new_obs_stats = obs_stats.update(traj["obs"]) if config.normalize_obs else obs_stats
