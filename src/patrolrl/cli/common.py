@@ -42,6 +42,43 @@ def resolve_instance(
     return generate_instance(vertices if vertices is not None else 10, instance_seed, topology)  # type: ignore[arg-type]
 
 
+def resolve_game(
+    patroller: str,
+    greedy: bool,
+    instance: str | None,
+    vertices: int | None,
+    instance_seed: int,
+    deadlines: str,
+    attacker: Any,
+    **game_options: Any,
+):
+    """``(patroller spec, instance, game params)`` for ``--patroller`` and the instance options.
+
+    A learned patroller plays on its training instance unless told otherwise, and must fit
+    the instance's observation length.
+    """
+    from patrolrl.game.env import make_params
+    from patrolrl.game.types import ObsConfig
+    from patrolrl.patrollers import get_patroller
+
+    spec = get_patroller(patroller, greedy=greedy)
+    if spec.instance is not None and instance is None and vertices is None:
+        inst = spec.instance
+    else:
+        inst = resolve_instance(instance, vertices, instance_seed, deadlines=deadlines)
+    obs_cfg = spec.obs if spec.obs is not None else ObsConfig()
+    if (
+        spec.observation_size is not None
+        and obs_cfg.size(inst.num_vertices) != spec.observation_size
+    ):
+        raise PatrolError(
+            f"--patroller: {patroller} was trained on observations of length "
+            f"{spec.observation_size}; this {inst.num_vertices}-vertex instance gives "
+            f"{obs_cfg.size(inst.num_vertices)}"
+        )
+    return spec, inst, make_params(inst, attacker, obs=obs_cfg, **game_options)
+
+
 def check_positive(value: int, option: str) -> int:
     if value < 1:
         raise PatrolError(f"{option}: must be >= 1, got {value}")

@@ -15,15 +15,12 @@ from patrolrl.cli.common import (
     VERTICES_HELP,
     check_positive,
     print_json,
-    resolve_instance,
+    resolve_game,
     stderr,
 )
 from patrolrl.errors import PatrolError
 from patrolrl.experiments.evaluate import evaluate as run_evaluation
 from patrolrl.game.attackers import attacker_index, attacker_names
-from patrolrl.game.env import make_params
-from patrolrl.game.types import ObsConfig
-from patrolrl.patrollers import get_patroller
 
 
 def parse_attackers(text: str) -> list[str]:
@@ -74,28 +71,17 @@ def evaluate(
     check_positive(episodes, "--episodes")
     check_positive(horizon, "--horizon")
     names = parse_attackers(attacker)
-    spec = get_patroller(patroller, greedy=greedy)
-    if spec.instance is not None and instance is None and vertices is None:
-        inst = spec.instance  # a learned patroller plays on its training instance by default
-    else:
-        inst = resolve_instance(instance, vertices, instance_seed, deadlines=deadlines)
-    obs_cfg = spec.obs if spec.obs is not None else ObsConfig()
-    if (
-        spec.observation_size is not None
-        and obs_cfg.size(inst.num_vertices) != spec.observation_size
-    ):
-        raise PatrolError(
-            f"--patroller: {patroller} was trained on observations of length "
-            f"{spec.observation_size}; this {inst.num_vertices}-vertex instance gives "
-            f"{obs_cfg.size(inst.num_vertices)}"
-        )
-    params = make_params(
-        inst,
+    spec, inst, params = resolve_game(
+        patroller,
+        greedy,
+        instance,
+        vertices,
+        instance_seed,
+        deadlines,
         names[0],
         capture_reward=capture_reward,
         failure_penalty=failure_penalty,
         horizon=horizon,
-        obs=obs_cfg,
     )
     label = spec.name
     start = time.perf_counter()

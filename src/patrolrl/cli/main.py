@@ -6,7 +6,14 @@ import sys
 
 import typer
 
-from patrolrl.cli import evaluate_cmd, instance_cmd, plot_cmd, reproduce_cmd, train_cmd
+from patrolrl.cli import (
+    evaluate_cmd,
+    instance_cmd,
+    plot_cmd,
+    replay_cmd,
+    reproduce_cmd,
+    train_cmd,
+)
 from patrolrl.errors import PatrolError
 
 
@@ -39,7 +46,7 @@ app.add_typer(instance_cmd.app, name="instance")
 app.command("evaluate")(evaluate_cmd.evaluate)
 
 
-for _module in (train_cmd, plot_cmd, reproduce_cmd):
+for _module in (train_cmd, plot_cmd, reproduce_cmd, replay_cmd):
     _module.register(app)
 
 
