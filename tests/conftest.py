@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import jax
@@ -98,3 +99,8 @@ def load_trace():
         return json.loads(Path(path).read_text())
 
     return _load
+
+
+# The CLI turns on JAX's persistent compilation cache; tests run the CLI in-process and stay
+# hermetic without it (tests/test_cache.py checks the cache in subprocesses of its own).
+os.environ.setdefault("PATROLRL_NO_CACHE", "1")

@@ -85,9 +85,7 @@ def evaluate(
     )
     label = spec.name
     start = time.perf_counter()
-    cells = run_evaluation(
-        spec.act, params, names, episodes, seed, name=label, show_progress=progress
-    )
+    cells = run_evaluation(spec, params, names, episodes, seed, name=label, show_progress=progress)
     wall = time.perf_counter() - start
     if as_json:
         print_json([c.as_dict() for c in cells])

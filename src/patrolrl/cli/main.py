@@ -42,6 +42,24 @@ app = typer.Typer(
     add_completion=False,
     pretty_exceptions_enable=False,
 )
+
+
+@app.callback()
+def _options(
+    no_cache: bool = typer.Option(
+        False,
+        "--no-cache",
+        help="Do not use the compilation cache (PATROLRL_CACHE_DIR, default "
+        "~/.cache/patrolrl/jax); PATROLRL_NO_CACHE=1 does the same.",
+    ),
+) -> None:
+    """Adversarial graph patrolling with deep reinforcement learning."""
+    from patrolrl.cache import cache_enabled_by_default, enable_compile_cache
+
+    if not no_cache and cache_enabled_by_default():
+        enable_compile_cache()
+
+
 app.add_typer(instance_cmd.app, name="instance")
 app.command("evaluate")(evaluate_cmd.evaluate)
 

@@ -2,13 +2,16 @@
 
 One (patroller, attacker) cell is the mean return over ``episodes`` games on one instance,
 with its standard error. All games of a cell run at once in one jitted program; cells reuse
-the same compiled program, since the attacker model is data.
+the same compiled program, since the attacker model and the policy's parameters are data:
+every (patroller, attacker) cell of one instance shape compiles once per kind of patroller
+(MI-P, Random, the MLP policies of one network shape).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import jax
 import numpy as np
@@ -16,7 +19,7 @@ import numpy as np
 from patrolrl.experiments.rollout import make_episode_runner
 from patrolrl.game.attackers import attacker_index
 from patrolrl.game.types import EnvParams
-from patrolrl.patrollers.base import Patroller
+from patrolrl.patrollers.base import Patroller, as_apply
 from patrolrl.progress import progress_bar
 
 
@@ -39,7 +42,7 @@ class CellResult:
 
 
 def evaluate(
-    patroller: Patroller,
+    patroller: Patroller | Any,
     params: EnvParams,
     attackers: Sequence[str],
     episodes: int = 5000,
@@ -50,12 +53,16 @@ def evaluate(
 ) -> list[CellResult]:
     """Play ``episodes`` games against each attacker model and summarize each cell.
 
+    ``patroller`` is an ``act`` function or a ``PatrollerSpec`` (whose shared ``apply`` and
+    ``policy`` data let policies of one shape share a compiled program).
+
     The games of attacker ``a`` use the key ``fold_in(key(seed), a)``, so a cell's figure does
     not depend on which other attackers are evaluated beside it.
     """
     if episodes < 1:
         raise ValueError("episodes must be >= 1")
-    init, advance = make_episode_runner(patroller, episodes, chunk)
+    apply, policy = as_apply(patroller)
+    init, advance = make_episode_runner(apply, episodes, chunk)
     horizon = int(params.horizon)
     results = []
     with progress_bar(show_progress) as bar:
@@ -64,7 +71,7 @@ def evaluate(
             task = bar.add_task(f"{name} vs {name_a}", total=episodes)
             carry = init(jax.random.fold_in(jax.random.key(seed), idx), idx, params)
             for _ in range(0, horizon + chunk, chunk):
-                carry = advance(carry, params)
+                carry = advance(carry, params, policy)
                 done = int(carry.done.sum())
                 bar.update(task, completed=done)
                 if done == episodes:

@@ -115,7 +115,10 @@ def record_games(
                 "pos": [int(x) for x in series("pos")],
                 "idleness": [[round(float(x), 3) for x in row[:k]] for row in series("idle")],
                 "target": [int(x) for x in target],
-                "end": [round(float(e), 4) if tg >= 0 else None for tg, e in zip(target, end)],
+                "end": [
+                    round(float(e), 4) if tg >= 0 else None
+                    for tg, e in zip(target, end, strict=True)
+                ],
                 "captured": [bool(x) for x in series("captured")],
                 "failed": [bool(x) for x in failed],
                 "reward": [round(float(x), 4) for x in series("reward")],

@@ -86,7 +86,7 @@ def _evaluate_run(
         failure_penalty=config.failure_penalty,
     )
     return evaluate(
-        spec.act, params, MODELS, episodes, seed, name=run_dir.name, show_progress=show_progress
+        spec, params, MODELS, episodes, seed, name=run_dir.name, show_progress=show_progress
     )
 
 

@@ -9,6 +9,7 @@
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 
 import jax
@@ -17,7 +18,7 @@ from flax import struct
 
 from patrolrl.game.env import reset, step, step_autoreset
 from patrolrl.game.types import EnvParams, EnvState
-from patrolrl.patrollers.base import Patroller
+from patrolrl.patrollers.base import Apply, Patroller
 
 
 @struct.dataclass
@@ -36,18 +37,21 @@ def _split_batch(key: jax.Array, n: int) -> tuple[jax.Array, jax.Array, jax.Arra
     return key, jax.random.split(k_act, n), jax.random.split(k_step, n)
 
 
+@functools.cache
 def make_episode_runner(
-    patroller: Patroller, episodes: int, chunk: int = 64
+    apply: Apply, episodes: int, chunk: int = 64
 ) -> tuple[Callable[..., EpisodeCarry], Callable[..., EpisodeCarry]]:
-    """``(init(key, attacker_index, params), advance(carry, params))``: both jitted.
+    """``(init(key, attacker_index, params), advance(carry, params, policy))``: both jitted.
 
     ``init`` resets ``episodes`` games against the given model; ``advance`` plays ``chunk``
-    transitions of every unfinished game. Call ``advance`` until ``carry.done.all()``. The
-    params are an argument, not a constant, so one compilation serves every cell of a shape
-    (and XLA does not constant-fold the game's arrays).
+    transitions of every unfinished game with the patroller ``apply`` and its parameters
+    ``policy``. Call ``advance`` until ``carry.done.all()``. The game params, the attacker and
+    the policy are arguments, not constants, so one compilation serves every cell of a shape:
+    every attacker, and every policy of one network shape (and XLA does not constant-fold the
+    game's arrays). Runners are cached, so evaluations in one process share them.
     """
     v_reset = jax.vmap(reset, in_axes=(0, None))
-    v_act = jax.vmap(patroller, in_axes=(0, 0, 0, None))
+    v_act = jax.vmap(apply, in_axes=(None, 0, 0, 0, None))
     v_step = jax.vmap(step, in_axes=(0, 0, 0, None))
 
     @jax.jit
@@ -66,9 +70,9 @@ def make_episode_runner(
             lengths=zeros.astype(jnp.int32),
         )
 
-    def one(c: EpisodeCarry, params: EnvParams) -> tuple[EpisodeCarry, None]:
+    def one(c: EpisodeCarry, params: EnvParams, policy) -> tuple[EpisodeCarry, None]:
         key, k_act, k_step = _split_batch(c.key, episodes)
-        action = v_act(k_act, c.obs, c.state, params)
+        action = v_act(policy, k_act, c.obs, c.state, params)
         obs, state, reward, term, trunc, info = v_step(k_step, c.state, action, params)
         alive = ~c.done
         c = EpisodeCarry(
@@ -83,8 +87,8 @@ def make_episode_runner(
         return c, None
 
     @jax.jit
-    def advance(carry: EpisodeCarry, params: EnvParams) -> EpisodeCarry:
-        return jax.lax.scan(lambda c, _: one(c, params), carry, None, length=chunk)[0]
+    def advance(carry: EpisodeCarry, params: EnvParams, policy) -> EpisodeCarry:
+        return jax.lax.scan(lambda c, _: one(c, params, policy), carry, None, length=chunk)[0]
 
     return init, advance
 

@@ -37,10 +37,14 @@ def embed_json(data: Any) -> str:
 
 def _visits_rebuild_idleness(game: dict[str, Any], k: int, tol: float = 2e-3) -> bool:
     last = [0.0] * k
-    for step, (t, pos, idle) in enumerate(zip(game["t"], game["pos"], game["idleness"])):
+    for step, (t, pos, idle) in enumerate(
+        zip(game["t"], game["pos"], game["idleness"], strict=True)
+    ):
         if step > 0:
             last[pos] = t
-        if any(abs((t - lv) - x) > tol * max(1.0, abs(x)) for lv, x in zip(last, idle)):
+        if any(
+            abs((t - lv) - x) > tol * max(1.0, abs(x)) for lv, x in zip(last, idle, strict=True)
+        ):
             return False
     return True
 

@@ -8,11 +8,12 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from typing import Any
 
 from patrolrl.errors import PatrolError
 from patrolrl.game.types import ObsConfig
 from patrolrl.instances import Instance
-from patrolrl.patrollers.base import Patroller
+from patrolrl.patrollers.base import Apply, Patroller, as_apply
 from patrolrl.patrollers.baselines import max_idleness_patroller, random_patroller
 
 BASELINES: dict[str, Patroller] = {"mip": max_idleness_patroller, "random": random_patroller}
@@ -20,7 +21,9 @@ DISPLAY_NAMES = {"mip": "MI-P", "random": "Random"}
 
 __all__ = [
     "BASELINES",
+    "Apply",
     "Patroller",
+    "as_apply",
     "PatrollerSpec",
     "get_patroller",
     "max_idleness_patroller",
@@ -31,13 +34,17 @@ __all__ = [
 @dataclass(frozen=True)
 class PatrollerSpec:
     """A resolved patroller: its display name, its ``act`` function, and, for a learned one,
-    the observation layout it was trained on (None: any layout) and its training instance."""
+    the observation layout it was trained on (None: any layout), its training instance, and
+    the shared ``apply`` with its parameters as data (``policy``), so that batched play of
+    all policies of one shape compiles once."""
 
     name: str
     act: Patroller
     obs: ObsConfig | None = None
     observation_size: int | None = None
     instance: Instance | None = None
+    apply: Apply | None = None
+    policy: Any = None
 
 
 def get_patroller(name: str | os.PathLike[str], greedy: bool = False) -> PatrollerSpec:

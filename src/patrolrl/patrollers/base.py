@@ -3,11 +3,18 @@
 A patroller is a jittable function ``act(key, obs, state, params) -> action``. Baselines read
 the game state (MI-P needs the idleness even when an ablated observation drops it); learned
 policies read only ``obs``. Batched play vmaps ``act`` over games.
+
+For batched play that compiles once, a patroller is also an :data:`Apply`,
+``apply(policy, key, obs, state, params)``, with its parameters ``policy`` as data: every
+learned policy of one network shape shares one ``apply`` (and so one compiled program).
+:func:`as_apply` gives that form for either kind.
 """
 
 from __future__ import annotations
 
-from typing import Protocol
+import functools
+from collections.abc import Callable
+from typing import Any, Protocol
 
 import jax
 
@@ -18,3 +25,25 @@ class Patroller(Protocol):
     def __call__(
         self, key: jax.Array, obs: jax.Array, state: EnvState, params: EnvParams
     ) -> jax.Array: ...
+
+
+Apply = Callable[[Any, jax.Array, jax.Array, EnvState, EnvParams], jax.Array]
+
+
+@functools.cache
+def stateless_apply(act: Patroller) -> Apply:
+    """``act`` as an :data:`Apply` that ignores its policy data (one per ``act``)."""
+
+    def apply(policy: Any, key: jax.Array, obs: jax.Array, state: EnvState, params: EnvParams):
+        return act(key, obs, state, params)
+
+    return apply
+
+
+def as_apply(patroller: Any) -> tuple[Apply, Any]:
+    """``(apply, policy data)`` of a patroller function or a ``PatrollerSpec``."""
+    apply = getattr(patroller, "apply", None)
+    if apply is not None:
+        return apply, patroller.policy
+    act = getattr(patroller, "act", patroller)
+    return stateless_apply(act), None

@@ -7,6 +7,7 @@ uses (sampling from the policy by default, the mixed strategy; or greedy).
 
 from __future__ import annotations
 
+import functools
 import os
 from collections.abc import Callable
 from pathlib import Path
@@ -24,21 +25,53 @@ def _load(run_dir: str | os.PathLike[str]):
     return p.config, p.instance, p.env_params, p.tree, p.logits
 
 
+@functools.cache
+def _mlp_apply(
+    num_vertices: int,
+    hidden: tuple[int, ...],
+    activation: str,
+    normalize_obs: bool,
+    obs_clip: float,
+    greedy: bool,
+):
+    """The :data:`~patrolrl.patrollers.base.Apply` shared by every MLP policy of one shape;
+    the network parameters and observation statistics are its data."""
+    from patrolrl.training.networks import ActorCritic
+
+    net = ActorCritic(num_vertices, hidden, activation)
+
+    def apply(policy: Any, key: jax.Array, obs: jax.Array, state: Any, params: Any) -> jax.Array:
+        x = policy["obs_stats"].normalize(obs, obs_clip) if normalize_obs else obs
+        logits = net.apply(policy["params"], x, params.vertex_mask)[0]
+        if greedy:
+            return jnp.argmax(logits).astype(jnp.int32)
+        return jax.random.categorical(key, logits).astype(jnp.int32)
+
+    return apply
+
+
 def load_patroller(run_dir: str | os.PathLike[str], greedy: bool = False):
     """A :class:`~patrolrl.patrollers.PatrollerSpec` for the run's policy."""
     from patrolrl.patrollers import PatrollerSpec
     from patrolrl.training.ppo import obs_config
 
-    config, instance, env_params, tree, logits_fn = _load(run_dir)
+    config, instance, env_params, tree, _ = _load(run_dir)
+    apply = _mlp_apply(
+        env_params.num_vertices,
+        tuple(config.hidden),
+        config.activation,
+        config.normalize_obs,
+        config.obs_clip,
+        greedy,
+    )
 
     def act(key: jax.Array, obs: jax.Array, state: Any, params: Any) -> jax.Array:
-        logits = logits_fn(tree["params"], tree["obs_stats"], obs)
-        if greedy:
-            return jnp.argmax(logits).astype(jnp.int32)
-        return jax.random.categorical(key, logits).astype(jnp.int32)
+        return apply(tree, key, obs, state, params)
 
     name = Path(run_dir).name + (" (greedy)" if greedy else "")
-    return PatrollerSpec(name, act, obs_config(config), env_params.observation_size, instance)
+    return PatrollerSpec(
+        name, act, obs_config(config), env_params.observation_size, instance, apply, tree
+    )
 
 
 def load_policy(

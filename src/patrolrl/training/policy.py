@@ -63,10 +63,13 @@ def load_trained(run_dir: str | Path) -> TrainedPolicy:
     config, instance = read_run(run_dir)
     env_params = env_params_for(config, instance)
     init, _ = make_learner(config, env_params)
-    template = jax.jit(init)(jax.random.key(0), DRSetting.from_config(config))
+    dr = DRSetting.from_config(config)
     if (run_dir / POLICY).exists():
-        tree = load_tree(run_dir / POLICY, policy_tree(template))
+        # The policy's structure, traced without compiling anything.
+        shapes = jax.eval_shape(init, jax.random.key(0), dr)
+        tree = jax.tree.map(jax.numpy.asarray, load_tree(run_dir / POLICY, policy_tree(shapes)))
     elif (run_dir / CHECKPOINT).exists():  # an unfinished run: play its latest checkpoint
+        template = jax.jit(init)(jax.random.key(0), dr)
         tree = policy_tree(load_tree(run_dir / CHECKPOINT, template))
     else:
         raise PatrolError(f"{run_dir}: the run has no policy or checkpoint yet")
