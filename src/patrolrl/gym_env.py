@@ -1,10 +1,13 @@
 """The Gymnasium interface: ``gymnasium.make("patrolrl/Patrol-v0", ...)``.
 
-A single game wrapped as a :class:`gymnasium.Env`. Each ``step`` is one call of a jitted
-function and one device-to-host transfer of its outputs; the game state stays on the device.
-The jitted functions take the params as an argument, so all envs of one shape (a vector of
-them, say) share one compilation. For thousands of games at once, use the pure functions in
-:mod:`patrolrl.game` directly.
+A single game wrapped as a :class:`gymnasium.Env`. By default (``backend="numpy"``) it steps
+the plain-numpy engine (:mod:`patrolrl.game.numpy_engine`), with no JAX call per step; that
+is what single-env users (SB3 with a ``DummyVecEnv``, say) want. ``backend="jax"`` steps the
+JAX engine instead: one jitted call and one device-to-host transfer per step. Both play the
+same game; the belief block needs the JAX engine, which ``backend="auto"`` then picks. For
+many games at once, ``gymnasium.make_vec("patrolrl/Patrol-v0", num_envs=N,
+vectorization_mode="vector_entry_point")`` steps all of them in one jitted call
+(:mod:`patrolrl.vector_env`).
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ import numpy as np
 
 from patrolrl.game.attackers import attacker_names
 from patrolrl.game.env import AttackerSpec, make_params, observation, reset, step
+from patrolrl.game.numpy_engine import NumpyGame
 from patrolrl.game.types import ObsConfig
 from patrolrl.instances import Instance, generate_instance, load_instance
 
@@ -72,6 +76,8 @@ class PatrolEnv(gym.Env):
             ``"absolute"`` (SPEC section 1); JSON instances keep their own.
         obs: the observation layout (:class:`ObsConfig` or a dict of its fields).
         render_mode: ``None`` or ``"rgb_array"``.
+        backend: ``"numpy"`` (the default), ``"jax"``, or ``"auto"`` (numpy unless the
+            observation has the belief block).
         ``reset(options={"start": v})`` puts the patroller on vertex ``v``.
         Other keywords (``capture_reward``, ``failure_penalty``, ``horizon``, ``stay_scale``,
         ``pass_through``) are the game options of :func:`patrolrl.game.make_params`.
@@ -93,9 +99,12 @@ class PatrolEnv(gym.Env):
         horizon: int = 1000,
         stay_scale: float = 2.0,
         pass_through: bool = False,
+        backend: str = "numpy",
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        if backend not in ("numpy", "jax", "auto"):
+            raise ValueError(f"backend must be 'numpy', 'jax' or 'auto', got {backend!r}")
         self.render_mode = render_mode
         self.instance = (
             generate_instance(10, 0)
@@ -121,25 +130,50 @@ class PatrolEnv(gym.Env):
         self._key: jax.Array | None = None
         self._state = None
         self._names = attacker_names()
+        if backend == "auto":
+            backend = "jax" if obs_cfg.belief else "numpy"
+        self.backend = backend
+        self._game = NumpyGame(self.params) if backend == "numpy" else None
+        self._started = False
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
+        start = (options or {}).get("start")
+        if start is not None and not 0 <= int(start) < self.instance.num_vertices:
+            raise ValueError(
+                f"options['start'] must be a vertex 0..{self.instance.num_vertices - 1}"
+            )
+        if self._game is not None:
+            g = self._game
+            obs = g.reset(*self.np_random.random(3).tolist())
+            if start is not None:
+                obs = g.place(int(start))
+            self._started = True
+            return obs, {"attacker": self._names[g.attacker]}
         if seed is not None or self._key is None:
             self._key = jax.random.key(int(self.np_random.integers(2**31 - 1)))
         self._key, self._state, obs = _reset_fn(self._key, self.params)
-        start = (options or {}).get("start")
         if start is not None:
-            if not 0 <= int(start) < self.instance.num_vertices:
-                raise ValueError(
-                    f"options['start'] must be a vertex 0..{self.instance.num_vertices - 1}"
-                )
             self._state, obs = _place_fn(self._state, np.int32(start), self.params)
         obs, attacker = jax.device_get((obs, self._state.attacker))
         return np.asarray(obs), {"attacker": self._names[int(attacker)]}
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        if self._game is not None:
+            if not self._started:
+                raise RuntimeError("call reset() before step()")
+            g = self._game
+            reward, term, trunc, captured, failed = g.step(int(action), *self.np_random.random(4))
+            info = {
+                "captured": captured,
+                "attack_succeeded": failed,
+                "captures": g.captures,
+                "length": g.n,
+                "attacker": self._names[g.attacker],
+            }
+            return g.observation(), reward, term, trunc, info
         if self._state is None:
             raise RuntimeError("call reset() before step()")
         self._key, self._state, out = _step_fn(
@@ -160,15 +194,24 @@ class PatrolEnv(gym.Env):
         return obs, float(reward), bool(term), bool(trunc), info
 
     def render(self) -> np.ndarray | None:
-        if self.render_mode != "rgb_array" or self._state is None:
+        if self.render_mode != "rgb_array":
             return None
         from patrolrl.game.viewer import render_state
 
-        s = jax.device_get(self._state)
+        if self._game is not None:
+            if not self._started:
+                return None
+            s: Any = self._game
+            history = np.asarray(s.history)
+        elif self._state is not None:
+            s = jax.device_get(self._state)
+            history = np.asarray(s.history)
+        else:
+            return None
         return render_state(
             self.instance,
             pos=int(s.pos),
-            history=np.asarray(s.history),
+            history=history,
             idleness=np.asarray(s.t - s.last)[: self.instance.num_vertices],
             target=int(s.target),
             end=float(s.end),

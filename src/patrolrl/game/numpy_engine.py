@@ -1,0 +1,237 @@
+"""One game in plain numpy: the SPEC's rules with no JAX call per step, for single-env users.
+
+:class:`NumpyGame` plays exactly the game of :mod:`patrolrl.game.env`, from the same
+:class:`~patrolrl.game.types.EnvParams` and with the same uniform draws mapped to choices by
+the same rules (``floor(u * count)``, inverse CDF), so the two agree transition by
+transition when given the same draws (tested in float64), and in distribution otherwise.
+The Gymnasium env uses it by default; it is what an SB3 user with one env steps.
+
+The six models have numpy versions here. A model registered later (a JAX function) is
+called as it is, on numpy inputs: correct, only slower. The belief block needs the JAX
+engine.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from patrolrl.errors import PatrolError
+from patrolrl.game.attackers import AttackerView, attacker_fns, attacker_names
+from patrolrl.game.types import EnvParams
+
+
+def _argmax_allowed(scores: np.ndarray, allowed: np.ndarray) -> int | None:
+    if not allowed.any():
+        return None
+    return int(np.argmax(np.where(allowed, scores, -np.inf)))
+
+
+def _pick_mia(g: NumpyGame, allowed: np.ndarray, u: float) -> int | None:
+    return _argmax_allowed(g.t - g.last, allowed)
+
+
+def _pick_aia(g: NumpyGame, allowed: np.ndarray, u: float) -> int | None:
+    return _argmax_allowed(g.avg, allowed)
+
+
+def _pick_misa(g: NumpyGame, allowed: np.ndarray, u: float) -> int | None:
+    return _argmax_allowed(g.t - g.last, allowed & g.subset_mask)
+
+
+def _pick_sia(g: NumpyGame, allowed: np.ndarray, u: float) -> int | None:
+    return _argmax_allowed((g.t - g.last) * g.values, allowed)
+
+
+def _pick_mva(g: NumpyGame, allowed: np.ndarray, u: float) -> int | None:
+    return None if g.best_value == g.pos else g.best_value
+
+
+def _pick_pa(g: NumpyGame, allowed: np.ndarray, u: float) -> int | None:
+    target = _inverse_cdf(u, g.pref_cdf, g.pref_last)
+    return None if target == g.pos else target
+
+
+PICKERS: dict[str, Callable[[NumpyGame, np.ndarray, float], int | None]] = {
+    "MIA": _pick_mia,
+    "AIA": _pick_aia,
+    "MISA": _pick_misa,
+    "SIA": _pick_sia,
+    "MVA": _pick_mva,
+    "PA": _pick_pa,
+}
+
+
+def _index(u: float, count: int) -> int:
+    """``floor(u * count)``, clipped to ``count - 1``."""
+    return min(int(u * count), count - 1)
+
+
+def _inverse_cdf(u: float, cdf: np.ndarray, last_positive: int) -> int:
+    """The smallest i with ``cdf[i] > u * cdf[-1]``, never past the last positive entry."""
+    return min(int(np.searchsorted(cdf, u * cdf[-1], side="right")), last_positive)
+
+
+class NumpyGame:
+    """One game on numpy arrays (SPEC section 2), with the observation of SPEC section 4."""
+
+    def __init__(self, params: EnvParams) -> None:
+        if params.obs.belief:
+            raise PatrolError("the belief block needs the JAX engine (backend='jax')")
+        p = {k: np.asarray(v) for k, v in vars(params).items() if k not in ("obs", "pass_through")}
+        self.obs_cfg = params.obs
+        self.pass_through = params.pass_through
+        self.dist = p["dist"].astype(np.float64)
+        self.weights = p["weights"].astype(np.float64)
+        self.values = p["values"].astype(np.float64)
+        self.attack_times = p["attack_times"].astype(np.float64)
+        self.subset_mask = p["subset_mask"].astype(bool)
+        self.vertex_mask = p["vertex_mask"].astype(bool)
+        self.deadlines = p["deadlines"][: int(p["num_deadlines"])].astype(np.float64).tolist()
+        self.pass_offsets = p["pass_offsets"].astype(np.float64)
+        self.capture_reward = float(p["capture_reward"])
+        self.failure_penalty = float(p["failure_penalty"])
+        self.stay_scale = float(p["stay_scale"])
+        self.horizon = int(p["horizon"])
+        self.k = self.values.shape[0]
+        self.num_real = int(self.vertex_mask.sum())
+        self.history_length = params.history_length
+        self.neighbours = [np.flatnonzero(self.weights[i] > 0) for i in range(self.k)]
+        self.best_value = int(np.argmax(np.where(self.vertex_mask, self.values, -np.inf)))
+        pref = np.where(self.vertex_mask, p["preference"].astype(np.float64), 0.0)
+        self.pref_cdf = np.cumsum(pref)
+        self.pref_last = int(np.flatnonzero(pref > 0)[-1])
+        self.set_attacker_weights(p["attacker_weights"])
+        names = attacker_names()
+        fns = attacker_fns()
+        self.pickers = [
+            PICKERS.get(n) or self._jax_picker(f) for n, f in zip(names, fns, strict=True)
+        ]
+        self.preference = pref
+        self._not_pos = [self.vertex_mask & (np.arange(self.k) != i) for i in range(self.k)]
+        self.t = 0.0
+
+    def set_attacker_weights(self, weights: Any) -> None:
+        w = np.asarray(weights, dtype=np.float64)
+        self.attacker_cdf = np.cumsum(w)
+        self.attacker_last = int(np.flatnonzero(w > 0)[-1])
+
+    def _jax_picker(self, fn: Callable) -> Callable[[NumpyGame, np.ndarray, float], int | None]:
+        def pick(g: NumpyGame, allowed: np.ndarray, u: float) -> int | None:
+            view = AttackerView(
+                np.int32(g.pos),
+                g.t - g.last,
+                g.avg,
+                g.values,
+                g.subset_mask,
+                g.preference,
+                g.vertex_mask,
+                np.float32(u),
+            )
+            target, ok = fn(view)
+            return int(target) if bool(ok) else None
+
+        return pick
+
+    # ------------------------------------------------------------- reset / step
+    def reset(self, u_pos: float, u_deadline: float, u_attacker: float) -> np.ndarray:
+        """Start a game from its three uniform draws; the observation."""
+        self.pos = _index(u_pos, self.num_real)
+        self.t = 0.0
+        self.last = np.zeros(self.k)
+        self.avg = np.zeros(self.k)
+        self.n = 0
+        self.deadline = self.deadlines[_index(u_deadline, len(self.deadlines))]
+        self.target = -1
+        self.end = float("inf")
+        self.attacker = _inverse_cdf(u_attacker, self.attacker_cdf, self.attacker_last)
+        self.history = [self.pos] * self.history_length
+        self.captures = 0
+        self.t_cap = 0.0
+        self.v_cap = -1
+        return self.observation()
+
+    def place(self, start: int) -> np.ndarray:
+        """Put the patroller on ``start`` at reset (its history filled with it)."""
+        self.pos = int(start)
+        self.history = [self.pos] * self.history_length
+        return self.observation()
+
+    def step(
+        self, action: int, u_neighbour: float, u_stay: float, u_deadline: float, u_target: float
+    ) -> tuple[float, bool, bool, bool, bool]:
+        """One transition: ``(reward, terminated, truncated, captured, failed)``."""
+        j = int(action)
+        pos = self.pos
+        # 1. Move.
+        if j != pos:
+            dt = self.dist[pos, j]
+        else:
+            nbrs = self.neighbours[pos]
+            u = nbrs[_index(u_neighbour, nbrs.shape[0])]
+            dt = self.stay_scale * u_stay * self.weights[pos, u]
+        t_before = self.t
+        t = t_before + dt
+        self.t = t
+        self.n += 1
+        last = self.last
+        if self.pass_through:
+            off = self.pass_offsets[pos, j]
+            on_way = off >= 0
+            last[on_way] = t_before + off[on_way]
+        last[j] = t
+        self.pos = j
+        # 2. Idleness statistics.
+        self.avg += (t - last - self.avg) / (self.n + 1)
+        # 3. Resolve the attack under way.
+        captured = failed = False
+        if self.target >= 0:
+            if j == self.target and t <= self.end:
+                captured = True
+                self.captures += 1
+                self.t_cap, self.v_cap = t, j
+                self.target, self.end = -1, float("inf")
+                self.deadline = t + self.deadlines[_index(u_deadline, len(self.deadlines))]
+            elif t > self.end:
+                failed = True
+        # 4. Start an attack.
+        if not failed and self.target < 0 and t >= self.deadline:
+            picked = self.pickers[self.attacker](self, self._not_pos[j], u_target)
+            if picked is not None:
+                self.target, self.end = picked, t + self.attack_times[picked]
+        # 5. Truncation.
+        truncated = self.n >= self.horizon and not failed
+        self.history.append(j)
+        del self.history[0]
+        reward = (self.capture_reward if captured else 0.0) - (
+            self.failure_penalty if failed else 0.0
+        )
+        return reward, failed, truncated, captured, failed
+
+    # ------------------------------------------------------------- observation
+    def observation(self) -> np.ndarray:
+        """The patroller's observation vector (SPEC section 4), float32."""
+        cfg = self.obs_cfg
+        parts: list[Any] = []
+        if cfg.include_time:
+            parts.append((self.t,))
+        if cfg.include_history:
+            if cfg.one_hot_history:
+                hot = np.zeros((len(self.history), self.k))
+                hot[np.arange(len(self.history)), self.history] = 1.0
+                parts.append(hot.ravel())
+            else:
+                parts.append(self.history)
+        if cfg.include_idleness:
+            parts.append(np.where(self.vertex_mask, self.t - self.last, 0.0))
+        if cfg.last_capture:
+            hot = np.zeros(self.k)
+            if self.v_cap >= 0:
+                hot[self.v_cap] = 1.0
+            parts.append((self.t - self.t_cap, min(self.captures, cfg.capture_cap)))
+            parts.append(hot)
+        if cfg.mean_idleness:
+            parts.append(np.where(self.vertex_mask, self.avg, 0.0))
+        return np.concatenate(parts).astype(np.float32)
