@@ -29,4 +29,8 @@ __all__ = [
 
 ENV_ID = "patrolrl/Patrol-v0"
 if ENV_ID not in gymnasium.registry:
-    gymnasium.register(id=ENV_ID, entry_point="patrolrl.gym_env:PatrolEnv")
+    gymnasium.register(
+        id=ENV_ID,
+        entry_point="patrolrl.gym_env:PatrolEnv",
+        vector_entry_point="patrolrl.vector_env:PatrolVectorEnv",
+    )

@@ -1,0 +1,1 @@
+"""Adapters to other libraries, one module each (Stable-Baselines3: :mod:`.sb3`)."""

@@ -1,0 +1,89 @@
+"""Stable-Baselines3 on the batched JAX game: ``PPO("MlpPolicy", make_vec_env(32))``.
+
+:func:`make_vec_env` returns a :class:`PatrolVecEnv`, an SB3 ``VecEnv`` whose ``num_envs``
+games step in one jitted call (:class:`patrolrl.vector_env.GameBatch`) with SB3's own
+conventions: an ended game is reset in the same step, the returned observation is the next
+game's, and ``infos[i]["terminal_observation"]`` holds the last one (with
+``"TimeLimit.truncated"`` for games cut by the horizon). Needs ``pip install "patrolrl[bench]"``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.vec_env import VecEnv
+
+from patrolrl.vector_env import INFO_KEYS, GameBatch
+
+
+class PatrolVecEnv(VecEnv):
+    """``num_envs`` patrolling games for SB3; keywords as for the Gymnasium env."""
+
+    def __init__(self, num_envs: int, **kwargs: Any) -> None:
+        self.batch = GameBatch(num_envs, **kwargs)
+        k = self.batch.instance.num_vertices
+        obs_space = gym.spaces.Box(0.0, np.inf, shape=(self.batch.obs_size,), dtype=np.float32)
+        super().__init__(num_envs, obs_space, gym.spaces.Discrete(k))
+        self._actions: np.ndarray | None = None
+        self._seed: int | None = None
+
+    def reset(self) -> np.ndarray:
+        seed = self._seed if self._seed is not None else int(np.random.randint(2**31 - 1))
+        self._seed = None
+        return self.batch.reset(seed)
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions).reshape(self.num_envs)
+
+    def step_wait(self):
+        if self.batch.state is None:
+            self.batch.reset(int(np.random.randint(2**31 - 1)))
+        obs, reward, term, trunc, extra, final_obs = self.batch.step_same(self._actions)
+        dones = term | trunc
+        kinds = [bool if key in ("captured", "attack_succeeded") else int for key in INFO_KEYS]
+        infos: list[dict[str, Any]] = [
+            {
+                key: kind(extra[i, j])
+                for j, (key, kind) in enumerate(zip(INFO_KEYS, kinds, strict=True))
+            }
+            for i in range(self.num_envs)
+        ]
+        if dones.any():
+            final = np.asarray(final_obs)
+            for i in np.flatnonzero(dones):
+                infos[i]["terminal_observation"] = final[i]
+                infos[i]["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
+        return obs, reward.astype(np.float32), dones, infos
+
+    def seed(self, seed: int | None = None) -> Sequence[None | int]:
+        self._seed = seed
+        return [seed] * self.num_envs
+
+    def close(self) -> None:
+        pass
+
+    def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
+        return [getattr(self.batch, attr_name)] * len(self._indices(indices))
+
+    def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
+        setattr(self.batch, attr_name, value)
+
+    def env_method(self, method_name: str, *args: Any, indices: Any = None, **kwargs: Any):
+        fn = getattr(self.batch, method_name)
+        return [fn(*args, **kwargs) for _ in self._indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class: type, indices: Any = None) -> list[bool]:
+        return [False] * len(self._indices(indices))
+
+    def _indices(self, indices: Any) -> list[int]:
+        if indices is None:
+            return list(range(self.num_envs))
+        return [indices] if isinstance(indices, int) else list(indices)
+
+
+def make_vec_env(num_envs: int = 32, **kwargs: Any) -> PatrolVecEnv:
+    """An SB3 ``VecEnv`` of ``num_envs`` games (keywords as for ``patrolrl/Patrol-v0``)."""
+    return PatrolVecEnv(num_envs, **kwargs)

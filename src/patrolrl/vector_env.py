@@ -1,0 +1,189 @@
+"""Many games in one jitted call: a Gymnasium ``VectorEnv`` and the batch behind it.
+
+``gymnasium.make_vec("patrolrl/Patrol-v0", num_envs=N, vectorization_mode="vector_entry_point",
+...)`` returns a :class:`PatrolVectorEnv`: all N games step in one jitted call and one
+device-to-host transfer, following Gymnasium 1.x's default autoreset convention
+(``AutoresetMode.NEXT_STEP``: the step after a game ends resets it, ignoring its action, with
+reward 0). :class:`GameBatch` is the shared core; the Stable-Baselines3 adapter
+(:mod:`patrolrl.integrations.sb3`) steps the same batch with SB3's same-step autoreset.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import gymnasium as gym
+import jax
+import jax.numpy as jnp
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from patrolrl.game.attackers import attacker_names
+from patrolrl.game.env import AttackerSpec, make_params, reset, step, step_autoreset
+from patrolrl.game.types import EnvParams, ObsConfig
+from patrolrl.instances import Instance, generate_instance, load_instance
+
+INFO_KEYS = ("captured", "attack_succeeded", "captures", "length", "attacker")
+
+
+def _pack(obs, reward, term, trunc, info):
+    scalars = jnp.stack(
+        [reward, term, trunc] + [info[k].astype(reward.dtype) for k in INFO_KEYS], axis=-1
+    )
+    return jnp.concatenate([obs, scalars.astype(jnp.float32)], axis=-1)
+
+
+@jax.jit
+def _reset_all(key: jax.Array, params: EnvParams, num: jax.Array):
+    keys = jax.random.split(key, num.shape[0] + 1)
+    obs, state = jax.vmap(reset, in_axes=(0, None))(keys[1:], params)
+    return keys[0], state, obs
+
+
+@jax.jit
+def _step_next(key, state, actions, needs_reset, params):
+    """Next-step autoreset: games that ended last step restart now and ignore the action."""
+    n = actions.shape[0]
+    keys = jax.random.split(key, 2 * n + 1)
+    obs, new, reward, term, trunc, info = jax.vmap(step, in_axes=(0, 0, 0, None))(
+        keys[1 : n + 1], state, actions, params
+    )
+    obs_r, state_r = jax.vmap(reset, in_axes=(0, None))(keys[n + 1 :], params)
+
+    def pick(a, b):
+        return jnp.where(needs_reset.reshape((-1,) + (1,) * (a.ndim - 1)), a, b)
+
+    state = jax.tree.map(pick, state_r, new)
+    obs = pick(obs_r, obs)
+    zero = jnp.zeros_like(reward)
+    reward, term, trunc = pick(zero, reward), term & ~needs_reset, trunc & ~needs_reset
+    info = {k: pick(jnp.zeros_like(v), v) for k, v in info.items()}
+    info["attacker"] = state.attacker
+    return keys[0], state, _pack(obs, reward, term, trunc, info)
+
+
+@jax.jit
+def _step_same(key, state, actions, params):
+    """Same-step autoreset (SB3's): the returned obs of an ended game is its next game's."""
+    n = actions.shape[0]
+    keys = jax.random.split(key, n + 1)
+    attacker = state.attacker
+    obs, state, reward, term, trunc, info = jax.vmap(step_autoreset, in_axes=(0, 0, 0, None))(
+        keys[1:], state, actions, params
+    )
+    info = dict(info, attacker=attacker)
+    return keys[0], state, _pack(obs, reward, term, trunc, info), info["final_obs"]
+
+
+class GameBatch:
+    """``num_envs`` games of one instance and attacker setting, on the JAX engine."""
+
+    def __init__(
+        self,
+        num_envs: int,
+        instance: Instance | str | os.PathLike[str] | None = None,
+        attacker: AttackerSpec = "dr",
+        *,
+        instance_seed: int = 0,
+        deadlines: str = "scaled",
+        obs: ObsConfig | dict[str, Any] | None = None,
+        **game_options: Any,
+    ) -> None:
+        if num_envs < 1:
+            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+        self.num_envs = num_envs
+        self.instance = (
+            generate_instance(10, 0)
+            if instance is None
+            else load_instance(instance, seed=instance_seed, deadlines=deadlines)  # type: ignore[arg-type]
+        )
+        obs_cfg = ObsConfig(**obs) if isinstance(obs, dict) else (obs or ObsConfig())
+        self.params = make_params(self.instance, attacker, obs=obs_cfg, **game_options)
+        self.obs_size = self.params.observation_size
+        self.names = attacker_names()
+        self._count = jnp.zeros(num_envs)
+        self._key = jax.random.key(0)
+        self.state = None
+        self.render_mode = None
+
+    def reset(self, seed: int | None = None) -> np.ndarray:
+        if seed is not None:
+            self._key = jax.random.key(seed)
+        self._key, self.state, obs = _reset_all(self._key, self.params, self._count)
+        return np.array(obs)  # a writable copy
+
+    def unpack(self, packed: jax.Array) -> tuple[np.ndarray, ...]:
+        out = np.array(packed)  # one transfer, a writable copy
+        obs, rest = out[:, : self.obs_size], out[:, self.obs_size :]
+        return obs, rest[:, 0], rest[:, 1] > 0, rest[:, 2] > 0, rest[:, 3:]
+
+    def step_next(self, actions: np.ndarray, needs_reset: np.ndarray):
+        self._key, self.state, packed = _step_next(
+            self._key, self.state, jnp.asarray(actions, jnp.int32), needs_reset, self.params
+        )
+        return self.unpack(packed)
+
+    def step_same(self, actions: np.ndarray):
+        self._key, self.state, packed, final_obs = _step_same(
+            self._key, self.state, jnp.asarray(actions, jnp.int32), self.params
+        )
+        return (*self.unpack(packed), final_obs)
+
+
+class PatrolVectorEnv(VectorEnv):
+    """``num_envs`` patrolling games stepped together (Gymnasium 1.x, next-step autoreset).
+
+    Keywords are those of :class:`patrolrl.gym_env.PatrolEnv` (instance, attacker, obs and
+    the game options). ``infos`` holds ``captured``, ``attack_succeeded``, ``captures``,
+    ``length`` and ``attacker`` (the model's index; names in ``attacker_names``) for every
+    game, each with its ``_``-prefixed mask.
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(self, num_envs: int = 1, **kwargs: Any) -> None:
+        kwargs.pop("render_mode", None)
+        kwargs.pop("backend", None)
+        self.batch = GameBatch(num_envs, **kwargs)
+        self.num_envs = num_envs
+        k = self.batch.instance.num_vertices
+        self.single_observation_space = gym.spaces.Box(
+            low=0.0, high=np.inf, shape=(self.batch.obs_size,), dtype=np.float32
+        )
+        self.single_action_space = gym.spaces.Discrete(k)
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self.attacker_names = self.batch.names
+        self._needs_reset = np.zeros(num_envs, dtype=bool)
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        if seed is None and self.batch.state is None:
+            seed = int(np.random.SeedSequence().generate_state(1)[0])
+        if seed is not None:
+            self._np_random, _ = gym.utils.seeding.np_random(seed)
+        obs = self.batch.reset(seed)
+        self._needs_reset[:] = False
+        return obs, {}
+
+    def step(self, actions: Any):
+        if self.batch.state is None:
+            raise RuntimeError("call reset() before step()")
+        obs, reward, term, trunc, extra = self.batch.step_next(
+            np.asarray(actions), jnp.asarray(self._needs_reset)
+        )
+        self._needs_reset = term | trunc
+        infos: dict[str, Any] = {}
+        mask = np.ones(self.num_envs, dtype=bool)
+        for i, key in enumerate(INFO_KEYS):
+            col = extra[:, i]
+            infos[key] = (
+                col.astype(bool)
+                if key in ("captured", "attack_succeeded")
+                else (col.astype(np.int64))
+            )
+            infos[f"_{key}"] = mask
+        return obs, reward.astype(np.float32), term, trunc, infos
