@@ -104,3 +104,5 @@ def load_trace():
 # The CLI turns on JAX's persistent compilation cache; tests run the CLI in-process and stay
 # hermetic without it (tests/test_cache.py checks the cache in subprocesses of its own).
 os.environ.setdefault("PATROLRL_NO_CACHE", "1")
+# Likewise the watchdog: commands run in-process here; tests/test_watchdog.py turns it on.
+os.environ.setdefault("PATROLRL_WATCHDOG", "0")

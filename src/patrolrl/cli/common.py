@@ -79,6 +79,48 @@ def resolve_game(
     return spec, inst, make_params(inst, attacker, obs=obs_cfg, **game_options)
 
 
+# The arguments of the command being run, kept here (not in ``main``, which also runs as
+# ``__main__`` in a worker, a second copy of that module) for the watchdog's worker.
+_ARGV: list[str] = []
+
+
+def set_argv(argv: list[str]) -> None:
+    _ARGV[:] = list(argv)
+
+
+def current_argv() -> list[str]:
+    """The arguments of the command being run."""
+    return list(_ARGV)
+
+
+WATCHDOG_HELP = (
+    "Restart the work from its last checkpoint when no progress comes for this many seconds "
+    "(default 900, or PATROLRL_WATCHDOG); 0 turns the watchdog off."
+)
+
+
+def supervised(timeout: float | None, restart: list[str] | None = None) -> int | None:
+    """Run the current command in a watched worker and return its exit status; None when the
+    watchdog is off or this already is the worker (then the caller does the work itself).
+
+    ``restart`` is the command of a restarted worker (default: the same command); the global
+    options before the command's name (``--no-cache``) are kept.
+    """
+    from patrolrl.watchdog import default_timeout, in_worker, supervise
+
+    limit = default_timeout() if timeout is None else timeout
+    if limit < 0:
+        raise PatrolError(f"--watchdog: must be >= 0 seconds, got {limit:g}")
+    if limit == 0 or in_worker():
+        return None
+    argv = current_argv()
+    again = None
+    if restart:
+        prefix = argv[: argv.index(restart[0])] if restart[0] in argv else []
+        again = prefix + restart
+    return supervise(argv, limit, (lambda: again) if again else None)
+
+
 def check_positive(value: int, option: str) -> int:
     if value < 1:
         raise PatrolError(f"{option}: must be >= 1, got {value}")

@@ -14,6 +14,7 @@ from patrolrl.cli import (
     reproduce_cmd,
     train_cmd,
 )
+from patrolrl.cli.common import set_argv
 from patrolrl.errors import PatrolError
 
 
@@ -70,6 +71,7 @@ for _module in (train_cmd, plot_cmd, reproduce_cmd, replay_cmd):
 
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI; bad input gives one line on stderr and exit status 2."""
+    set_argv(sys.argv[1:] if argv is None else argv)
     try:
         # Without standalone mode, click returns the code of a typer.Exit instead of raising.
         code = app(args=argv, prog_name="patrolrl", standalone_mode=False)

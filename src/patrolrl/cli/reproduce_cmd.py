@@ -8,7 +8,7 @@ from pathlib import Path
 
 import typer
 
-from patrolrl.cli.common import check_positive, stderr
+from patrolrl.cli.common import WATCHDOG_HELP, check_positive, stderr, supervised
 from patrolrl.errors import PatrolError
 
 app = typer.Typer(help="Reproduce the paper's tables and figures.", no_args_is_help=True)
@@ -28,6 +28,13 @@ def _seeds(text: str) -> list[int]:
 
 def _command() -> str:
     return "patrolrl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+
+
+def _watch(watchdog: float | None) -> None:
+    """Do the work in a watched worker; a restarted one reruns the command, which resumes."""
+    code = supervised(watchdog)
+    if code is not None:
+        raise typer.Exit(code)
 
 
 @app.command("table1")
@@ -50,6 +57,7 @@ def table1(
         False, "--quick", help="A tiny budget: a smoke test of the pipeline."
     ),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show progress bars."),
+    watchdog: float | None = typer.Option(None, "--watchdog", help=WATCHDOG_HELP),
 ) -> None:
     """Table I and II, Fig. 2 and a heatmap: 6 specialists, the DR variants and MI-P."""
     from patrolrl.experiments.reproduce import reproduce_table1
@@ -58,6 +66,7 @@ def table1(
         if value is not None:
             check_positive(value, name)
     seeds = _seeds(instance_seeds) if instance_seeds is not None else [instance_seed]
+    _watch(watchdog)
     try:
         res = reproduce_table1(
             out,
@@ -92,6 +101,7 @@ def ablation(
     seed: int = typer.Option(0, "--seed", help="Seed of training and evaluation."),
     quick: bool = typer.Option(False, "--quick", help="A tiny budget: a smoke test."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show progress bars."),
+    watchdog: float | None = typer.Option(None, "--watchdog", help=WATCHDOG_HELP),
 ) -> None:
     """The state ablation (Fig. 3 and 4): full state, no history, no idleness; vs MIA and PA."""
     from patrolrl.experiments.reproduce import reproduce_ablation
@@ -99,6 +109,7 @@ def ablation(
     for value, name in ((steps, "--steps"), (episodes, "--episodes")):
         if value is not None:
             check_positive(value, name)
+    _watch(watchdog)
     try:
         run = reproduce_ablation(
             out,

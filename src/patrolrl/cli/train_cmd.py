@@ -13,8 +13,10 @@ from patrolrl.cli.common import (
     INSTANCE_HELP,
     INSTANCE_SEED_HELP,
     VERTICES_HELP,
+    WATCHDOG_HELP,
     resolve_instance,
     stderr,
+    supervised,
 )
 from patrolrl.errors import PatrolError
 from patrolrl.game.env import attacker_weights
@@ -109,9 +111,17 @@ def train(
         "game's model) or always.",
     ),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
+    watchdog: float | None = typer.Option(None, "--watchdog", help=WATCHDOG_HELP),
 ) -> None:
     """Train a patroller with Clipped PPO; Ctrl-C saves a checkpoint, --resume continues."""
     from patrolrl.training.run import train_run
+
+    run_dir = resume if resume is not None else out
+    if run_dir is not None:
+        restart = ["train", "--resume", str(run_dir)] + ([] if progress else ["--no-progress"])
+        code = supervised(watchdog, restart)
+        if code is not None:
+            raise typer.Exit(code)
 
     command = "patrolrl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     if resume is not None:

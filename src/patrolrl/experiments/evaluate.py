@@ -21,6 +21,7 @@ from patrolrl.game.attackers import attacker_index
 from patrolrl.game.types import EnvParams
 from patrolrl.patrollers.base import Patroller, as_apply
 from patrolrl.progress import progress_bar
+from patrolrl.watchdog import heartbeat
 
 
 @dataclass(frozen=True)
@@ -72,6 +73,7 @@ def evaluate(
             carry = init(jax.random.fold_in(jax.random.key(seed), idx), idx, params)
             for _ in range(0, horizon + chunk, chunk):
                 carry = advance(carry, params, policy)
+                heartbeat()
                 done = int(carry.done.sum())
                 bar.update(task, completed=done)
                 if done == episodes:

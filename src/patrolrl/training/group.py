@@ -31,6 +31,7 @@ from patrolrl.training.config import TrainConfig
 from patrolrl.training.logger import MetricsLogger, flatten
 from patrolrl.training.ppo import DRSetting, env_params_for, make_learner, stack_settings
 from patrolrl.training.run import POLICY, policy_tree, write_json
+from patrolrl.watchdog import heartbeat
 
 _DATA_FIELDS = {
     "attacker",
@@ -148,6 +149,7 @@ def train_group(
                 t0 = time.perf_counter()
                 learners, metrics = update_v(learners, settings)
                 metrics = jax.device_get(metrics)
+                heartbeat()
                 now = time.perf_counter()
                 if compile_s is None:
                     compile_s = now - t0

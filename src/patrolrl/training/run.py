@@ -31,6 +31,7 @@ from patrolrl.training.distill import load_teachers
 from patrolrl.training.logger import MetricsLogger, flatten
 from patrolrl.training.policy import CHECKPOINT, POLICY, policy_tree, read_run
 from patrolrl.training.ppo import DRSetting, env_params_for, make_learner
+from patrolrl.watchdog import heartbeat, injected_stall
 
 __all__ = ["CHECKPOINT", "POLICY", "RunResult", "policy_tree", "read_run", "train_run"]
 
@@ -81,15 +82,14 @@ def train_run(
     update_j = jax.jit(update)
     learner = init_j(jax.random.key(config.seed), dr)
     status: dict[str, Any] = {"wall_time": 0.0, "finished": False}
-    if resume:
-        if not (run_dir / CHECKPOINT).exists():
-            raise PatrolError(f"--resume: {run_dir} has no checkpoint to resume from")
+    if resume and (run_dir / CHECKPOINT).exists():
         learner = load_tree(run_dir / CHECKPOINT, learner)
         status.update(
             json.loads((run_dir / "status.json").read_text())
             if (run_dir / "status.json").exists()
             else {}
         )
+    if resume:  # without a checkpoint yet, the run starts again from its first update
         if status.get("finished"):
             raise PatrolError(f"--resume: {run_dir} has finished ({status.get('env_steps')} steps)")
     else:
@@ -138,6 +138,8 @@ def train_run(
                 new, metrics = update_j(learner, dr)
                 metrics = jax.device_get(metrics)
                 learner = new
+                heartbeat()
+                injected_stall(int(learner.updates), run_dir)
                 now = time.perf_counter()
                 if compile_time is None:
                     compile_time = now - t0

@@ -1,0 +1,97 @@
+"""The watchdog: a worker that stops making progress is restarted from its last checkpoint,
+and the run ends with the same results as one that never stalled."""
+
+from __future__ import annotations
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+
+TIMING = {"wall_time", "sps"}
+
+
+def _patrolrl(*args, env_extra=None, **kw):
+    env = dict(os.environ, PATROLRL_NO_CACHE="1", **(env_extra or {}))
+    env.pop("PATROLRL_WATCHDOG", None)
+    return subprocess.run(
+        [sys.executable, "-m", "patrolrl.cli.main", *args],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+        **kw,
+    )
+
+
+def _metrics(run_dir):
+    with (run_dir / "metrics.csv").open() as fh:
+        return [{k: v for k, v in r.items() if k not in TIMING} for r in csv.DictReader(fh)]
+
+
+TRAIN = ["train", "--vertices", "5", "--steps", "131072", "--no-progress"]  # 8 updates
+
+
+def test_a_stalled_worker_is_restarted_and_finishes_the_same_run(tmp_path):
+    # The worker hangs once after update 3 (checkpoints every update here), as a wedged XLA
+    # call would; the watchdog notices within 40 s (a restarted worker must also start and
+    # compile within it) and restarts it from its checkpoint.
+    cfg = tmp_path / "cfg.json"
+    cfg.write_text('{"checkpoint_every_steps": 16384}')
+    stalled = _patrolrl(
+        *TRAIN,
+        "--config",
+        str(cfg),
+        "--out",
+        str(tmp_path / "stalled"),
+        "--watchdog",
+        "40",
+        env_extra={"PATROLRL_FAULT_STALL_AFTER": "3"},
+    )
+    assert stalled.returncode == 0, stalled.stderr
+    assert "watchdog: no progress" in stalled.stderr and "--resume" in stalled.stderr
+    assert (tmp_path / "stalled" / ".fault-stalled").exists()
+    again = _patrolrl(
+        *TRAIN, "--config", str(cfg), "--out", str(tmp_path / "ref"), "--watchdog", "0"
+    )
+    assert again.returncode == 0
+    assert _metrics(tmp_path / "stalled") == _metrics(tmp_path / "ref")
+
+
+def test_ctrl_c_reaches_the_worker_through_the_watchdog(tmp_path):
+    out = tmp_path / "run"
+    env = dict(os.environ, PATROLRL_NO_CACHE="1")
+    env.pop("PATROLRL_WATCHDOG", None)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "patrolrl.cli.main",
+            "train",
+            "--vertices",
+            "5",
+            "--steps",
+            "50000000",
+            "--out",
+            str(out),
+            "--no-progress",
+            "--watchdog",
+            "60",
+        ],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.time() + 300
+    while time.time() < deadline and not (
+        (out / "metrics.csv").exists() and len((out / "metrics.csv").read_text().splitlines()) > 3
+    ):
+        time.sleep(0.5)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "--resume" in err and "Traceback" not in err
+    assert (out / "checkpoint.msgpack").exists()
