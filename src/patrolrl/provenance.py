@@ -12,7 +12,25 @@ from typing import Any
 
 def git_commit(path: str | os.PathLike[str] | None = None) -> str | None:
     """The commit of the checkout holding ``path`` (default: this package), with ``-dirty``
-    appended when tracked files have uncommitted changes; None outside a checkout."""
+    appended when tracked files have uncommitted changes. Outside a checkout (a plain
+    ``pip install .``), the commit stamped into the package when it was built; None if
+    neither is known."""
+    commit = _checkout_commit(path)
+    if commit is None and path is None:
+        return build_commit()
+    return commit
+
+
+def build_commit() -> str | None:
+    """The commit stamped into the installed package at build time (``setup.py``)."""
+    stamp = Path(__file__).resolve().parent / "_build_commit.txt"
+    try:
+        return stamp.read_text().strip() or None
+    except OSError:
+        return None
+
+
+def _checkout_commit(path: str | os.PathLike[str] | None) -> str | None:
     where = Path(path or __file__).resolve()
     where = where if where.is_dir() else where.parent
     try:
