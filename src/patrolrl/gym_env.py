@@ -147,7 +147,7 @@ class PatrolEnv(gym.Env):
             )
         if self._game is not None:
             g = self._game
-            obs = g.reset(*self.np_random.random(3).tolist())
+            obs = g.reset(*self.np_random.random(3).tolist())  # the same draws as the JAX reset
             if start is not None:
                 obs = g.place(int(start))
             self._started = True
@@ -165,7 +165,8 @@ class PatrolEnv(gym.Env):
             if not self._started:
                 raise RuntimeError("call reset() before step()")
             g = self._game
-            reward, term, trunc, captured, failed = g.step(int(action), *self.np_random.random(4))
+            u = self.np_random.random(4).tolist()
+            reward, term, trunc, captured, failed = g.step(int(action), *u)
             info = {
                 "captured": captured,
                 "attack_succeeded": failed,

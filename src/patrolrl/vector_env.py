@@ -21,8 +21,15 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from patrolrl.game.attackers import attacker_names
-from patrolrl.game.env import AttackerSpec, make_params, reset, step, step_autoreset
-from patrolrl.game.types import EnvParams, ObsConfig
+from patrolrl.game.env import (
+    AttackerSpec,
+    make_params,
+    observation,
+    reset,
+    reset_from_draws,
+    transition,
+)
+from patrolrl.game.types import EnvParams, ObsConfig, ResetDraws, StepDraws
 from patrolrl.instances import Instance, generate_instance, load_instance
 
 INFO_KEYS = ("captured", "attack_succeeded", "captures", "length", "attacker")
@@ -42,39 +49,54 @@ def _reset_all(key: jax.Array, params: EnvParams, num: jax.Array):
     return keys[0], state, obs
 
 
+def _transitions(key, state, actions, params):
+    """Every game's transition and a fresh game for each, from one (n, 7) block of uniforms
+    (one random call per step, not one key per game)."""
+    u = jax.random.uniform(key, (actions.shape[0], 7))
+    v_transition = jax.vmap(transition, in_axes=(0, 0, 0, None))
+    new, reward, term, trunc, info = v_transition(
+        state, actions, StepDraws(u[:, 0], u[:, 1], u[:, 2], u[:, 3]), params
+    )
+    fresh = jax.vmap(reset_from_draws, in_axes=(0, None))(
+        ResetDraws(u[:, 4], u[:, 5], u[:, 6]), params
+    )
+    return new, fresh, reward, term, trunc, info
+
+
+def _where(mask, a, b):
+    return jax.tree.map(
+        lambda x, y: jnp.where(mask.reshape((-1,) + (1,) * (x.ndim - 1)), x, y), a, b
+    )
+
+
+_v_obs = jax.vmap(observation, in_axes=(0, None))
+
+
 @jax.jit
 def _step_next(key, state, actions, needs_reset, params):
     """Next-step autoreset: games that ended last step restart now and ignore the action."""
-    n = actions.shape[0]
-    keys = jax.random.split(key, 2 * n + 1)
-    obs, new, reward, term, trunc, info = jax.vmap(step, in_axes=(0, 0, 0, None))(
-        keys[1 : n + 1], state, actions, params
-    )
-    obs_r, state_r = jax.vmap(reset, in_axes=(0, None))(keys[n + 1 :], params)
-
-    def pick(a, b):
-        return jnp.where(needs_reset.reshape((-1,) + (1,) * (a.ndim - 1)), a, b)
-
-    state = jax.tree.map(pick, state_r, new)
-    obs = pick(obs_r, obs)
-    zero = jnp.zeros_like(reward)
-    reward, term, trunc = pick(zero, reward), term & ~needs_reset, trunc & ~needs_reset
-    info = {k: pick(jnp.zeros_like(v), v) for k, v in info.items()}
+    key, sub = jax.random.split(key)
+    new, fresh, reward, term, trunc, info = _transitions(sub, state, actions, params)
+    state = _where(needs_reset, fresh, new)
+    obs = _v_obs(state, params)
+    reward = jnp.where(needs_reset, 0.0, reward)
+    term, trunc = term & ~needs_reset, trunc & ~needs_reset
+    info = {k: jnp.where(needs_reset, jnp.zeros_like(v), v) for k, v in info.items()}
     info["attacker"] = state.attacker
-    return keys[0], state, _pack(obs, reward, term, trunc, info)
+    return key, state, _pack(obs, reward, term, trunc, info)
 
 
 @jax.jit
 def _step_same(key, state, actions, params):
     """Same-step autoreset (SB3's): the returned obs of an ended game is its next game's."""
-    n = actions.shape[0]
-    keys = jax.random.split(key, n + 1)
-    attacker = state.attacker
-    obs, state, reward, term, trunc, info = jax.vmap(step_autoreset, in_axes=(0, 0, 0, None))(
-        keys[1:], state, actions, params
-    )
-    info = dict(info, attacker=attacker)
-    return keys[0], state, _pack(obs, reward, term, trunc, info), info["final_obs"]
+    key, sub = jax.random.split(key)
+    new, fresh, reward, term, trunc, info = _transitions(sub, state, actions, params)
+    final_obs = _v_obs(new, params)
+    info = dict(info, attacker=state.attacker)
+    done = term | trunc
+    state = _where(done, fresh, new)
+    obs = jnp.where(done[:, None], _v_obs(fresh, params), final_obs)
+    return key, state, _pack(obs, reward, term, trunc, info), final_obs
 
 
 class GameBatch:

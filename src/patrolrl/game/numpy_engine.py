@@ -112,6 +112,16 @@ class NumpyGame:
         self.preference = pref
         self._not_pos = [self.vertex_mask & (np.arange(self.k) != i) for i in range(self.k)]
         self.t = 0.0
+        cfg = params.obs
+        # The paper's state on an unpadded instance: written straight into one buffer.
+        self._fast_obs = (
+            cfg.include_time
+            and cfg.include_history
+            and cfg.include_idleness
+            and not (cfg.one_hot_history or cfg.last_capture or cfg.mean_idleness)
+            and bool(self.vertex_mask.all())
+        )
+        self._obs_size = params.observation_size
 
     def set_attacker_weights(self, weights: Any) -> None:
         w = np.asarray(weights, dtype=np.float64)
@@ -147,7 +157,7 @@ class NumpyGame:
         self.target = -1
         self.end = float("inf")
         self.attacker = _inverse_cdf(u_attacker, self.attacker_cdf, self.attacker_last)
-        self.history = [self.pos] * self.history_length
+        self.history = np.full(self.history_length, self.pos, dtype=np.int64)
         self.captures = 0
         self.t_cap = 0.0
         self.v_cap = -1
@@ -156,7 +166,7 @@ class NumpyGame:
     def place(self, start: int) -> np.ndarray:
         """Put the patroller on ``start`` at reset (its history filled with it)."""
         self.pos = int(start)
-        self.history = [self.pos] * self.history_length
+        self.history[:] = self.pos
         return self.observation()
 
     def step(
@@ -203,8 +213,9 @@ class NumpyGame:
                 self.target, self.end = picked, t + self.attack_times[picked]
         # 5. Truncation.
         truncated = self.n >= self.horizon and not failed
-        self.history.append(j)
-        del self.history[0]
+        hist = self.history
+        hist[:-1] = hist[1:]
+        hist[-1] = j
         reward = (self.capture_reward if captured else 0.0) - (
             self.failure_penalty if failed else 0.0
         )
@@ -213,14 +224,21 @@ class NumpyGame:
     # ------------------------------------------------------------- observation
     def observation(self) -> np.ndarray:
         """The patroller's observation vector (SPEC section 4), float32."""
+        if self._fast_obs:
+            out = np.empty(self._obs_size, dtype=np.float32)
+            m = self.history_length
+            out[0] = self.t
+            out[1 : 1 + m] = self.history
+            np.subtract(self.t, self.last, out=out[1 + m :], casting="same_kind")
+            return out
         cfg = self.obs_cfg
         parts: list[Any] = []
         if cfg.include_time:
             parts.append((self.t,))
         if cfg.include_history:
             if cfg.one_hot_history:
-                hot = np.zeros((len(self.history), self.k))
-                hot[np.arange(len(self.history)), self.history] = 1.0
+                hot = np.zeros((self.history_length, self.k))
+                hot[np.arange(self.history_length), self.history] = 1.0
                 parts.append(hot.ravel())
             else:
                 parts.append(self.history)
