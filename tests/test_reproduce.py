@@ -7,7 +7,7 @@ import json
 
 import pytest
 
-from patrolrl.experiments.reproduce import _table2, _table_md, reproduce_ablation
+from patrolrl.experiments.reproduce import _normalized, _table2, _table_md, reproduce_ablation
 from patrolrl.training.config import TrainConfig
 from patrolrl.training.run import read_run
 
@@ -24,17 +24,31 @@ def test_table1_markdown_bolds_the_best_of_each_column():
     assert md[3] == "| B | **2.0** | 1.0 | **3.0** | **1.0** | 1.0 | 1.0 |"
 
 
-def test_table2_is_average_and_worst_case():
-    text, md = _table2(ROWS)
+def test_table2_is_average_worst_case_and_min_normalized():
+    norm = {"A": [0.5] * 6, "B": [0.25] + [1.0] * 5}
+    text, md = _table2(ROWS, norm)
     rows = list(csv.DictReader(text.splitlines()))
     assert rows[0] == {
         "patroller": "A",
         "average": "2.1667",
         "worst_case": "0.0000",
         "worst_attacker": "SIA",
+        "min_normalized": "0.5000",
     }
     assert rows[1]["worst_case"] == "1.0000" and rows[1]["worst_attacker"] == "AIA"
-    assert "| A | **2.2** | 0.0 (SIA) |" in md and "| B | 1.5 | **1.0** (AIA) |" in md
+    assert "| A | **2.2** | 0.0 (SIA) | **0.50** |" in md
+    assert "| B | 1.5 | **1.0** (AIA) | 0.25 |" in md
+
+
+def test_normalized_table_divides_by_the_best_specialist_of_each_column():
+    means = {
+        "PPO-MIA": [10.0, 1.0, 2.0, 2.0, 2.0, 2.0],
+        "PPO-AIA": [5.0, 4.0, 2.0, 2.0, 2.0, 1.0],
+        "MI-P": [20.0, 2.0, 1.0, 0.0, 4.0, 1.0],
+    }
+    norm = _normalized(means)
+    assert norm["PPO-MIA"] == [1.0, 0.25, 1.0, 1.0, 1.0, 1.0]
+    assert norm["MI-P"] == [2.0, 0.5, 0.5, 0.0, 2.0, 0.5]
 
 
 def test_ablation_quick_end_to_end(tmp_path):

@@ -1,8 +1,10 @@
 """The paper's experiments in one call each: Table I and II with Fig. 2, and the state ablation.
 
-:func:`reproduce_table1` trains the six specialists (one jitted program) and the
-domain-randomization variants (a second one) on an instance, evaluates them and MI-P against
-all six attackers, and writes the tables (CSV and Markdown), the figures and ``run.json``
+:func:`reproduce_table1` trains the six specialists (one jitted program), the
+domain-randomization variants (a second one) and the distilled DR patroller (a student of the
+six specialists, :data:`DISTILLED`) on an instance, evaluates them and MI-P against all six
+attackers, and writes the tables (CSV and Markdown, raw and normalized by the best
+specialist of each column), the figures and ``run.json``
 (command, commit, config, machine, wall time of each stage). Given several instance seeds it
 repeats this per instance and summarizes every cell as mean and sd across instances.
 :func:`reproduce_ablation` trains against MIA and PA with the full state, without the
@@ -38,13 +40,34 @@ DR_VARIANTS: dict[str, dict[str, Any]] = {
     "DR-PPO-permodel": {"dr_mode": "uniform", "per_model_advantages": True},
     "DR-PPO-adaptive": {"dr_mode": "adaptive"},  # balanced, tilted towards the weakest model
 }
-RECOMMENDED_DR = "DR-PPO-adaptive"
+# The recommended DR patroller: PPO with the last-capture and belief blocks, equal steps per
+# model and per-model advantages, distilled from the six specialists after the first capture
+# of each game (docs/reproduction.md has the variants it was chosen from).
+DISTILLED = "DR-PPO-distilled"
+DISTILLED_SETTINGS: dict[str, Any] = {
+    "dr_mode": "balanced",
+    "per_model_advantages": True,
+    "last_capture": True,
+    "belief": True,
+    "distill_when": "after-first-capture",
+}
+RECOMMENDED_DR = DISTILLED
 PAPER_MIP = (17.3, 3.9, 3.1, 5.1, 0.4, 0.9)
 
 # Budgets (env steps per run), chosen from learning curves on this project's 2-core machine:
 # see docs/reproduction.md.
-FULL_BUDGET = {"specialist_steps": 4_000_000, "dr_steps": 16_000_000, "episodes": 5000}
-QUICK_BUDGET = {"specialist_steps": 8192, "dr_steps": 8192, "episodes": 100}
+FULL_BUDGET = {
+    "specialist_steps": 4_000_000,
+    "dr_steps": 16_000_000,
+    "distilled_steps": 24_000_000,
+    "episodes": 5000,
+}
+QUICK_BUDGET = {
+    "specialist_steps": 8192,
+    "dr_steps": 8192,
+    "distilled_steps": 8192,
+    "episodes": 100,
+}
 QUICK_CONFIG = {"num_envs": 32, "num_steps": 32, "num_minibatches": 2, "update_epochs": 2}
 
 
@@ -97,7 +120,37 @@ def _table_csv(rows: dict[str, list[float]], header: str = "patroller") -> str:
     return "\n".join(lines) + "\n"
 
 
-def _table_md(rows: dict[str, list[float]], errs: dict[str, list[float]] | None = None) -> str:
+def _normalized(means: dict[str, list[float]]) -> dict[str, list[float]]:
+    """Each cell divided by the best specialist (``PPO-<MODEL>`` row) of its column."""
+    spec = np.array([v for n, v in means.items() if n.startswith("PPO-")])
+    best = np.maximum(spec.max(axis=0), 1e-9)
+    return {n: (np.asarray(v) / best).tolist() for n, v in means.items()}
+
+
+def _train_single(
+    config: TrainConfig, instance: Instance, run_dir: Path, show_progress: bool, command: str
+) -> dict[str, Any]:
+    """Train one run (resuming an unfinished one, skipping a finished one); its timings."""
+    from patrolrl.training.run import train_run
+
+    status = run_dir / "status.json"
+    if status.exists() and json.loads(status.read_text()).get("finished"):
+        return {"skipped": True}
+    resume = (run_dir / "config.json").exists()
+    result = train_run(
+        None if resume else config,
+        None if resume else instance,  # type: ignore[arg-type]
+        run_dir,
+        resume=resume,
+        show_progress=show_progress,
+        command=command,
+    )
+    return {"env_steps": result.env_steps, "wall_seconds": result.wall_time}
+
+
+def _table_md(
+    rows: dict[str, list[float]], errs: dict[str, list[float]] | None = None, digits: int = 1
+) -> str:
     names = list(rows)
     table = np.array([rows[n] for n in names])
     best = table.max(axis=0)
@@ -105,26 +158,31 @@ def _table_md(rows: dict[str, list[float]], errs: dict[str, list[float]] | None 
     for i, name in enumerate(names):
         cells = []
         for j in range(len(MODELS)):
-            text = f"{table[i, j]:.1f}"
+            text = f"{table[i, j]:.{digits}f}"
             if errs is not None:
-                text += f" ± {errs[name][j]:.1f}"
+                text += f" ± {errs[name][j]:.{digits}f}"
             cells.append(f"**{text}**" if table[i, j] == best[j] else text)
         out.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(out) + "\n"
 
 
-def _table2(rows: dict[str, list[float]]) -> tuple[str, str]:
-    csv_lines = ["patroller,average,worst_case,worst_attacker"]
-    md = ["| patroller | average | worst case (attacker) |", "|---|---|---|"]
+def _table2(rows: dict[str, list[float]], normalized: dict[str, list[float]]) -> tuple[str, str]:
+    csv_lines = ["patroller,average,worst_case,worst_attacker,min_normalized"]
+    md = [
+        "| patroller | average | worst case (attacker) | min normalized |",
+        "|---|---|---|---|",
+    ]
     avgs = {n: float(np.mean(v)) for n, v in rows.items()}
     worsts = {n: float(np.min(v)) for n, v in rows.items()}
-    best_avg, best_worst = max(avgs.values()), max(worsts.values())
+    mins = {n: float(np.min(v)) for n, v in normalized.items()}
+    best_avg, best_worst, best_min = max(avgs.values()), max(worsts.values()), max(mins.values())
     for n, v in rows.items():
         wa = MODELS[int(np.argmin(v))]
-        csv_lines.append(f"{n},{avgs[n]:.4f},{worsts[n]:.4f},{wa}")
+        csv_lines.append(f"{n},{avgs[n]:.4f},{worsts[n]:.4f},{wa},{mins[n]:.4f}")
         a = f"**{avgs[n]:.1f}**" if avgs[n] == best_avg else f"{avgs[n]:.1f}"
         w = f"**{worsts[n]:.1f}**" if worsts[n] == best_worst else f"{worsts[n]:.1f}"
-        md.append(f"| {n} | {a} | {w} ({wa}) |")
+        m = f"**{mins[n]:.2f}**" if mins[n] == best_min else f"{mins[n]:.2f}"
+        md.append(f"| {n} | {a} | {w} ({wa}) | {m} |")
     return "\n".join(csv_lines) + "\n", "\n".join(md) + "\n"
 
 
@@ -151,11 +209,22 @@ def reproduce_one(
     variants = {name: dr_cfg.replace(**over) for name, over in DR_VARIANTS.items()}
     info_dr = train_group(variants, instance, runs, show_progress, "domain-randomization")
     stages["train_dr"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    distilled_cfg = config.replace(
+        total_steps=budget["distilled_steps"],
+        attacker="dr",
+        teachers=tuple(str((runs / n).resolve()) for n in specialists),
+        **DISTILLED_SETTINGS,
+    )
+    info_distilled = _train_single(
+        distilled_cfg, instance, runs / DISTILLED, show_progress, command
+    )
+    stages["train_dr_distilled"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     episodes = budget["episodes"]
     cells: dict[str, list[CellResult]] = {}
-    for name, cfg in {**specialists, **variants}.items():
+    for name, cfg in {**specialists, **variants, DISTILLED: distilled_cfg}.items():
         cells[name] = _evaluate_run(runs / name, instance, cfg, episodes, seed, show_progress)
     mip_params = make_params(
         instance,
@@ -180,10 +249,13 @@ def reproduce_one(
     source["DR-PPO"] = RECOMMENDED_DR
     means = {n: [c.mean_return for c in cells[source[n]]] for n in order}
     errs = {n: [c.stderr for c in cells[source[n]]] for n in order}
+    normalized = _normalized(means)
     atomic_write_text(out / "table1.csv", _table_csv(means))
     atomic_write_text(out / "table1_stderr.csv", _table_csv(errs))
     atomic_write_text(out / "table1.md", _table_md(means, errs))
-    t2_csv, t2_md = _table2(means)
+    atomic_write_text(out / "table1_normalized.csv", _table_csv(normalized))
+    atomic_write_text(out / "table1_normalized.md", _table_md(normalized, digits=2))
+    t2_csv, t2_md = _table2(means, normalized)
     atomic_write_text(out / "table2.csv", t2_csv)
     atomic_write_text(out / "table2.md", t2_md)
     atomic_write_text(
@@ -201,9 +273,8 @@ def reproduce_one(
         logy=True,
         title=f"Learning curves on {instance.name} (each against its training attacker)",
     )
-    plot_dr_per_model(
-        [runs / n for n in DR_VARIANTS], list(DR_VARIANTS), out / "fig_dr_per_model.png"
-    )
+    dr_names = [*DR_VARIANTS, DISTILLED]
+    plot_dr_per_model([runs / n for n in dr_names], dr_names, out / "fig_dr_per_model.png")
     table = np.array([means[n] for n in order])
     plot_heatmap(
         table,
@@ -224,7 +295,7 @@ def reproduce_one(
         "seed": seed,
         "machine": machine_info(),
         "stage_seconds": stages,
-        "training": {"specialists": info_spec, "dr": info_dr},
+        "training": {"specialists": info_spec, "dr": info_dr, "dr_distilled": info_distilled},
         "wall_seconds": sum(stages.values()),
     }
     atomic_write_text(out / "run.json", json.dumps(run, indent=1) + "\n")
