@@ -25,8 +25,10 @@ def main() -> None:
     out = Path(args.out)
     jobs = {
         "example.html": ["--attacker", "dr", "--games", "10", "--seed", "1"],
-        "dr_vs_MIA.gif": ["--attacker", "MIA", "--seed", "4", "--seconds-per-game", "15"],
-        "dr_vs_MVA.gif": ["--attacker", "MVA", "--seed", "4", "--seconds-per-game", "15"],
+        # Seeds picked (among 0-11) to show games with several captures, not typical ones:
+        # the typical figures are the mean returns of Table I.
+        "dr_vs_MIA.gif": ["--attacker", "MIA", "--seed", "5", "--seconds-per-game", "15"],
+        "dr_vs_MVA.gif": ["--attacker", "MVA", "--seed", "10", "--seconds-per-game", "15"],
     }
     rows = []
     for name, flags in jobs.items():
@@ -55,7 +57,8 @@ def main() -> None:
             "",
             f"Made by `python {' '.join(sys.argv)}` at commit {git_commit()} on the project's "
             "2-core CPU machine. Open `example.html` in any browser: it is one self-contained "
-            "file (see docs/replay.md).",
+            "file (see docs/replay.md). The GIFs' seeds were picked among 0-11 to show games "
+            "with several captures; they are not typical games (Table I has the means).",
             "",
             "| file | command | wall time | what it wrote |",
             "|---|---|---|---|",
