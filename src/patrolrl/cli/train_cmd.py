@@ -21,6 +21,7 @@ from patrolrl.cli.common import (
 from patrolrl.errors import PatrolError
 from patrolrl.game.env import attacker_weights
 from patrolrl.training.config import (
+    DR_DEFAULTS,
     PRESETS,
     load_config_file,
     reference_from_table,
@@ -83,17 +84,19 @@ def train(
     no_idleness: bool = typer.Option(
         False, "--no-idleness", help="Ablation: drop the idleness from the state."
     ),
-    last_capture: bool = typer.Option(
-        False, "--last-capture", help="Add the last-capture block to the state (SPEC 4)."
+    last_capture: bool | None = typer.Option(
+        None,
+        "--last-capture/--no-last-capture",
+        help="The last-capture block in the state (SPEC 4); on by default for --attacker dr.",
     ),
-    mean_idleness: bool = typer.Option(
-        False, "--mean-idleness", help="Add the mean-idleness block to the state (SPEC 4)."
+    mean_idleness: bool | None = typer.Option(
+        None, "--mean-idleness/--no-mean-idleness", help="The mean-idleness block (SPEC 4)."
     ),
-    belief: bool = typer.Option(
-        False,
-        "--belief",
-        help="Add the belief block: a Bayes filter's posterior over the known attacker models "
-        "(model-aware: it assumes the attacker is one of them).",
+    belief: bool | None = typer.Option(
+        None,
+        "--belief/--no-belief",
+        help="The belief block: a Bayes filter's posterior over the known attacker models "
+        "(model-aware: it assumes the attacker is one of them); on by default for --attacker dr.",
     ),
     teachers: list[Path] | None = typer.Option(
         None,
@@ -161,13 +164,17 @@ def train(
         "seed": seed,
         "include_history": False if no_history else None,
         "include_idleness": False if no_idleness else None,
-        "last_capture": True if last_capture else None,
-        "mean_idleness": True if mean_idleness else None,
-        "belief": True if belief else None,
+        "last_capture": last_capture,
+        "mean_idleness": mean_idleness,
+        "belief": belief,
         "teachers": [str(t.resolve()) for t in teachers] if teachers else None,
         "distill_coef": distill_coef,
         "distill_when": distill_when,
     }
+    effective = spec if spec is not None else str(settings.get("attacker", "dr"))
+    if preset == "default" and effective.lower() in ("dr", "all"):
+        # The recommended DR variant (docs/dr.md), unless the config file or a flag says else.
+        settings = {**DR_DEFAULTS, **settings}
     cfg = resolve_config(preset, settings, **overrides)
     inst = resolve_instance(instance, vertices, instance_seed, deadlines=deadlines)
     result = _run(lambda: train_run(cfg, inst, out, show_progress=progress, command=command))

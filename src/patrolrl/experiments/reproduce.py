@@ -1,8 +1,9 @@
 """The paper's experiments in one call each: Table I and II with Fig. 2, and the state ablation.
 
 :func:`reproduce_table1` trains the six specialists (one jitted program), the
-domain-randomization variants (a second one) and the distilled DR patroller (a student of the
-six specialists, :data:`DISTILLED`) on an instance, evaluates them and MI-P against all six
+domain-randomization variants (a second one) and the DR patrollers beyond the paper
+(:data:`BEYOND_PAPER`: the belief block, and a student distilled from the six specialists) on
+an instance, evaluates them and MI-P against all six
 attackers, and writes the tables (CSV and Markdown, raw and normalized by the best
 specialist of each column), the figures and ``run.json``
 (command, commit, config, machine, wall time of each stage). Given several instance seeds it
@@ -29,7 +30,7 @@ from patrolrl.game.env import make_params
 from patrolrl.instances import Instance, generate_instance
 from patrolrl.patrollers import get_patroller, max_idleness_patroller
 from patrolrl.provenance import git_commit, machine_info
-from patrolrl.training.config import TrainConfig
+from patrolrl.training.config import DR_DEFAULTS, TrainConfig
 from patrolrl.training.group import train_group
 from patrolrl.training.ppo import obs_config
 
@@ -40,18 +41,17 @@ DR_VARIANTS: dict[str, dict[str, Any]] = {
     "DR-PPO-permodel": {"dr_mode": "uniform", "per_model_advantages": True},
     "DR-PPO-adaptive": {"dr_mode": "adaptive"},  # balanced, tilted towards the weakest model
 }
-# The recommended DR patroller: PPO with the last-capture and belief blocks, equal steps per
-# model and per-model advantages, distilled from the six specialists after the first capture
-# of each game (docs/reproduction.md has the variants it was chosen from).
-DISTILLED = "DR-PPO-distilled"
-DISTILLED_SETTINGS: dict[str, Any] = {
-    "dr_mode": "balanced",
-    "per_model_advantages": True,
-    "last_capture": True,
-    "belief": True,
-    "distill_when": "after-first-capture",
+# DR patrollers beyond the paper, each one run (docs/dr.md has the variants they were chosen
+# from). The recommended one, the DR-PPO row: PPO with the last-capture and belief blocks,
+# equal steps per model and per-model advantages (``RECOMMENDED_DR_SETTINGS``, also the
+# default of `patrolrl train --attacker dr`). The distilled one adds the six specialists as
+# teachers after each game's first capture (``"teachers": True`` stands for them).
+RECOMMENDED_DR_SETTINGS: dict[str, Any] = DR_DEFAULTS
+BEYOND_PAPER: dict[str, dict[str, Any]] = {
+    "DR-PPO-belief": RECOMMENDED_DR_SETTINGS,
+    "DR-PPO-distilled": {**RECOMMENDED_DR_SETTINGS, "teachers": True},
 }
-RECOMMENDED_DR = DISTILLED
+RECOMMENDED_DR = "DR-PPO-belief"
 PAPER_MIP = (17.3, 3.9, 3.1, 5.1, 0.4, 0.9)
 
 # Budgets (env steps per run), chosen from learning curves on this project's 2-core machine:
@@ -59,13 +59,13 @@ PAPER_MIP = (17.3, 3.9, 3.1, 5.1, 0.4, 0.9)
 FULL_BUDGET = {
     "specialist_steps": 4_000_000,
     "dr_steps": 16_000_000,
-    "distilled_steps": 24_000_000,
+    "beyond_paper_steps": 24_000_000,
     "episodes": 5000,
 }
 QUICK_BUDGET = {
     "specialist_steps": 8192,
     "dr_steps": 8192,
-    "distilled_steps": 8192,
+    "beyond_paper_steps": 8192,
     "episodes": 100,
 }
 QUICK_CONFIG = {"num_envs": 32, "num_steps": 32, "num_minibatches": 2, "update_epochs": 2}
@@ -210,21 +210,23 @@ def reproduce_one(
     info_dr = train_group(variants, instance, runs, show_progress, "domain-randomization")
     stages["train_dr"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    distilled_cfg = config.replace(
-        total_steps=budget["distilled_steps"],
-        attacker="dr",
-        teachers=tuple(str((runs / n).resolve()) for n in specialists),
-        **DISTILLED_SETTINGS,
-    )
-    info_distilled = _train_single(
-        distilled_cfg, instance, runs / DISTILLED, show_progress, command
-    )
-    stages["train_dr_distilled"] = time.perf_counter() - t0
+    teachers = tuple(str((runs / n).resolve()) for n in specialists)
+    beyond: dict[str, TrainConfig] = {}
+    info_beyond = {}
+    for name, over in BEYOND_PAPER.items():
+        over = dict(over, teachers=teachers if over.get("teachers") else ())
+        beyond[name] = config.replace(
+            total_steps=budget["beyond_paper_steps"], attacker="dr", **over
+        )
+        info_beyond[name] = _train_single(
+            beyond[name], instance, runs / name, show_progress, command
+        )
+    stages["train_dr_beyond_paper"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     episodes = budget["episodes"]
     cells: dict[str, list[CellResult]] = {}
-    for name, cfg in {**specialists, **variants, DISTILLED: distilled_cfg}.items():
+    for name, cfg in {**specialists, **variants, **beyond}.items():
         cells[name] = _evaluate_run(runs / name, instance, cfg, episodes, seed, show_progress)
     mip_params = make_params(
         instance,
@@ -244,7 +246,8 @@ def reproduce_one(
     )
     stages["evaluate"] = time.perf_counter() - t0
 
-    order = [f"PPO-{m}" for m in MODELS] + ["MI-P", "DR-PPO"] + list(DR_VARIANTS)
+    others = [n for n in BEYOND_PAPER if n != RECOMMENDED_DR]
+    order = [f"PPO-{m}" for m in MODELS] + ["MI-P", "DR-PPO"] + list(DR_VARIANTS) + others
     source = {n: n for n in order}
     source["DR-PPO"] = RECOMMENDED_DR
     means = {n: [c.mean_return for c in cells[source[n]]] for n in order}
@@ -273,7 +276,7 @@ def reproduce_one(
         logy=True,
         title=f"Learning curves on {instance.name} (each against its training attacker)",
     )
-    dr_names = [*DR_VARIANTS, DISTILLED]
+    dr_names = [*DR_VARIANTS, *BEYOND_PAPER]
     plot_dr_per_model([runs / n for n in dr_names], dr_names, out / "fig_dr_per_model.png")
     table = np.array([means[n] for n in order])
     plot_heatmap(
@@ -295,7 +298,7 @@ def reproduce_one(
         "seed": seed,
         "machine": machine_info(),
         "stage_seconds": stages,
-        "training": {"specialists": info_spec, "dr": info_dr, "dr_distilled": info_distilled},
+        "training": {"specialists": info_spec, "dr": info_dr, "dr_beyond_paper": info_beyond},
         "wall_seconds": sum(stages.values()),
     }
     atomic_write_text(out / "run.json", json.dumps(run, indent=1) + "\n")

@@ -200,6 +200,15 @@ class TrainConfig:
             raise PatrolError(f"{source}: {exc}") from None
 
 
+# What `patrolrl train --attacker dr` uses unless told otherwise (the default preset only):
+# the best DR variant of docs/dr.md, which never sees the model.
+DR_DEFAULTS: dict[str, Any] = {
+    "dr_mode": "balanced",
+    "per_model_advantages": True,
+    "last_capture": True,
+    "belief": True,
+}
+
 PRESETS: dict[str, dict[str, Any]] = {
     # Tuned on this project's 2-core machine: see docs/training.md.
     "default": {},
