@@ -116,3 +116,36 @@ def test_distill_when_belief_needs_the_belief_block():
     with pytest.raises(PatrolError, match="distill_when"):
         TrainConfig(distill_when="sometimes").validate()
     assert make_params(generate_instance(4, 0)).observation_size == 9
+
+
+@pytest.mark.parametrize(
+    "flags, belief, last_capture, dr_mode",
+    [
+        ([], True, True, "balanced"),  # the recommended DR variant: --attacker dr's default
+        (["--attacker", "dr", "--no-belief"], False, True, "balanced"),
+        (["--attacker", "dr", "--dr-mode", "uniform"], True, True, "uniform"),
+        (["--attacker", "MIA"], False, False, "uniform"),
+        (["--preset", "paper"], False, False, "uniform"),
+    ],
+)
+def test_train_defaults_for_dr(tmp_path, capsys, flags, belief, last_capture, dr_mode):
+    import json
+
+    from test_cli import run
+
+    out = tmp_path / "run"
+    code, _, err = run(
+        capsys,
+        "train",
+        "--vertices",
+        "4",
+        "--steps",
+        "64",
+        *flags,
+        "--out",
+        str(out),
+        "--no-progress",
+    )
+    assert code == 0, err
+    cfg = json.loads((out / "config.json").read_text())["config"]
+    assert (cfg["belief"], cfg["last_capture"], cfg["dr_mode"]) == (belief, last_capture, dr_mode)
