@@ -63,6 +63,20 @@ def _step_fn(key: jax.Array, state, action: jax.Array, params):
     return key, state, jnp.concatenate([obs, scalars.astype(jnp.float32)])
 
 
+def env_instance(
+    instance: Instance | str | os.PathLike[str] | None, instance_seed: int, deadlines: str
+) -> Instance:
+    """The instance an env is made with: by default the generated 10-vertex one of seed 0."""
+    if instance is None:
+        return generate_instance(10, 0)
+    return load_instance(instance, seed=instance_seed, deadlines=deadlines)  # type: ignore[arg-type]
+
+
+def env_obs_config(obs: ObsConfig | dict[str, Any] | None) -> ObsConfig:
+    """An :class:`ObsConfig` from the ``obs`` keyword (a config, a dict of its fields, None)."""
+    return ObsConfig(**obs) if isinstance(obs, dict) else (obs or ObsConfig())
+
+
 class PatrolEnv(gym.Env):
     """One patrolling game.
 
@@ -106,12 +120,8 @@ class PatrolEnv(gym.Env):
         if backend not in ("numpy", "jax", "auto"):
             raise ValueError(f"backend must be 'numpy', 'jax' or 'auto', got {backend!r}")
         self.render_mode = render_mode
-        self.instance = (
-            generate_instance(10, 0)
-            if instance is None
-            else load_instance(instance, seed=instance_seed, deadlines=deadlines)  # type: ignore[arg-type]
-        )
-        obs_cfg = ObsConfig(**obs) if isinstance(obs, dict) else (obs or ObsConfig())
+        self.instance = env_instance(instance, instance_seed, deadlines)
+        obs_cfg = env_obs_config(obs)
         self.params = make_params(
             self.instance,
             attacker,

@@ -30,7 +30,8 @@ from patrolrl.game.env import (
     transition,
 )
 from patrolrl.game.types import EnvParams, ObsConfig, ResetDraws, StepDraws
-from patrolrl.instances import Instance, generate_instance, load_instance
+from patrolrl.gym_env import env_instance, env_obs_config
+from patrolrl.instances import Instance
 
 INFO_KEYS = ("captured", "attack_succeeded", "captures", "length", "attacker")
 
@@ -116,13 +117,8 @@ class GameBatch:
         if num_envs < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
         self.num_envs = num_envs
-        self.instance = (
-            generate_instance(10, 0)
-            if instance is None
-            else load_instance(instance, seed=instance_seed, deadlines=deadlines)  # type: ignore[arg-type]
-        )
-        obs_cfg = ObsConfig(**obs) if isinstance(obs, dict) else (obs or ObsConfig())
-        self.params = make_params(self.instance, attacker, obs=obs_cfg, **game_options)
+        self.instance = env_instance(instance, instance_seed, deadlines)
+        self.params = make_params(self.instance, attacker, obs=env_obs_config(obs), **game_options)
         self.obs_size = self.params.observation_size
         self.names = attacker_names()
         self._count = jnp.zeros(num_envs)
