@@ -37,7 +37,7 @@ TRAIN = ["train", "--vertices", "5", "--steps", "131072", "--no-progress"]  # 8 
 def test_a_stalled_worker_is_restarted_and_finishes_the_same_run(tmp_path):
     # The worker hangs once after update 3 (checkpoints every update here), as a wedged XLA
     # call would; the watchdog notices within 40 s (a restarted worker must also start and
-    # compile within it) and restarts it from its checkpoint.
+    # compile within it) and restarts it from its checkpoint (the process execs itself).
     cfg = tmp_path / "cfg.json"
     cfg.write_text('{"checkpoint_every_steps": 16384}')
     stalled = _patrolrl(

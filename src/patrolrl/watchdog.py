@@ -1,45 +1,81 @@
-"""A watchdog for long commands: restart a worker that stops making progress.
+"""A watchdog for long commands: restart the work when it stops making progress.
 
-``patrolrl train`` and ``patrolrl reproduce`` run their work in a worker process and watch
-it. The worker touches a heartbeat file after every training update and every evaluation
-chunk (:func:`heartbeat`). When no heartbeat comes within the stated time, the watchdog
-says so on stderr, kills the worker (a wedged process cannot save anything more; what it
-saved, its last checkpoint, is what resumes), and starts it again, resuming from the last
-checkpoint. Every stage of both commands resumes, so a restart costs at most the progress
-since the last checkpoint.
+``patrolrl train`` and ``patrolrl reproduce`` start a monitor thread (:func:`start`). The
+work calls :func:`heartbeat` after every training update and every evaluation chunk. When
+no heartbeat comes within the stated time, the monitor says so on stderr and replaces the
+process with the same command resuming from its last checkpoint (``os.execv``: the wedged
+threads go with the old image, the process id and the terminal stay). Every stage of both
+commands resumes, so a restart costs at most the progress since the last checkpoint. After
+``max_restarts`` restarts of one command it gives up with exit status 3.
 
-This guards against XLA's CPU runtime wedging (no CPU use, the main thread waiting in
-``BlockUntilReady``; see ``benchmarks/stall_stress.py``) and against anything else that
-hangs a worker.
+This guards against XLA's CPU runtime wedging (as it did before patrolrl stopped calling
+LAPACK's QR under vmap; see ``benchmarks/stall_stress.py``) and anything else that hangs.
 """
 
 from __future__ import annotations
 
 import os
-import signal
-import subprocess
 import sys
-import tempfile
+import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 
-HEARTBEAT_ENV = "PATROLRL_HEARTBEAT"
-_last_beat = 0.0
+RESTARTS_ENV = "PATROLRL_WATCHDOG_RESTARTS"
+_last_beat = time.monotonic()
 
 
 def heartbeat() -> None:
-    """Tell the watchdog (if any) that work progresses; at most one file write a second."""
+    """Tell the watchdog (if any) that the work progresses."""
     global _last_beat
-    path = os.environ.get(HEARTBEAT_ENV)
-    now = time.monotonic()
-    if not path or now - _last_beat < 1.0:
-        return
-    _last_beat = now
+    _last_beat = time.monotonic()
+
+
+def default_timeout() -> float:
+    """The watchdog's limit in seconds: ``PATROLRL_WATCHDOG`` (0 turns it off), else 900."""
     try:
-        Path(path).touch()
-    except OSError:
-        pass
+        return float(os.environ.get("PATROLRL_WATCHDOG", "900"))
+    except ValueError:
+        return 900.0
+
+
+def start(
+    timeout: float, restart_argv: Sequence[str], max_restarts: int = 5, poll: float = 1.0
+) -> threading.Thread:
+    """Watch the heartbeat from a daemon thread; on ``timeout`` s of silence, restart as
+    ``patrolrl restart_argv`` (the process image is replaced)."""
+    heartbeat()
+    restarts = int(os.environ.get(RESTARTS_ENV, "0") or 0)
+
+    def watch() -> None:
+        while True:
+            time.sleep(poll)
+            idle = time.monotonic() - _last_beat
+            if idle <= timeout:
+                continue
+            if restarts >= max_restarts:
+                print(
+                    f"patrolrl: watchdog: no progress for {idle:.0f} s after {restarts} "
+                    "restarts; giving up (rerun the same command to resume)",
+                    file=sys.stderr,
+                    flush=True,
+                )
+                os._exit(3)
+            command = list(restart_argv)
+            print(
+                f"patrolrl: watchdog: no progress for {idle:.0f} s (limit {timeout:.0f} s); "
+                f"restarting from the last checkpoint ({restarts + 1}/{max_restarts}): "
+                f"patrolrl {' '.join(command)}",
+                file=sys.stderr,
+                flush=True,
+            )
+            sys.stdout.flush()
+            os.environ[RESTARTS_ENV] = str(restarts + 1)
+            os.execv(sys.executable, [sys.executable, "-m", "patrolrl.cli.main", *command])
+
+    thread = threading.Thread(target=watch, name="patrolrl-watchdog", daemon=True)
+    thread.start()
+    return thread
 
 
 def injected_stall(updates: int, run_dir: Path) -> None:
@@ -51,77 +87,3 @@ def injected_stall(updates: int, run_dir: Path) -> None:
         marker.touch()
         while True:
             time.sleep(3600)
-
-
-def default_timeout() -> float:
-    """The watchdog's limit in seconds: ``PATROLRL_WATCHDOG`` (0 turns it off), else 900."""
-    try:
-        return float(os.environ.get("PATROLRL_WATCHDOG", "900"))
-    except ValueError:
-        return 900.0
-
-
-def in_worker() -> bool:
-    """True inside a watched worker (which must not start a watchdog of its own)."""
-    return bool(os.environ.get(HEARTBEAT_ENV))
-
-
-def supervise(
-    argv: Sequence[str],
-    timeout: float,
-    restart_argv: Callable[[], Sequence[str]] | None = None,
-    max_restarts: int = 5,
-    poll: float = 1.0,
-) -> int:
-    """Run ``patrolrl argv`` in a worker; restart it when no heartbeat comes in ``timeout`` s.
-
-    ``restart_argv()`` gives the command of a restarted worker (default: ``argv`` again).
-    Returns the worker's exit status. Ctrl-C reaches the worker, which saves and exits.
-    """
-    fd, beat = tempfile.mkstemp(prefix="patrolrl-heartbeat-")
-    os.close(fd)
-    env = dict(os.environ, **{HEARTBEAT_ENV: beat})
-    command = list(argv)
-    restarts = 0
-    try:
-        while True:
-            Path(beat).touch()
-            # Its own session: a Ctrl-C at the terminal reaches the watchdog only, which passes
-            # it on once (a second one could interrupt the worker's checkpoint).
-            proc = subprocess.Popen(
-                [sys.executable, "-m", "patrolrl.cli.main", *command],
-                env=env,
-                start_new_session=True,
-            )
-            try:
-                while True:
-                    try:
-                        return_code = proc.wait(timeout=poll)
-                        return return_code
-                    except subprocess.TimeoutExpired:
-                        pass
-                    idle = time.time() - os.path.getmtime(beat)
-                    if idle > timeout:
-                        break
-            except KeyboardInterrupt:
-                proc.send_signal(signal.SIGINT)
-                return proc.wait()
-            proc.kill()
-            proc.wait()
-            if restarts >= max_restarts:
-                print(
-                    f"patrolrl: watchdog: no progress for {timeout:.0f} s after {restarts} "
-                    "restarts; giving up (rerun the same command to resume)",
-                    file=sys.stderr,
-                )
-                return 3
-            restarts += 1
-            command = list(restart_argv() if restart_argv else argv)
-            print(
-                f"patrolrl: watchdog: no progress for {idle:.0f} s (limit {timeout:.0f} s); "
-                f"restarted the worker from its last checkpoint ({restarts}/{max_restarts}): "
-                f"patrolrl {' '.join(command)}",
-                file=sys.stderr,
-            )
-    finally:
-        Path(beat).unlink(missing_ok=True)

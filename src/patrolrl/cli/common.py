@@ -80,7 +80,7 @@ def resolve_game(
 
 
 # The arguments of the command being run, kept here (not in ``main``, which also runs as
-# ``__main__`` in a worker, a second copy of that module) for the watchdog's worker.
+# ``__main__``, a second copy of that module) for the watchdog's restarts.
 _ARGV: list[str] = []
 
 
@@ -99,26 +99,25 @@ WATCHDOG_HELP = (
 )
 
 
-def supervised(timeout: float | None, restart: list[str] | None = None) -> int | None:
-    """Run the current command in a watched worker and return its exit status; None when the
-    watchdog is off or this already is the worker (then the caller does the work itself).
+def watch(timeout: float | None, restart: list[str] | None = None) -> None:
+    """Start the watchdog for the current command (``--watchdog``; off at 0).
 
-    ``restart`` is the command of a restarted worker (default: the same command); the global
+    ``restart`` is the command to resume with (default: the same command); the global
     options before the command's name (``--no-cache``) are kept.
     """
-    from patrolrl.watchdog import default_timeout, in_worker, supervise
+    from patrolrl.watchdog import default_timeout, start
 
     limit = default_timeout() if timeout is None else timeout
     if limit < 0:
         raise PatrolError(f"--watchdog: must be >= 0 seconds, got {limit:g}")
-    if limit == 0 or in_worker():
-        return None
+    if limit == 0:
+        return
     argv = current_argv()
-    again = None
+    again = argv
     if restart:
         prefix = argv[: argv.index(restart[0])] if restart[0] in argv else []
         again = prefix + restart
-    return supervise(argv, limit, (lambda: again) if again else None)
+    start(limit, again)
 
 
 def check_positive(value: int, option: str) -> int:

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import typer
 
-from patrolrl.cli.common import WATCHDOG_HELP, check_positive, stderr, supervised
+from patrolrl.cli.common import WATCHDOG_HELP, check_positive, stderr, watch
 from patrolrl.errors import PatrolError
 
 app = typer.Typer(help="Reproduce the paper's tables and figures.", no_args_is_help=True)
@@ -28,13 +28,6 @@ def _seeds(text: str) -> list[int]:
 
 def _command() -> str:
     return "patrolrl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-
-
-def _watch(watchdog: float | None) -> None:
-    """Do the work in a watched worker; a restarted one reruns the command, which resumes."""
-    code = supervised(watchdog)
-    if code is not None:
-        raise typer.Exit(code)
 
 
 @app.command("table1")
@@ -66,7 +59,7 @@ def table1(
         if value is not None:
             check_positive(value, name)
     seeds = _seeds(instance_seeds) if instance_seeds is not None else [instance_seed]
-    _watch(watchdog)
+    watch(watchdog)  # a restart reruns the same command, which resumes
     try:
         res = reproduce_table1(
             out,
@@ -109,7 +102,7 @@ def ablation(
     for value, name in ((steps, "--steps"), (episodes, "--episodes")):
         if value is not None:
             check_positive(value, name)
-    _watch(watchdog)
+    watch(watchdog)  # a restart reruns the same command, which resumes
     try:
         run = reproduce_ablation(
             out,

@@ -16,7 +16,7 @@ from patrolrl.cli.common import (
     WATCHDOG_HELP,
     resolve_instance,
     stderr,
-    supervised,
+    watch,
 )
 from patrolrl.errors import PatrolError
 from patrolrl.game.env import attacker_weights
@@ -121,10 +121,9 @@ def train(
 
     run_dir = resume if resume is not None else out
     if run_dir is not None:
-        restart = ["train", "--resume", str(run_dir)] + ([] if progress else ["--no-progress"])
-        code = supervised(watchdog, restart)
-        if code is not None:
-            raise typer.Exit(code)
+        watch(
+            watchdog, ["train", "--resume", str(run_dir)] + ([] if progress else ["--no-progress"])
+        )
 
     command = "patrolrl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     if resume is not None:
