@@ -128,24 +128,29 @@ def test_distill_when_belief_needs_the_belief_block():
         (["--preset", "paper"], False, False, "uniform"),
     ],
 )
-def test_train_defaults_for_dr(tmp_path, capsys, flags, belief, last_capture, dr_mode):
-    import json
-
+def test_train_defaults_for_dr(tmp_path, capsys, monkeypatch, flags, belief, last_capture, dr_mode):
     from test_cli import run
 
-    out = tmp_path / "run"
+    import patrolrl.training.run as run_module
+    from patrolrl.training.run import RunResult
+
+    seen = {}
+
+    def fake_train_run(cfg, inst, out, **kw):  # the resolved config is what is checked
+        seen["cfg"] = cfg
+        return RunResult(out, 0, 0.0, True, {})
+
+    monkeypatch.setattr(run_module, "train_run", fake_train_run)
     code, _, err = run(
         capsys,
         "train",
         "--vertices",
         "4",
-        "--steps",
-        "64",
         *flags,
         "--out",
-        str(out),
+        str(tmp_path / "run"),
         "--no-progress",
     )
     assert code == 0, err
-    cfg = json.loads((out / "config.json").read_text())["config"]
-    assert (cfg["belief"], cfg["last_capture"], cfg["dr_mode"]) == (belief, last_capture, dr_mode)
+    cfg = seen["cfg"]
+    assert (cfg.belief, cfg.last_capture, cfg.dr_mode) == (belief, last_capture, dr_mode)
