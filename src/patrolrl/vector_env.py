@@ -84,7 +84,7 @@ def _step_next(key, state, actions, needs_reset, params):
     term, trunc = term & ~needs_reset, trunc & ~needs_reset
     info = {k: jnp.where(needs_reset, jnp.zeros_like(v), v) for k, v in info.items()}
     info["attacker"] = state.attacker
-    return key, state, _pack(obs, reward, term, trunc, info)
+    return key, state, _pack(obs, reward, term, trunc, info), term | trunc
 
 
 @jax.jit
@@ -98,6 +98,12 @@ def _step_same(key, state, actions, params):
     state = _where(done, fresh, new)
     obs = jnp.where(done[:, None], _v_obs(fresh, params), final_obs)
     return key, state, _pack(obs, reward, term, trunc, info), final_obs
+
+
+def _actions(actions: Any) -> np.ndarray:
+    # A numpy argument goes to the jitted call as it is: several times cheaper than making
+    # a device array first with jnp.asarray.
+    return np.asarray(actions, dtype=np.int32)
 
 
 class GameBatch:
@@ -124,12 +130,14 @@ class GameBatch:
         self._count = jnp.zeros(num_envs)
         self._key = jax.random.key(0)
         self.state = None
+        self._needs_reset: jax.Array | None = None
         self.render_mode = None
 
     def reset(self, seed: int | None = None) -> np.ndarray:
         if seed is not None:
             self._key = jax.random.key(seed)
         self._key, self.state, obs = _reset_all(self._key, self.params, self._count)
+        self._needs_reset = None
         return np.array(obs)  # a writable copy
 
     def unpack(self, packed: jax.Array) -> tuple[np.ndarray, ...]:
@@ -137,15 +145,18 @@ class GameBatch:
         obs, rest = out[:, : self.obs_size], out[:, self.obs_size :]
         return obs, rest[:, 0], rest[:, 1] > 0, rest[:, 2] > 0, rest[:, 3:]
 
-    def step_next(self, actions: np.ndarray, needs_reset: np.ndarray):
-        self._key, self.state, packed = _step_next(
-            self._key, self.state, jnp.asarray(actions, jnp.int32), needs_reset, self.params
+    def step_next(self, actions: np.ndarray):
+        """Next-step autoreset; which games restart is kept on the device between steps."""
+        if self._needs_reset is None:
+            self._needs_reset = jnp.zeros(self.num_envs, bool)
+        self._key, self.state, packed, self._needs_reset = _step_next(
+            self._key, self.state, _actions(actions), self._needs_reset, self.params
         )
         return self.unpack(packed)
 
     def step_same(self, actions: np.ndarray):
         self._key, self.state, packed, final_obs = _step_same(
-            self._key, self.state, jnp.asarray(actions, jnp.int32), self.params
+            self._key, self.state, _actions(actions), self.params
         )
         return (*self.unpack(packed), final_obs)
 
@@ -174,7 +185,7 @@ class PatrolVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.attacker_names = self.batch.names
-        self._needs_reset = np.zeros(num_envs, dtype=bool)
+        self._all = np.ones(num_envs, dtype=bool)
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -183,25 +194,14 @@ class PatrolVectorEnv(VectorEnv):
             seed = int(np.random.SeedSequence().generate_state(1)[0])
         if seed is not None:
             self._np_random, _ = gym.utils.seeding.np_random(seed)
-        obs = self.batch.reset(seed)
-        self._needs_reset[:] = False
-        return obs, {}
+        return self.batch.reset(seed), {}
 
     def step(self, actions: Any):
         if self.batch.state is None:
             raise RuntimeError("call reset() before step()")
-        obs, reward, term, trunc, extra = self.batch.step_next(
-            np.asarray(actions), jnp.asarray(self._needs_reset)
-        )
-        self._needs_reset = term | trunc
+        obs, reward, term, trunc, extra = self.batch.step_next(np.asarray(actions))
         infos: dict[str, Any] = {}
-        mask = np.ones(self.num_envs, dtype=bool)
-        for i, key in enumerate(INFO_KEYS):
-            col = extra[:, i]
-            infos[key] = (
-                col.astype(bool)
-                if key in ("captured", "attack_succeeded")
-                else (col.astype(np.int64))
-            )
-            infos[f"_{key}"] = mask
-        return obs, reward.astype(np.float32), term, trunc, infos
+        for i, key in enumerate(INFO_KEYS):  # captured and attack_succeeded are flags
+            infos[key] = extra[:, i].astype(bool if i < 2 else np.int64)
+            infos[f"_{key}"] = self._all
+        return obs, reward, term, trunc, infos
