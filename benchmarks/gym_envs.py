@@ -105,26 +105,29 @@ def vector_env_rate(num_envs: int, steps: int) -> float:
     return num_envs * steps / (time.perf_counter() - start)
 
 
-def sb3_rates(total: int) -> dict[str, float]:
+def sb3_rates(total: int, rounds: int) -> dict[str, float]:
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
 
     from patrolrl.integrations.sb3 import make_vec_env
 
     settings = dict(n_steps=256, batch_size=2048, n_epochs=4, verbose=0, seed=0, device="cpu")
-    out = {}
+    out: dict[str, float] = {}
     envs = {
         "sb3_batched_adapter": lambda: make_vec_env(32, attacker="dr"),
         "sb3_dummy_vec_32_single": lambda: sb3_make_vec_env(
             "patrolrl/Patrol-v0", n_envs=32, env_kwargs={"attacker": "dr"}
         ),
     }
+    models = {}
     for name, make in envs.items():
-        model = PPO("MlpPolicy", make(), **settings)
-        model.learn(32 * 256)  # warm up: one rollout and update
-        start = time.perf_counter()
-        model.learn(total, reset_num_timesteps=False)
-        out[name] = total / (time.perf_counter() - start)
+        models[name] = PPO("MlpPolicy", make(), **settings)
+        models[name].learn(32 * 256)  # warm up: one rollout and update
+    for _ in range(rounds):  # interleaved, best of the rounds
+        for name, model in models.items():
+            start = time.perf_counter()
+            model.learn(total, reset_num_timesteps=False)
+            out[name] = max(out.get(name, 0.0), total / (time.perf_counter() - start))
     return out
 
 
@@ -149,7 +152,7 @@ def main() -> None:
             all_rates[name].append(measure())
     rates = {name: max(r) for name, r in all_rates.items()}
     if args.sb3:
-        rates.update(sb3_rates(args.sb3_steps))
+        rates.update(sb3_rates(args.sb3_steps, max(2, args.rounds // 2)))
     ratios = {
         "single_numpy / minimal_numpy_step": rates["single_numpy"] / rates["minimal_numpy_step"],
         "single_numpy / single_jax": rates["single_numpy"] / rates["single_jax"],

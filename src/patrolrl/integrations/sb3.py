@@ -4,7 +4,9 @@
 games step in one jitted call (:class:`patrolrl.vector_env.GameBatch`) with SB3's own
 conventions: an ended game is reset in the same step, the returned observation is the next
 game's, and ``infos[i]["terminal_observation"]`` holds the last one (with
-``"TimeLimit.truncated"`` for games cut by the horizon). Needs ``pip install "patrolrl[bench]"``.
+``"TimeLimit.truncated"`` for games cut by the horizon, and the ended game's ``captures``,
+``length``, ``attacker``, ``captured`` and ``attack_succeeded``); other steps' infos are
+empty, which keeps the per-step Python work small. Needs ``pip install "patrolrl[bench]"``.
 """
 
 from __future__ import annotations
@@ -43,19 +45,15 @@ class PatrolVecEnv(VecEnv):
             self.batch.reset(int(np.random.randint(2**31 - 1)))
         obs, reward, term, trunc, extra, final_obs = self.batch.step_same(self._actions)
         dones = term | trunc
-        kinds = [bool if key in ("captured", "attack_succeeded") else int for key in INFO_KEYS]
-        infos: list[dict[str, Any]] = [
-            {
-                key: kind(extra[i, j])
-                for j, (key, kind) in enumerate(zip(INFO_KEYS, kinds, strict=True))
-            }
-            for i in range(self.num_envs)
-        ]
-        if dones.any():
+        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        if dones.any():  # the ended games' last observation and their summary
             final = np.asarray(final_obs)
             for i in np.flatnonzero(dones):
-                infos[i]["terminal_observation"] = final[i]
-                infos[i]["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
+                info = infos[i]
+                info["terminal_observation"] = final[i]
+                info["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
+                for j, key in enumerate(INFO_KEYS):
+                    info[key] = bool(extra[i, j]) if j < 2 else int(extra[i, j])
         return obs, reward.astype(np.float32), dones, infos
 
     def seed(self, seed: int | None = None) -> Sequence[None | int]:
