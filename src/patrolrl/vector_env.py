@@ -25,7 +25,6 @@ from patrolrl.game.env import (
     AttackerSpec,
     make_params,
     observation,
-    reset,
     reset_from_draws,
     transition,
 )
@@ -44,16 +43,16 @@ def _pack(obs, reward, term, trunc, info):
 
 
 @jax.jit
-def _reset_all(key: jax.Array, params: EnvParams, num: jax.Array):
-    keys = jax.random.split(key, num.shape[0] + 1)
-    obs, state = jax.vmap(reset, in_axes=(0, None))(keys[1:], params)
-    return keys[0], state, obs
+def _reset_all(u: jax.Array, params: EnvParams):
+    state = jax.vmap(reset_from_draws, in_axes=(0, None))(
+        ResetDraws(u[:, 0], u[:, 1], u[:, 2]), params
+    )
+    return state, _v_obs(state, params)
 
 
-def _transitions(key, state, actions, params):
-    """Every game's transition and a fresh game for each, from one (n, 7) block of uniforms
-    (one random call per step, not one key per game)."""
-    u = jax.random.uniform(key, (actions.shape[0], 7))
+def _transitions(u, state, actions, params):
+    """Every game's transition and a fresh game for each, from an (n, 7) block of uniforms
+    drawn on the host (numpy's generator is cheaper here than a JAX key per step)."""
     v_transition = jax.vmap(transition, in_axes=(0, 0, 0, None))
     new, reward, term, trunc, info = v_transition(
         state, actions, StepDraws(u[:, 0], u[:, 1], u[:, 2], u[:, 3]), params
@@ -74,30 +73,28 @@ _v_obs = jax.vmap(observation, in_axes=(0, None))
 
 
 @jax.jit
-def _step_next(key, state, actions, needs_reset, params):
+def _step_next(u, state, actions, needs_reset, params):
     """Next-step autoreset: games that ended last step restart now and ignore the action."""
-    key, sub = jax.random.split(key)
-    new, fresh, reward, term, trunc, info = _transitions(sub, state, actions, params)
+    new, fresh, reward, term, trunc, info = _transitions(u, state, actions, params)
     state = _where(needs_reset, fresh, new)
     obs = _v_obs(state, params)
     reward = jnp.where(needs_reset, 0.0, reward)
     term, trunc = term & ~needs_reset, trunc & ~needs_reset
     info = {k: jnp.where(needs_reset, jnp.zeros_like(v), v) for k, v in info.items()}
     info["attacker"] = state.attacker
-    return key, state, _pack(obs, reward, term, trunc, info), term | trunc
+    return state, _pack(obs, reward, term, trunc, info), term | trunc
 
 
 @jax.jit
-def _step_same(key, state, actions, params):
+def _step_same(u, state, actions, params):
     """Same-step autoreset (SB3's): the returned obs of an ended game is its next game's."""
-    key, sub = jax.random.split(key)
-    new, fresh, reward, term, trunc, info = _transitions(sub, state, actions, params)
+    new, fresh, reward, term, trunc, info = _transitions(u, state, actions, params)
     final_obs = _v_obs(new, params)
     info = dict(info, attacker=state.attacker)
     done = term | trunc
     state = _where(done, fresh, new)
     obs = jnp.where(done[:, None], _v_obs(fresh, params), final_obs)
-    return key, state, _pack(obs, reward, term, trunc, info), final_obs
+    return state, _pack(obs, reward, term, trunc, info), final_obs
 
 
 def _actions(actions: Any) -> np.ndarray:
@@ -127,16 +124,18 @@ class GameBatch:
         self.params = make_params(self.instance, attacker, obs=env_obs_config(obs), **game_options)
         self.obs_size = self.params.observation_size
         self.names = attacker_names()
-        self._count = jnp.zeros(num_envs)
-        self._key = jax.random.key(0)
+        self.rng = np.random.default_rng()
         self.state = None
         self._needs_reset: jax.Array | None = None
         self.render_mode = None
 
+    def _uniforms(self, width: int) -> np.ndarray:
+        return self.rng.random((self.num_envs, width), dtype=np.float32)
+
     def reset(self, seed: int | None = None) -> np.ndarray:
         if seed is not None:
-            self._key = jax.random.key(seed)
-        self._key, self.state, obs = _reset_all(self._key, self.params, self._count)
+            self.rng = np.random.default_rng(seed)
+        self.state, obs = _reset_all(self._uniforms(3), self.params)
         self._needs_reset = None
         return np.array(obs)  # a writable copy
 
@@ -149,14 +148,14 @@ class GameBatch:
         """Next-step autoreset; which games restart is kept on the device between steps."""
         if self._needs_reset is None:
             self._needs_reset = jnp.zeros(self.num_envs, bool)
-        self._key, self.state, packed, self._needs_reset = _step_next(
-            self._key, self.state, _actions(actions), self._needs_reset, self.params
+        self.state, packed, self._needs_reset = _step_next(
+            self._uniforms(7), self.state, _actions(actions), self._needs_reset, self.params
         )
         return self.unpack(packed)
 
     def step_same(self, actions: np.ndarray):
-        self._key, self.state, packed, final_obs = _step_same(
-            self._key, self.state, _actions(actions), self.params
+        self.state, packed, final_obs = _step_same(
+            self._uniforms(7), self.state, _actions(actions), self.params
         )
         return (*self.unpack(packed), final_obs)
 
