@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import math
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -66,6 +67,26 @@ def flatten(metrics: dict[str, Any], models: list[str], present: np.ndarray) -> 
     return row
 
 
+def _summary_writer_class():
+    """tensorboardX's ``SummaryWriter``, imported without torch.
+
+    tensorboardX imports torch when it is installed (as the ``bench`` extra installs it),
+    only to accept torch tensors, which patrolrl never passes; that import costs about 1.5 s
+    of every run's start. Unless torch is loaded already, it is hidden for the duration of
+    the import (and importable again afterwards).
+    """
+    if "torch" in sys.modules:
+        from tensorboardX import SummaryWriter
+
+        return SummaryWriter
+    sys.modules["torch"] = None  # type: ignore[assignment]
+    try:
+        from tensorboardX import SummaryWriter
+    finally:
+        del sys.modules["torch"]
+    return SummaryWriter
+
+
 class MetricsLogger:
     def __init__(
         self, run_dir: Path, models: list[str], present: np.ndarray, resume_steps: int | None
@@ -85,7 +106,7 @@ class MetricsLogger:
         self.writer.writerows(rows)
         self.fh.flush()
         try:
-            from tensorboardX import SummaryWriter
+            SummaryWriter = _summary_writer_class()
 
             self.tb = SummaryWriter(str(run_dir / "tb"))
         except ImportError:  # pragma: no cover - tensorboardX is a dependency
