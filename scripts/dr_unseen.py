@@ -50,7 +50,7 @@ def main() -> None:
         }
     lines = ["| instance | patroller | " + " | ".join(MODELS) + " | mean | worst |"]
     lines.append("|---" * (len(MODELS) + 4) + "|")
-    for name, r in rows.items():
+    for r in rows.values():
         for label, key in (("DR-PPO (train defaults)", "dr"), ("MI-P", "mip")):
             v = np.array([c["mean_return"] for c in r[key]])
             lines.append(
