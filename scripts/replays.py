@@ -19,16 +19,17 @@ from patrolrl.provenance import git_commit
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--patroller", default="results/table1/runs/DR-PPO-adaptive")
+    ap.add_argument("--patroller", default="results/table1/runs/DR-PPO-belief")
     ap.add_argument("--out", default="results/replay")
     args = ap.parse_args()
     out = Path(args.out)
     jobs = {
         "example.html": ["--attacker", "dr", "--games", "10", "--seed", "1"],
-        # Seeds picked (among 0-11) to show games with several captures, not typical ones:
-        # the typical figures are the mean returns of Table I.
-        "dr_vs_MIA.gif": ["--attacker", "MIA", "--seed", "5", "--seconds-per-game", "15"],
-        "dr_vs_MVA.gif": ["--attacker", "MVA", "--seed", "10", "--seconds-per-game", "15"],
+        # Seed 0 against MIA; against MVA seed 1, because the game of seed 0 lost its first
+        # attack. Of the games of seeds 0-11, 8 of 12 against MIA and 11 of 12 against MVA
+        # ran to the horizon with about 150 captures; Table I has the means.
+        "dr_vs_MIA.gif": ["--attacker", "MIA", "--seed", "0", "--seconds-per-game", "15"],
+        "dr_vs_MVA.gif": ["--attacker", "MVA", "--seed", "1", "--seconds-per-game", "15"],
     }
     rows = []
     for name, flags in jobs.items():
@@ -57,8 +58,10 @@ def main() -> None:
             "",
             f"Made by `python {' '.join(sys.argv)}` at commit {git_commit()} on the project's "
             "2-core CPU machine. Open `example.html` in any browser: it is one self-contained "
-            "file (see docs/replay.md). The GIFs' seeds were picked among 0-11 to show games "
-            "with several captures; they are not typical games (Table I has the means).",
+            "file (see docs/replay.md). The GIFs show seed 0 against MIA and seed 1 against "
+            "MVA (seed 0's game against MVA lost its first attack); of seeds 0-11, 8 of 12 "
+            "games against MIA and 11 of 12 against MVA ran to the horizon. Table I has the "
+            "means.",
             "",
             "| file | command | wall time | what it wrote |",
             "|---|---|---|---|",
