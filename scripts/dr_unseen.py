@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from pathlib import Path
 
@@ -20,7 +19,7 @@ from patrolrl.experiments.reproduce import MODELS
 from patrolrl.fileio import atomic_write_text
 from patrolrl.game import make_params
 from patrolrl.patrollers import get_patroller, max_idleness_patroller
-from patrolrl.provenance import git_commit, machine_info
+from patrolrl.provenance import script_record
 
 
 def main() -> None:
@@ -64,14 +63,7 @@ def main() -> None:
             f"| | ratio to MI-P | | | | | | | {d.mean() / m.mean():.1f}x | "
             f"{d.min() / m.min():.1f}x |"
         )
-    record = {
-        "command": "python " + " ".join(sys.argv),
-        "commit": git_commit(),
-        "wall_seconds": time.perf_counter() - t0,
-        "episodes": args.episodes,
-        "rows": rows,
-        "machine": machine_info(),
-    }
+    record = script_record(time.perf_counter() - t0, episodes=args.episodes, rows=rows)
     atomic_write_text(out / "dr_unseen.json", json.dumps(record, indent=1) + "\n")
     atomic_write_text(out / "dr_unseen.md", "\n".join(lines) + "\n")
     print("\n".join(lines))

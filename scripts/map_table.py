@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from pathlib import Path
 
@@ -21,7 +20,7 @@ from patrolrl.fileio import atomic_write_text
 from patrolrl.game import make_params
 from patrolrl.instances import DEADLINE_MODES, example_maps, load_instance
 from patrolrl.patrollers import max_idleness_patroller
-from patrolrl.provenance import git_commit, machine_info
+from patrolrl.provenance import script_record
 
 
 def main() -> None:
@@ -74,15 +73,9 @@ def main() -> None:
             )
             + f" | {cells['MIA']['mean_length']:.1f} |"
         )
-    record = {
-        "command": "python " + " ".join(sys.argv),
-        "commit": git_commit(),
-        "wall_seconds": wall,
-        "episodes": args.episodes,
-        "attribute_seed": args.attribute_seed,
-        "rows": rows,
-        "machine": machine_info(),
-    }
+    record = script_record(
+        wall, episodes=args.episodes, attribute_seed=args.attribute_seed, rows=rows
+    )
     atomic_write_text(out / "maps.json", json.dumps(record, indent=1) + "\n")
     atomic_write_text(out / "maps_table.md", "\n".join(lines) + "\n")
     print("\n".join(lines))

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from pathlib import Path
 
@@ -20,7 +19,7 @@ from patrolrl.fileio import atomic_write_text
 from patrolrl.game import make_params
 from patrolrl.instances import generate_instance
 from patrolrl.patrollers import max_idleness_patroller
-from patrolrl.provenance import git_commit, machine_info
+from patrolrl.provenance import script_record
 
 
 def main() -> None:
@@ -56,17 +55,14 @@ def main() -> None:
         )
     lines.append("| **mean** | " + " | ".join(f"**{v:.2f}**" for v in mean) + " |")
     lines.append("| paper (Table I) | " + " | ".join(f"{v}" for v in PAPER_MIP) + " |")
-    record = {
-        "command": "python " + " ".join(sys.argv),
-        "commit": git_commit(),
-        "wall_seconds": wall,
-        "episodes": args.episodes,
-        "seeds": seeds,
-        "mean": mean.tolist(),
-        "paper": list(PAPER_MIP),
-        "cells": rows,
-        "machine": machine_info(),
-    }
+    record = script_record(
+        wall,
+        episodes=args.episodes,
+        seeds=seeds,
+        mean=mean.tolist(),
+        paper=list(PAPER_MIP),
+        cells=rows,
+    )
     atomic_write_text(out / "mip.json", json.dumps(record, indent=1) + "\n")
     atomic_write_text(out / "mip_table.md", "\n".join(lines) + "\n")
     print("\n".join(lines))

@@ -79,3 +79,15 @@ def machine_info() -> dict[str, Any]:
     except OSError:
         pass
     return info
+
+
+def script_record(wall_seconds: float, **fields: Any) -> dict[str, Any]:
+    """What a results script writes beside its figures: the command that ran (``sys.argv``),
+    the commit, the wall time, the script's own ``fields``, and the machine."""
+    return {
+        "command": "python " + " ".join(sys.argv),
+        "commit": git_commit(),
+        "wall_seconds": wall_seconds,
+        **fields,
+        "machine": machine_info(),
+    }
