@@ -76,10 +76,10 @@ def teacher_dirs(paths: Sequence[str | Path]) -> list[Path]:
 
 
 def _model_of(run_dir: Path) -> str:
-    import json
+    """The attacker setting a run was trained against, read as every run is read."""
+    from patrolrl.training.policy import read_run
 
-    data = json.loads((run_dir / "config.json").read_text())
-    return str(data.get("config", {}).get("attacker", "")).upper()
+    return read_run(run_dir)[0].attacker.upper()
 
 
 def load_teachers(
