@@ -8,6 +8,7 @@ import typer
 
 from patrolrl.cli import (
     evaluate_cmd,
+    exploit_cmd,
     instance_cmd,
     plot_cmd,
     replay_cmd,
@@ -65,7 +66,7 @@ app.add_typer(instance_cmd.app, name="instance")
 app.command("evaluate")(evaluate_cmd.evaluate)
 
 
-for _module in (train_cmd, plot_cmd, reproduce_cmd, replay_cmd):
+for _module in (train_cmd, plot_cmd, reproduce_cmd, replay_cmd, exploit_cmd):
     _module.register(app)
 
 

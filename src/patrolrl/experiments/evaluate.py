@@ -16,6 +16,7 @@ from typing import Any
 import jax
 import numpy as np
 
+from patrolrl.adversaries.learned import LearnedAttacker, learned_slot, with_learned_attackers
 from patrolrl.experiments.rollout import make_episode_runner
 from patrolrl.game.attackers import attacker_index
 from patrolrl.game.types import EnvParams
@@ -45,7 +46,7 @@ class CellResult:
 def evaluate(
     patroller: Patroller | Any,
     params: EnvParams,
-    attackers: Sequence[str],
+    attackers: Sequence[str | LearnedAttacker],
     episodes: int = 5000,
     seed: int = 0,
     name: str = "patroller",
@@ -57,8 +58,11 @@ def evaluate(
     ``patroller`` is an ``act`` function or a ``PatrollerSpec`` (whose shared ``apply`` and
     ``policy`` data let policies of one shape share a compiled program).
 
-    The games of attacker ``a`` use the key ``fold_in(key(seed), a)``, so a cell's figure does
-    not depend on which other attackers are evaluated beside it.
+    An attacker is a model name or a trained attacker
+    (:class:`~patrolrl.adversaries.learned.LearnedAttacker`), which plays in the game's first
+    learned slot. The games of attacker ``a`` use the key ``fold_in(key(seed), a)`` (``a`` the
+    model index, or the learned slot), so a cell's figure does not depend on which other
+    attackers are evaluated beside it.
     """
     if episodes < 1:
         raise ValueError("episodes must be >= 1")
@@ -67,12 +71,16 @@ def evaluate(
     horizon = int(params.horizon)
     results = []
     with progress_bar(show_progress) as bar:
-        for name_a in attackers:
-            idx = attacker_index(name_a)
+        for attacker in attackers:
+            if isinstance(attacker, LearnedAttacker):
+                name_a, idx = attacker.name, learned_slot(0)
+                cell_params = with_learned_attackers(params, [attacker])
+            else:
+                name_a, idx, cell_params = attacker.upper(), attacker_index(attacker), params
             task = bar.add_task(f"{name} vs {name_a}", total=episodes)
-            carry = init(jax.random.fold_in(jax.random.key(seed), idx), idx, params)
+            carry = init(jax.random.fold_in(jax.random.key(seed), idx), idx, cell_params)
             for _ in range(0, horizon + chunk, chunk):
-                carry = advance(carry, params, policy)
+                carry = advance(carry, cell_params, policy)
                 heartbeat()
                 done = int(carry.done.sum())
                 bar.update(task, completed=done)
@@ -84,7 +92,7 @@ def evaluate(
             results.append(
                 CellResult(
                     patroller=name,
-                    attacker=name_a.upper(),
+                    attacker=name_a,
                     episodes=episodes,
                     mean_return=float(returns.mean()),
                     stderr=float(returns.std(ddof=1) / np.sqrt(episodes)) if episodes > 1 else 0.0,

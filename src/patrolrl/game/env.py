@@ -22,7 +22,14 @@ import numpy as np
 from scipy.sparse.csgraph import shortest_path
 
 from patrolrl.errors import PatrolError
-from patrolrl.game.attackers import AttackerView, attacker_index, attacker_names, pick_target
+from patrolrl.game.attackers import (
+    AttackerView,
+    attacker_index,
+    attacker_names,
+    attacker_observation,
+    learned_pick,
+    pick_target,
+)
 from patrolrl.game.belief import belief_posterior, init_belief, update_belief
 from patrolrl.game.types import (
     EnvParams,
@@ -257,6 +264,17 @@ def transition(
         draw=draws.target,
     )
     picked, can_pick = pick_target(state.attacker, view)
+    num_models = len(attacker_names())
+    learned = state.attacker >= num_models
+    if params.attacker_policy is not None:
+        slot = jnp.clip(state.attacker - num_models, 0)
+        member = jax.tree.map(lambda x: x[slot], params.attacker_policy_params)
+        obs_a = attacker_observation(t - deadline, view, params.attack_times)
+        own = learned_pick(params.attacker_policy, member, obs_a, view)
+        picked = jnp.where(learned, own, picked)
+        can_pick = jnp.where(learned, jnp.any(view.allowed), can_pick)
+    else:  # a learned slot without a policy: the driver starts its attacks (start_attack)
+        can_pick = can_pick & ~learned
     start = (target < 0) & (t >= deadline) & ~failed & can_pick
     target = jnp.where(start, picked, target)
     end = jnp.where(start, t + params.attack_times[picked], end)
@@ -295,6 +313,18 @@ def transition(
         "length": n,
     }
     return new_state, reward.astype(t.dtype), terminated, truncated, info
+
+
+def attack_pending(state: EnvState) -> jax.Array:
+    """Whether the attacker is asked now: no attack under way and ``t >= deadline``."""
+    return (state.target < 0) & (state.t >= state.deadline)
+
+
+def start_attack(state: EnvState, target: jax.Array, params: EnvParams) -> EnvState:
+    """Start an attack on ``target`` now, as step 4 of a transition does: what a driver
+    calls for a learned attacker that decides outside the game (see ``EnvParams``)."""
+    target = jnp.asarray(target, jnp.int32)
+    return state.replace(target=target, end=state.t + params.attack_times[target])
 
 
 def step(

@@ -83,6 +83,13 @@ class EnvParams:
         horizon: H, the number of transitions after which a game is truncated.
         obs: the observation layout (static).
         pass_through: whether vertices on a shortest path count as visited (static).
+        attacker_policy_params: the parameters of the learned attackers (SPEC section 3),
+            stacked along a leading axis, one per learned slot; None without any.
+        attacker_policy: the learned attackers' shared ``logits(policy, obs, allowed)``
+            (static; see :mod:`patrolrl.game.attackers`), or None. A game whose model index
+            is ``A + l`` (past the ``A`` registered models) faces learned attacker ``l``;
+            without a policy such a game never starts an attack by itself, and a driver
+            starts them (:func:`patrolrl.game.env.start_attack`).
     """
 
     dist: jax.Array
@@ -100,8 +107,10 @@ class EnvParams:
     failure_penalty: jax.Array
     stay_scale: jax.Array
     horizon: jax.Array
+    attacker_policy_params: Any = None
     obs: ObsConfig = struct.field(pytree_node=False, default=ObsConfig())
     pass_through: bool = struct.field(pytree_node=False, default=False)
+    attacker_policy: Any = struct.field(pytree_node=False, default=None)
 
     @property
     def num_vertices(self) -> int:

@@ -194,6 +194,68 @@ def value_loss(
     return 0.5 * jnp.mean(err)
 
 
+def ppo_objective(
+    logits: jax.Array, value: jax.Array, mb: dict[str, jax.Array], config: Any
+) -> tuple[jax.Array, jax.Array, dict[str, jax.Array]]:
+    """PPO's loss on a minibatch: ``(loss, log-probabilities of every action, metrics)``.
+
+    ``mb`` holds the rollout's ``action``, ``logp``, ``value``, ``adv`` and ``target``;
+    ``config`` gives ``clip_eps``, ``clip_value``, ``vf_coef`` and ``ent_coef``. The patroller's
+    and the attacker's trainers (:mod:`patrolrl.adversaries.train`) share it.
+    """
+    logp_all = jax.nn.log_softmax(logits)
+    logp = jnp.take_along_axis(logp_all, mb["action"][:, None], 1)[:, 0]
+    ratio = jnp.exp(logp - mb["logp"])
+    actor = clipped_surrogate(ratio, mb["adv"], config.clip_eps)
+    v_loss = value_loss(value, mb["value"], mb["target"], config.clip_eps, config.clip_value)
+    probs = jnp.exp(logp_all)
+    entropy = -jnp.mean(jnp.sum(jnp.where(probs > 0, probs * logp_all, 0.0), -1))
+    total = actor + config.vf_coef * v_loss - config.ent_coef * entropy
+    return (
+        total,
+        logp_all,
+        {
+            "loss": total,
+            "actor_loss": actor,
+            "value_loss": v_loss,
+            "entropy": entropy,
+            "approx_kl": jnp.mean((ratio - 1) - (logp - mb["logp"])),
+            "clip_frac": jnp.mean(jnp.abs(ratio - 1) > config.clip_eps),
+        },
+    )
+
+
+def run_epochs(
+    ts: TrainState,
+    batch: dict[str, jax.Array],
+    loss_fn: Callable[[Any, dict[str, jax.Array]], tuple[jax.Array, dict]],
+    rng: jax.Array,
+    config: Any,
+) -> tuple[TrainState, jax.Array, dict[str, jax.Array]]:
+    """``config.update_epochs`` passes over ``batch`` (flat samples) in
+    ``config.num_minibatches`` shuffled minibatches: ``(train state, rng, losses)``."""
+    grad_fn = jax.value_and_grad(loss_fn, has_aux=True)
+    size = jax.tree.leaves(batch)[0].shape[0]
+
+    def epoch(carry, _):
+        ts, rng = carry
+        rng, k_perm = jax.random.split(rng)
+        perm = jax.random.permutation(k_perm, size)
+        mbs = jax.tree.map(
+            lambda x: x[perm].reshape((config.num_minibatches, -1) + x.shape[1:]), batch
+        )
+
+        def minibatch(ts, mb):
+            (_, aux), grads = grad_fn(ts.params, mb)
+            return ts.apply_gradients(grads=grads), aux
+
+        ts, aux = jax.lax.scan(minibatch, ts, mbs)
+        return (ts, rng), aux
+
+    (ts, rng), losses = jax.lax.scan(epoch, (ts, rng), None, config.update_epochs)
+    return ts, rng, losses
+
+
 def _segment_mean(x: jax.Array, mask: jax.Array) -> jax.Array:
     """Mean of ``x`` over ``mask`` (True entries) for each of the A masks ``(A, ...)``."""
     n = jnp.sum(mask, axis=tuple(range(1, mask.ndim)))
@@ -333,52 +395,16 @@ def make_learner(
 
         def loss_fn(params, mb):
             logits, value = net.apply(params, mb["obs"], action_mask)
-            logp_all = jax.nn.log_softmax(logits)
-            logp = jnp.take_along_axis(logp_all, mb["action"][:, None], 1)[:, 0]
-            ratio = jnp.exp(logp - mb["logp"])
-            actor = clipped_surrogate(ratio, mb["adv"], config.clip_eps)
-            v_loss = value_loss(
-                value, mb["value"], mb["target"], config.clip_eps, config.clip_value
-            )
-            probs = jnp.exp(logp_all)
-            entropy = -jnp.mean(jnp.sum(jnp.where(probs > 0, probs * logp_all, 0.0), -1))
-            total = actor + config.vf_coef * v_loss - config.ent_coef * entropy
+            total, logp_all, aux = ppo_objective(logits, value, mb, config)
             if teachers is not None:
                 distill = jnp.mean(mb["distill_w"] * kl_to_teacher(mb["teacher_logp"], logp_all))
                 total = total + config.distill_coef * distill
             else:
                 distill = jnp.zeros(())
-            kl = jnp.mean((ratio - 1) - (logp - mb["logp"]))
-            clip_frac = jnp.mean(jnp.abs(ratio - 1) > config.clip_eps)
-            return total, {
-                "loss": total,
-                "actor_loss": actor,
-                "value_loss": v_loss,
-                "entropy": entropy,
-                "approx_kl": kl,
-                "clip_frac": clip_frac,
-                "distill_loss": distill,
-                "distill_share": jnp.mean(mb["distill_w"]),
-            }
+            aux.update(loss=total, distill_loss=distill, distill_share=jnp.mean(mb["distill_w"]))
+            return total, aux
 
-        grad_fn = jax.value_and_grad(loss_fn, has_aux=True)
-
-        def epoch(carry, _):
-            ts, rng = carry
-            rng, k_perm = jax.random.split(rng)
-            perm = jax.random.permutation(k_perm, config.batch_size)
-            mbs = jax.tree.map(
-                lambda x: x[perm].reshape((config.num_minibatches, -1) + x.shape[1:]), batch
-            )
-
-            def minibatch(ts, mb):
-                (_, aux), grads = grad_fn(ts.params, mb)
-                return ts.apply_gradients(grads=grads), aux
-
-            ts, aux = jax.lax.scan(minibatch, ts, mbs)
-            return (ts, rng), aux
-
-        (ts, rng), losses = jax.lax.scan(epoch, (ts, rng), None, config.update_epochs)
+        ts, rng, losses = run_epochs(ts, batch, loss_fn, rng, config)
 
         # ---------------------------------------------------------- statistics
         finished = traj["done"][None] & model_masks
