@@ -47,7 +47,6 @@ def sight_mask(num_vertices: int, sees: str) -> np.ndarray:
     return mask
 
 
-@functools.cache
 def attacker_logits(
     num_vertices: int,
     hidden: tuple[int, ...],
@@ -59,6 +58,20 @@ def attacker_logits(
     """The :data:`~patrolrl.game.attackers.AttackerPolicy` shared by every attacker network
     of one shape (cached, so that games with different attackers compile once); ``greedy``
     puts all the mass on the most likely target; ``sees`` is :func:`sight_mask`'s."""
+    return _attacker_logits(
+        int(num_vertices), tuple(hidden), activation, float(obs_clip), bool(greedy), sees
+    )
+
+
+@functools.cache
+def _attacker_logits(
+    num_vertices: int,
+    hidden: tuple[int, ...],
+    activation: str,
+    obs_clip: float,
+    greedy: bool,
+    sees: str,
+) -> AttackerPolicy:
     from patrolrl.training.networks import ActorCritic
 
     net = ActorCritic(num_vertices, hidden, activation)
