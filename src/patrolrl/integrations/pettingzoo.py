@@ -1,0 +1,152 @@
+"""The two-sided game as a PettingZoo ``ParallelEnv``: a patroller and an attacker that learn.
+
+:class:`PatrolParallelEnv` has the agents ``patroller`` and ``attacker``. Both act at every
+step; the attacker is asked only where SPEC section 3 asks a learned attacker (no attack
+under way and ``t >= deadline``), and its observation is a dict with the ``observation`` a
+watching intruder sees and an ``action_mask`` that is all zeros where it is not asked (its
+action is then ignored) and otherwise allows every vertex but the patroller's.
+
+One step is one transition of the JAX engine (:func:`patrolrl.game.env.transition`): the
+attacker's answer to the last state starts its attack (as step 4 of the transition that led
+to that state would have), then the patroller moves. The game is the engine's, on the same
+random draws: a test plays both with the same policies and compares them. Rewards are zero-sum:
+the patroller gets ``r`` per capture, the attacker ``-r``.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+from typing import Any
+
+import gymnasium as gym
+import jax
+import jax.numpy as jnp
+import numpy as np
+from pettingzoo import ParallelEnv
+
+from patrolrl.adversaries.env import attacker_view
+from patrolrl.game.attackers import attacker_names, attacker_observation_size
+from patrolrl.game.env import attack_pending, make_params, reset, start_attack, step
+from patrolrl.game.types import EnvParams, EnvState
+from patrolrl.gym_env import env_instance, env_obs_config
+from patrolrl.instances import Instance
+
+PATROLLER, ATTACKER = "patroller", "attacker"
+
+
+@functools.cache
+def _programs() -> tuple[Any, Any, Any]:
+    """The jitted reset, step and attacker view, shared by every env (params are data)."""
+    return jax.jit(reset), jax.jit(_step), jax.jit(attacker_view)
+
+
+def _step(key: jax.Array, state: EnvState, action: jax.Array, target: jax.Array, params: EnvParams):
+    """Start the attacker's attack if it was asked, then one transition."""
+    asked = attack_pending(state)
+    state = jax.tree.map(
+        lambda a, s: jnp.where(asked, a, s), start_attack(state, target, params), state
+    )
+    return step(key, state, action, params)
+
+
+class PatrolParallelEnv(ParallelEnv):
+    """The patrolling game between a patroller and an attacker, both learning.
+
+    Args:
+        instance: an :class:`Instance`, a path or a bundled map name (by default the
+            generated 10-vertex instance of seed 0).
+        instance_seed, deadlines, obs: as for ``gym.make("patrolrl/Patrol-v0")``.
+        Other keywords are the game options of :func:`patrolrl.game.make_params`.
+    """
+
+    metadata = {"name": "patrolrl_patrol_v0", "render_modes": []}
+
+    def __init__(
+        self,
+        instance: Instance | str | os.PathLike[str] | None = None,
+        *,
+        instance_seed: int = 0,
+        deadlines: str = "scaled",
+        obs: Any = None,
+        **game_options: Any,
+    ) -> None:
+        self.instance = env_instance(instance, instance_seed, deadlines)
+        self.params = make_params(self.instance, "dr", obs=env_obs_config(obs), **game_options)
+        k = self.params.num_vertices
+        self.possible_agents = [PATROLLER, ATTACKER]
+        self.agents: list[str] = []
+        self._spaces = {
+            PATROLLER: gym.spaces.Box(-np.inf, np.inf, (self.params.observation_size,), np.float32),
+            ATTACKER: gym.spaces.Dict(
+                {
+                    "observation": gym.spaces.Box(
+                        -np.inf, np.inf, (attacker_observation_size(k),), np.float32
+                    ),
+                    "action_mask": gym.spaces.Box(0, 1, (k,), np.int8),
+                }
+            ),
+        }
+        self._actions = {a: gym.spaces.Discrete(k) for a in self.possible_agents}
+        self._slot = len(attacker_names())
+        self._key: jax.Array | None = None
+        self.state: EnvState | None = None
+
+    def observation_space(self, agent: str) -> gym.Space:
+        return self._spaces[agent]
+
+    def action_space(self, agent: str) -> gym.Space:
+        return self._actions[agent]
+
+    def _observe(self, obs: jax.Array) -> dict[str, Any]:
+        _, _, view = _programs()
+        a_obs, allowed = view(self.state, self.params)
+        asked = bool(attack_pending(self.state))
+        mask = np.asarray(allowed, np.int8) * np.int8(asked)
+        return {
+            PATROLLER: np.asarray(obs, np.float32),
+            ATTACKER: {"observation": np.asarray(a_obs, np.float32), "action_mask": mask},
+        }
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        if seed is not None or self._key is None:
+            self._key = jax.random.key(0 if seed is None else seed)
+        self._key, k = jax.random.split(self._key)
+        reset_j, _, _ = _programs()
+        obs, state = reset_j(k, self.params)
+        self.state = state.replace(attacker=jnp.asarray(self._slot, jnp.int32))
+        self.agents = list(self.possible_agents)
+        return self._observe(obs), {a: {} for a in self.agents}
+
+    def step(self, actions: dict[str, Any]):
+        if not self.agents:
+            raise RuntimeError("step() after the game ended: call reset()")
+        assert self.state is not None and self._key is not None
+        k = self.params.num_vertices
+        move = int(actions[PATROLLER])
+        if not 0 <= move < k:
+            raise ValueError(f"patroller: action {move} is not a vertex (0..{k - 1})")
+        asked = bool(attack_pending(self.state))
+        target = int(actions.get(ATTACKER, 0))
+        if asked and (not 0 <= target < k or target == int(self.state.pos)):
+            raise ValueError(f"attacker: target {target} is not allowed (see its action_mask)")
+        self._key, key = jax.random.split(self._key)
+        _, step_j, _ = _programs()
+        obs, self.state, reward, term, trunc, info = step_j(
+            key, self.state, move, target if asked else 0, self.params
+        )
+        r = float(reward)
+        done_term, done_trunc = bool(term), bool(trunc)
+        observations = self._observe(obs)
+        rewards = {PATROLLER: r, ATTACKER: -r}
+        terminations = {a: done_term for a in self.agents}
+        truncations = {a: done_trunc for a in self.agents}
+        infos = {a: {"captured": bool(info["captured"]), "attacked": asked} for a in self.agents}
+        if done_term or done_trunc:
+            self.agents = []
+        return observations, rewards, terminations, truncations, infos
+
+
+def parallel_env(**kwargs: Any) -> PatrolParallelEnv:
+    """PettingZoo's conventional constructor name."""
+    return PatrolParallelEnv(**kwargs)
