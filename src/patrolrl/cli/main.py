@@ -13,6 +13,7 @@ from patrolrl.cli import (
     plot_cmd,
     replay_cmd,
     reproduce_cmd,
+    robust_cmd,
     train_cmd,
 )
 from patrolrl.cli.common import set_argv
@@ -66,7 +67,7 @@ app.add_typer(instance_cmd.app, name="instance")
 app.command("evaluate")(evaluate_cmd.evaluate)
 
 
-for _module in (train_cmd, plot_cmd, reproduce_cmd, replay_cmd, exploit_cmd):
+for _module in (train_cmd, plot_cmd, reproduce_cmd, replay_cmd, exploit_cmd, robust_cmd):
     _module.register(app)
 
 

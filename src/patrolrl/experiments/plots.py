@@ -160,3 +160,20 @@ def plot_heatmap(
     fig.colorbar(im, ax=ax, label="log(1 + mean return)")
     ax.set_title(title)
     return _save(fig, out)
+
+
+def plot_robust(rows: Sequence[dict[str, Any]], out: str | Path, instance: str) -> Path:
+    """PSRO's rounds (``robust.csv``): the meta-game's value and the patrollers' mixed return
+    against each round's fresh best response."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    r = [row["round"] for row in rows]
+    ax.plot(r, [row["meta_value"] for row in rows], "o-", label="meta-game value")
+    ax.plot(
+        r, [row["vs_best_response"] for row in rows], "s-", label="meta-strategy vs best response"
+    )
+    ax.set_xlabel("round")
+    ax.set_ylabel("patroller's mean return")
+    ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
+    ax.set_title(f"PSRO on {instance}")
+    ax.legend()
+    return _save(fig, out)

@@ -206,6 +206,9 @@ def reset_from_draws(draws: ResetDraws, params: EnvParams) -> EnvState:
         captures=jnp.zeros((), jnp.int32),
         t_cap=jnp.zeros((), fdt),
         v_cap=jnp.full((), -1, jnp.int32),
+        # The start vertex's draw leaves a fraction that is uniform and independent of the
+        # vertex: the game's coin costs no extra draw, so every random stream stays as it was.
+        coin=jnp.mod(draws.pos * num_real, 1.0).astype(fdt),
         belief=init_belief(params) if params.obs.belief else None,
     )
 
@@ -303,6 +306,7 @@ def transition(
         captures=state.captures + captured.astype(jnp.int32),
         t_cap=jnp.where(captured, t, state.t_cap),
         v_cap=jnp.where(captured, j, state.v_cap),
+        coin=state.coin,
         belief=belief,
     )
     info = {

@@ -131,7 +131,9 @@ class EnvState:
     """One game's state (SPEC section 2). ``target == -1`` means no attack is under way.
 
     ``t_cap`` and ``v_cap`` are the time and vertex of the last capture (0 and -1 before the
-    first, SPEC section 4). ``belief`` is the patroller's Bayes filter over the attacker
+    first, SPEC section 4). ``coin`` is a U[0, 1) number fixed for the whole game, the
+    patroller's own (a mixture of policies draws its member with it, once per game); the
+    game never reads it. ``belief`` is the patroller's Bayes filter over the attacker
     models when the observation has the belief block, else None.
     """
 
@@ -148,6 +150,7 @@ class EnvState:
     captures: jax.Array
     t_cap: jax.Array
     v_cap: jax.Array
+    coin: jax.Array
     belief: Any = None
 
     @property

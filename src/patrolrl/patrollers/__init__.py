@@ -48,12 +48,16 @@ class PatrollerSpec:
 
 
 def get_patroller(name: str | os.PathLike[str], greedy: bool = False) -> PatrollerSpec:
-    """Resolve ``mip``, ``random`` or a training run directory."""
+    """Resolve ``mip``, ``random``, a training run directory or a mixture directory."""
     text = os.fspath(name)
     if text.lower() in BASELINES:
         return PatrollerSpec(DISPLAY_NAMES[text.lower()], BASELINES[text.lower()])
     if os.path.isdir(text):
         from patrolrl.patrollers.learned import load_patroller
+        from patrolrl.patrollers.mixture import MIXTURE, load_mixture
+
+        if os.path.exists(os.path.join(text, MIXTURE)):
+            return load_mixture(text, greedy=greedy)
 
         return load_patroller(text, greedy=greedy)
     raise PatrolError(

@@ -22,6 +22,7 @@ from rich.progress import TextColumn
 from patrolrl.errors import PatrolError
 from patrolrl.fileio import atomic_write_text
 from patrolrl.game.attackers import attacker_names
+from patrolrl.game.types import EnvParams
 from patrolrl.instances import Instance
 from patrolrl.progress import progress_bar
 from patrolrl.provenance import git_commit, machine_info
@@ -58,11 +59,18 @@ def train_run(
     show_progress: bool = True,
     command: str | None = None,
     stop_after_steps: int | None = None,
+    env_params: EnvParams | None = None,
+    dr: DRSetting | None = None,
+    model_names: list[str] | None = None,
 ) -> RunResult:
     """Train (or resume) the run in ``run_dir``.
 
     ``stop_after_steps`` stops early (with a checkpoint) once that many env steps are done,
     to train in pieces; ``--resume`` continues.
+
+    ``env_params``, ``dr`` and ``model_names`` replace the game, the attacker draw and the
+    attackers' names that the config implies (an experiment whose opponents include
+    learned attackers gives them; a resume must give them again).
     """
     run_dir = Path(run_dir)
     if resume:
@@ -72,10 +80,10 @@ def train_run(
             f"--out: {run_dir} already holds a run; use --resume {run_dir} or another --out"
         )
     config.validate()
-    models = attacker_names()
-    dr = DRSetting.from_config(config)
+    models = model_names or attacker_names()
+    dr = dr or DRSetting.from_config(config)
     present = np.asarray(dr.base_weights) > 0
-    env_params = env_params_for(config, instance)
+    env_params = env_params if env_params is not None else env_params_for(config, instance)
     teachers = load_teachers(config.teachers, instance, env_params) if config.teachers else None
     init, update = make_learner(config, env_params, teachers)
     init_j = jax.jit(init)
