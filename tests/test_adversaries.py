@@ -35,7 +35,7 @@ def cycle(key, obs, state, params):
 
 
 def game_for(inst, **options):
-    return AttackerGame(make_params(inst, "dr", **options), stateless_apply(cycle))
+    return AttackerGame.create(make_params(inst, "dr", **options), stateless_apply(cycle))
 
 
 def test_reset_stops_at_the_first_decision():
@@ -148,7 +148,7 @@ def test_sight_masks():
 
 def test_training_writes_a_loadable_attacker_and_resumes(tmp_path):
     inst = generate_instance(5, 0)
-    game = AttackerGame(make_params(inst, "dr"), stateless_apply(max_idleness_patroller))
+    game = AttackerGame.create(make_params(inst, "dr"), stateless_apply(max_idleness_patroller))
     cfg = AttackerConfig(total_steps=4 * 256, num_envs=32, num_steps=8, checkpoint_every=2)
     status = train_attacker(cfg, game, tmp_path / "a", show_progress=False)
     assert status["finished"] and status["steps"] == 4 * 256

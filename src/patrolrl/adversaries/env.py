@@ -69,24 +69,41 @@ class Ended:
     final_obs: jax.Array  # the attacker's observation of the final state
 
 
+@struct.dataclass
 class AttackerGame:
     """One instance's game against a fixed patroller mixture, from the attacker's side.
 
     ``params`` is the game (its attacker setting is ignored: every game faces the learned
     attacker); ``apply`` and ``policies`` the patroller, ``policies`` stacked ``(P, ...)`` (or
-    None for a baseline); ``weights`` ``(P,)`` the mixture. The methods are pure and vmap
-    over games.
+    None for a baseline); ``weights`` ``(P,)`` the mixture. It is a pytree whose only static
+    part is ``apply``, so one compiled trainer serves every patroller of one network shape.
+    The methods are pure and vmap over games. Build it with :meth:`create`.
     """
 
-    def __init__(
-        self, params: EnvParams, apply: Apply, policies: Any = None, weights: Any = None
-    ) -> None:
-        self.params = params.replace(attacker_policy=None, attacker_policy_params=None)
-        self.apply = apply
-        self.policies = policies
-        self.weights = jnp.ones(1) if weights is None else jnp.asarray(weights, jnp.float32)
-        self.slot = len(attacker_names())  # a learned slot without a policy: we decide
-        self.num_vertices = params.num_vertices
+    params: EnvParams
+    policies: Any
+    weights: jax.Array
+    apply: Apply = struct.field(pytree_node=False)
+
+    @staticmethod
+    def create(
+        params: EnvParams, apply: Apply, policies: Any = None, weights: Any = None
+    ) -> AttackerGame:
+        return AttackerGame(
+            params=params.replace(attacker_policy=None, attacker_policy_params=None),
+            policies=policies,
+            weights=jnp.ones(1) if weights is None else jnp.asarray(weights, jnp.float32),
+            apply=apply,
+        )
+
+    @property
+    def slot(self) -> int:
+        """The learned slot the games face (without a policy: this driver decides)."""
+        return len(attacker_names())
+
+    @property
+    def num_vertices(self) -> int:
+        return self.params.num_vertices
 
     @property
     def observation_size(self) -> int:

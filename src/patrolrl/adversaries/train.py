@@ -14,6 +14,8 @@ checkpoint every few updates, ``--resume`` from it, and the final ``attacker.msg
 from __future__ import annotations
 
 import csv
+import dataclasses
+import functools
 import json
 import time
 from collections.abc import Callable
@@ -122,28 +124,30 @@ class AttackerLearner:
 
 
 def make_attacker_learner(
-    config: AttackerConfig, game: AttackerGame
-) -> tuple[Callable[[jax.Array], AttackerLearner], Callable[[AttackerLearner], tuple]]:
-    """``(init(rng), update(learner))``, pure and jittable."""
+    config: AttackerConfig, num_vertices: int
+) -> tuple[
+    Callable[[jax.Array, AttackerGame], AttackerLearner],
+    Callable[[AttackerLearner, AttackerGame], tuple],
+]:
+    """``(init(rng, game), update(learner, game))``, pure and jittable, for games of
+    ``num_vertices`` (padded) vertices; the game is data, so one compilation serves every
+    patroller of one network shape."""
     config.validate()
     n = config.num_envs
-    net = ActorCritic(game.num_vertices, tuple(config.hidden), config.activation)
+    net = ActorCritic(num_vertices, tuple(config.hidden), config.activation)
     schedule = optax.linear_schedule(
         config.lr, 0.0, config.num_updates * config.update_epochs * config.num_minibatches
     )
     tx = optax.chain(
         optax.clip_by_global_norm(config.max_grad_norm), optax.adam(schedule, eps=1e-5)
     )
-    scale = 1.0 / jnp.maximum(game.params.capture_reward, 1e-6)
-    sight = jnp.asarray(sight_mask(game.num_vertices, config.sees))
-    v_reset = jax.vmap(game.reset)
-    v_step = jax.vmap(game.step_autoreset)
+    sight = jnp.asarray(sight_mask(num_vertices, config.sees))
 
-    def init(rng: jax.Array) -> AttackerLearner:
+    def init(rng: jax.Array, game: AttackerGame) -> AttackerLearner:
         rng, k_net, k_env = jax.random.split(rng, 3)
         size = game.observation_size
-        params = net.init(k_net, jnp.zeros(size), jnp.ones(game.num_vertices, bool))
-        obs, allowed, carry = v_reset(jax.random.split(k_env, n))
+        params = net.init(k_net, jnp.zeros(size), jnp.ones(num_vertices, bool))
+        obs, allowed, carry = jax.vmap(game.reset)(jax.random.split(k_env, n))
         obs = obs * sight
         return AttackerLearner(
             train_state=TrainState.create(apply_fn=net.apply, params=params, tx=tx),
@@ -159,8 +163,12 @@ def make_attacker_learner(
             steps=jnp.zeros((), jnp.int32),
         )
 
-    def update(learner: AttackerLearner) -> tuple[AttackerLearner, dict[str, jax.Array]]:
+    def update(
+        learner: AttackerLearner, game: AttackerGame
+    ) -> tuple[AttackerLearner, dict[str, jax.Array]]:
         ts, stats = learner.train_state, learner.obs_stats
+        scale = 1.0 / jnp.maximum(game.params.capture_reward, 1e-6)
+        v_step = jax.vmap(game.step_autoreset)
 
         def env_step(c, _):
             carry, obs, allowed, rng, ep_ret = c
@@ -264,6 +272,15 @@ def make_attacker_learner(
     return init, update
 
 
+@functools.cache
+def _programs(config: AttackerConfig, num_vertices: int) -> tuple[Any, Any]:
+    """The jitted ``init`` and ``update``, shared by every training of one config and size
+    (called with the seed and checkpoint period zeroed: the seed only enters through
+    ``init``'s key)."""
+    init, update = make_attacker_learner(config, num_vertices)
+    return jax.jit(init), jax.jit(update)
+
+
 def attacker_tree(learner: AttackerLearner) -> dict[str, Any]:
     """What playing a trained attacker needs: its network and observation statistics."""
     return {"params": learner.train_state.params, "obs_stats": learner.obs_stats}
@@ -310,9 +327,10 @@ def train_attacker(
             return status
     if not resume and (out / CHECKPOINT).exists():
         raise PatrolError(f"--out: {out} already holds an attacker's training; use --resume")
-    init, update = make_attacker_learner(config, game)
-    update_j = jax.jit(update)
-    learner = jax.jit(init)(jax.random.key(config.seed))
+    init_j, update_j = _programs(
+        dataclasses.replace(config, seed=0, checkpoint_every=1), game.num_vertices
+    )
+    learner = init_j(jax.random.key(config.seed), game)
     status: dict[str, Any] = {"finished": False, "wall_time": 0.0, "steps": 0}
     if resume and (out / CHECKPOINT).exists():
         learner = load_tree(out / CHECKPOINT, learner)
@@ -348,7 +366,7 @@ def train_attacker(
     with progress_bar(show_progress, info) as bar:
         task = bar.add_task(label, total=total, completed=int(learner.steps), info="compiling")
         while int(learner.updates) < config.num_updates:
-            learner, metrics = update_j(learner)
+            learner, metrics = update_j(learner, game)
             metrics = {k: float(v) for k, v in jax.device_get(metrics).items()}
             heartbeat()
             metrics["wall_time"] = wall_before + time.perf_counter() - t0

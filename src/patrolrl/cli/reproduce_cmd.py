@@ -45,6 +45,11 @@ def table1(
         None, "--dr-steps", help="Env steps per DR run (default 16M)."
     ),
     episodes: int | None = typer.Option(None, "--episodes", help="Games per cell (default 5000)."),
+    br_steps: int | None = typer.Option(
+        None,
+        "--br-steps",
+        help="Decisions of each row's best-response attacker, the BR column (default 400k).",
+    ),
     seed: int = typer.Option(0, "--seed", help="Seed of training and evaluation."),
     quick: bool = typer.Option(
         False, "--quick", help="A tiny budget: a smoke test of the pipeline."
@@ -55,7 +60,12 @@ def table1(
     """Table I and II, Fig. 2 and a heatmap: 6 specialists, the DR variants and MI-P."""
     from patrolrl.experiments.reproduce import reproduce_table1
 
-    for value, name in ((steps, "--steps"), (dr_steps, "--dr-steps"), (episodes, "--episodes")):
+    for value, name in (
+        (steps, "--steps"),
+        (dr_steps, "--dr-steps"),
+        (episodes, "--episodes"),
+        (br_steps, "--br-steps"),
+    ):
         if value is not None:
             check_positive(value, name)
     seeds = _seeds(instance_seeds) if instance_seeds is not None else [instance_seed]
@@ -72,6 +82,7 @@ def table1(
             seed,
             show_progress=progress,
             command=_command(),
+            br_steps=br_steps,
         )
     except KeyboardInterrupt:
         stderr("interrupted: finished trainings are kept; rerun the same command to continue")

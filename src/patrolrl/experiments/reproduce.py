@@ -4,8 +4,9 @@
 domain-randomization variants (a second one) and the DR patrollers beyond the paper
 (:data:`BEYOND_PAPER`: the belief block, and a student distilled from the six specialists) on
 an instance, evaluates them and MI-P against all six
-attackers, and writes the tables (CSV and Markdown, raw and normalized by the best
-specialist of each column), the figures and ``run.json``
+attackers and against a best-response attacker trained against each (the ``BR`` column,
+:mod:`patrolrl.experiments.exploit`), and writes the tables (CSV and Markdown, raw and
+normalized by the best specialist of each column), the figures and ``run.json``
 (command, commit, config, machine, wall time of each stage). Given several instance seeds it
 repeats this per instance and summarizes every cell as mean and sd across instances.
 :func:`reproduce_ablation` trains against MIA and PA with the full state, without the
@@ -14,6 +15,7 @@ history, and without the idleness. Both skip trainings already finished in ``out
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 import time
@@ -23,10 +25,13 @@ from typing import Any
 
 import numpy as np
 
+from patrolrl.adversaries.train import AttackerConfig
 from patrolrl.experiments.evaluate import CellResult, evaluate
+from patrolrl.experiments.exploit import best_response_column
 from patrolrl.experiments.plots import plot_curves, plot_dr_per_model, plot_heatmap
 from patrolrl.fileio import atomic_write_text
 from patrolrl.game.env import make_params
+from patrolrl.game.types import ObsConfig
 from patrolrl.instances import Instance, generate_instance
 from patrolrl.patrollers import get_patroller, max_idleness_patroller
 from patrolrl.provenance import git_commit, machine_info
@@ -35,6 +40,9 @@ from patrolrl.training.group import train_group
 from patrolrl.training.ppo import obs_config
 
 MODELS = ("MIA", "AIA", "MISA", "SIA", "MVA", "PA")
+# Table I's last column: the return against a best-response attacker trained against the row
+# (``patrolrl exploit``), the lower bound on the row's exploitability.
+WITH_BR = (*MODELS, "BR")
 DR_VARIANTS: dict[str, dict[str, Any]] = {
     "DR-PPO-uniform": {"dr_mode": "uniform"},  # the paper's: a model drawn per game, uniformly
     "DR-PPO-balanced": {"dr_mode": "balanced"},  # equal shares of steps per model
@@ -60,12 +68,14 @@ FULL_BUDGET = {
     "specialist_steps": 4_000_000,
     "dr_steps": 16_000_000,
     "beyond_paper_steps": 24_000_000,
+    "br_steps": 400_000,
     "episodes": 5000,
 }
 QUICK_BUDGET = {
     "specialist_steps": 8192,
     "dr_steps": 8192,
     "beyond_paper_steps": 8192,
+    "br_steps": 512,
     "episodes": 100,
 }
 QUICK_CONFIG = {"num_envs": 32, "num_steps": 32, "num_minibatches": 2, "update_epochs": 2}
@@ -85,10 +95,32 @@ def _budget(
     return b
 
 
+def _br_config(budget: dict[str, int], seed: int) -> AttackerConfig:
+    """The best-response attackers' training at ``budget["br_steps"]`` decisions."""
+    cfg = AttackerConfig(total_steps=budget["br_steps"], seed=seed)
+    if budget["br_steps"] < cfg.batch_size:  # a smoke-test budget: a smaller batch
+        cfg = dataclasses.replace(cfg, num_envs=32, num_steps=8)
+    return cfg
+
+
 def _base_config(quick: bool, seed: int, base: TrainConfig | None) -> TrainConfig:
     cfg = base or TrainConfig()
     cfg = cfg.replace(seed=seed)
     return cfg.replace(**QUICK_CONFIG) if quick else cfg
+
+
+def _run_game(run_dir: Path | None, instance: Instance, config: TrainConfig) -> tuple[Any, Any]:
+    """``(patroller, game params)`` of a run (MI-P for None) on ``instance``."""
+    spec = get_patroller(run_dir) if run_dir is not None else max_idleness_patroller
+    params = make_params(
+        instance,
+        "dr",
+        obs=obs_config(config) if run_dir is not None else ObsConfig(),
+        horizon=config.horizon,
+        capture_reward=config.capture_reward,
+        failure_penalty=config.failure_penalty,
+    )
+    return spec, params
 
 
 def _evaluate_run(
@@ -99,22 +131,16 @@ def _evaluate_run(
     seed: int,
     show_progress: bool,
 ) -> list[CellResult]:
-    spec = get_patroller(run_dir)
-    params = make_params(
-        instance,
-        "dr",
-        obs=obs_config(config),
-        horizon=config.horizon,
-        capture_reward=config.capture_reward,
-        failure_penalty=config.failure_penalty,
-    )
+    spec, params = _run_game(run_dir, instance, config)
     return evaluate(
         spec, params, MODELS, episodes, seed, name=run_dir.name, show_progress=show_progress
     )
 
 
-def _table_csv(rows: dict[str, list[float]], header: str = "patroller") -> str:
-    lines = [",".join([header, *MODELS])]
+def _table_csv(
+    rows: dict[str, list[float]], header: str = "patroller", columns: Sequence[str] = MODELS
+) -> str:
+    lines = [",".join([header, *columns])]
     for name, vals in rows.items():
         lines.append(",".join([name] + [f"{v:.4f}" for v in vals]))
     return "\n".join(lines) + "\n"
@@ -149,15 +175,18 @@ def _train_single(
 
 
 def _table_md(
-    rows: dict[str, list[float]], errs: dict[str, list[float]] | None = None, digits: int = 1
+    rows: dict[str, list[float]],
+    errs: dict[str, list[float]] | None = None,
+    digits: int = 1,
+    columns: Sequence[str] = MODELS,
 ) -> str:
     names = list(rows)
     table = np.array([rows[n] for n in names])
     best = table.max(axis=0)
-    out = ["| patroller | " + " | ".join(MODELS) + " |", "|---" * (len(MODELS) + 1) + "|"]
+    out = ["| patroller | " + " | ".join(columns) + " |", "|---" * (len(columns) + 1) + "|"]
     for i, name in enumerate(names):
         cells = []
-        for j in range(len(MODELS)):
+        for j in range(len(columns)):
             text = f"{table[i, j]:.{digits}f}"
             if errs is not None:
                 text += f" ± {errs[name][j]:.{digits}f}"
@@ -166,11 +195,13 @@ def _table_md(
     return "\n".join(out) + "\n"
 
 
-def _table2(rows: dict[str, list[float]], normalized: dict[str, list[float]]) -> tuple[str, str]:
-    csv_lines = ["patroller,average,worst_case,worst_attacker,min_normalized"]
+def _table2(
+    rows: dict[str, list[float]], normalized: dict[str, list[float]], br: dict[str, float]
+) -> tuple[str, str]:
+    csv_lines = ["patroller,average,worst_case,worst_attacker,min_normalized,vs_br"]
     md = [
-        "| patroller | average | worst case (attacker) | min normalized |",
-        "|---|---|---|---|",
+        "| patroller | average | worst case (attacker) | min normalized | vs BR |",
+        "|---|---|---|---|---|",
     ]
     avgs = {n: float(np.mean(v)) for n, v in rows.items()}
     worsts = {n: float(np.min(v)) for n, v in rows.items()}
@@ -178,11 +209,11 @@ def _table2(rows: dict[str, list[float]], normalized: dict[str, list[float]]) ->
     best_avg, best_worst, best_min = max(avgs.values()), max(worsts.values()), max(mins.values())
     for n, v in rows.items():
         wa = MODELS[int(np.argmin(v))]
-        csv_lines.append(f"{n},{avgs[n]:.4f},{worsts[n]:.4f},{wa},{mins[n]:.4f}")
+        csv_lines.append(f"{n},{avgs[n]:.4f},{worsts[n]:.4f},{wa},{mins[n]:.4f},{br[n]:.4f}")
         a = f"**{avgs[n]:.1f}**" if avgs[n] == best_avg else f"{avgs[n]:.1f}"
         w = f"**{worsts[n]:.1f}**" if worsts[n] == best_worst else f"{worsts[n]:.1f}"
         m = f"**{mins[n]:.2f}**" if mins[n] == best_min else f"{mins[n]:.2f}"
-        md.append(f"| {n} | {a} | {w} ({wa}) | {m} |")
+        md.append(f"| {n} | {a} | {w} ({wa}) | {m} | {br[n]:.2f} |")
     return "\n".join(csv_lines) + "\n", "\n".join(md) + "\n"
 
 
@@ -228,13 +259,7 @@ def reproduce_one(
     cells: dict[str, list[CellResult]] = {}
     for name, cfg in {**specialists, **variants, **beyond}.items():
         cells[name] = _evaluate_run(runs / name, instance, cfg, episodes, seed, show_progress)
-    mip_params = make_params(
-        instance,
-        "dr",
-        horizon=config.horizon,
-        capture_reward=config.capture_reward,
-        failure_penalty=config.failure_penalty,
-    )
+    _, mip_params = _run_game(None, instance, config)
     cells["MI-P"] = evaluate(
         max_idleness_patroller,
         mip_params,
@@ -246,6 +271,21 @@ def reproduce_one(
     )
     stages["evaluate"] = time.perf_counter() - t0
 
+    t0 = time.perf_counter()
+    trained = {**specialists, **variants, **beyond}
+    games = {n: _run_game(runs / n, instance, c) for n, c in trained.items()}
+    games["MI-P"] = (max_idleness_patroller, mip_params)
+    br = best_response_column(
+        games,
+        out / "best_responses",
+        _br_config(budget, seed),
+        episodes=episodes,
+        seed=seed,
+        show_progress=show_progress,
+        meta={"instance": instance.name, "command": command},
+    )
+    stages["best_responses"] = time.perf_counter() - t0
+
     others = [n for n in BEYOND_PAPER if n != RECOMMENDED_DR]
     order = [f"PPO-{m}" for m in MODELS] + ["MI-P", "DR-PPO"] + list(DR_VARIANTS) + others
     source = {n: n for n in order}
@@ -253,12 +293,15 @@ def reproduce_one(
     means = {n: [c.mean_return for c in cells[source[n]]] for n in order}
     errs = {n: [c.stderr for c in cells[source[n]]] for n in order}
     normalized = _normalized(means)
-    atomic_write_text(out / "table1.csv", _table_csv(means))
-    atomic_write_text(out / "table1_stderr.csv", _table_csv(errs))
-    atomic_write_text(out / "table1.md", _table_md(means, errs))
+    br_means = {n: br[source[n]]["best_response_return"] for n in order}
+    with_br = {n: [*means[n], br_means[n]] for n in order}
+    errs_br = {n: [*errs[n], br[source[n]]["best_response_stderr"]] for n in order}
+    atomic_write_text(out / "table1.csv", _table_csv(with_br, columns=WITH_BR))
+    atomic_write_text(out / "table1_stderr.csv", _table_csv(errs_br, columns=WITH_BR))
+    atomic_write_text(out / "table1.md", _table_md(with_br, errs_br, columns=WITH_BR))
     atomic_write_text(out / "table1_normalized.csv", _table_csv(normalized))
     atomic_write_text(out / "table1_normalized.md", _table_md(normalized, digits=2))
-    t2_csv, t2_md = _table2(means, normalized)
+    t2_csv, t2_md = _table2(means, normalized, br_means)
     atomic_write_text(out / "table2.csv", t2_csv)
     atomic_write_text(out / "table2.md", t2_md)
     atomic_write_text(
@@ -317,10 +360,13 @@ def reproduce_table1(
     config: TrainConfig | None = None,
     show_progress: bool = True,
     command: str | None = None,
+    br_steps: int | None = None,
 ) -> dict[str, Any]:
     """Table I, Table II and the figures on one or several generated instances."""
     out = Path(out)
     budget = _budget(quick, specialist_steps, dr_steps, episodes)
+    if br_steps is not None:
+        budget["br_steps"] = br_steps
     cfg = _base_config(quick, seed, config)
     command = command or " ".join(sys.argv)
     t0 = time.perf_counter()
