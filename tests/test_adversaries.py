@@ -196,3 +196,27 @@ def test_exploit_cli_bad_options(tmp_path, capsys):
     assert len(err) == 1 and "--attacker-sees" in err[0]
     assert main([*base, "--steps", "0"]) == 2
     assert "--steps" in capsys.readouterr().err
+
+
+def test_sure_wins_on_a_hand_made_instance():
+    # moves take 10; vertex 2's attack takes 5 (uncatchable from anywhere else), the others 30
+    inst = triangle(attack_times=(30.0, 30.0, 5.0))
+    wins = inst.sure_wins
+    np.testing.assert_array_equal(wins, [[False, False, True], [False, False, True], [False] * 3])
+    assert inst.watched_value == pytest.approx(2 / 3)
+    assert inst.summary()["sure_win_vertices"] == pytest.approx(2 / 3)
+
+
+def test_a_watching_attacker_wins_every_game_where_it_has_a_sure_win_everywhere():
+    inst = generate_instance(10, 0)
+    assert inst.watched_value == 1.0
+    params = make_params(inst, "dr")
+    game = AttackerGame.create(params, stateless_apply(max_idleness_patroller))
+    wins = jnp.asarray(inst.sure_wins)
+    n = 256
+    _, _, carry = jax.vmap(game.reset)(jax.random.split(jax.random.key(0), n))
+    target = jnp.argmax(wins[carry.state.pos], axis=1)  # a sure win from where it stands
+    _, _, carry, reward, ended = jax.vmap(game.step)(
+        jax.random.split(jax.random.key(1), n), carry, target
+    )
+    assert bool(ended.failed.all()) and float(jnp.abs(reward).sum()) == 0.0

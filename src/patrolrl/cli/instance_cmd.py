@@ -65,6 +65,12 @@ def _numbers(values: list) -> str:
     return ", ".join(f"{v:.4g}" if isinstance(v, float) else str(v) for v in values)
 
 
+LABELS = {
+    "mean_distance": "m (mean distance)",
+    "sure_win_vertices": "share of vertices where a watching attacker surely wins",
+}
+
+
 @app.command("show")
 def show(
     instance: str = typer.Argument(..., help="A .json instance, a .graph map or a map name."),
@@ -85,7 +91,7 @@ def show(
                 value = f"{value:.3f}"
             elif isinstance(value, list):
                 value = _numbers(value)
-            table.add_row("m (mean distance)" if key == "mean_distance" else key, str(value))
+            table.add_row(LABELS.get(key, key), str(value))
         Console().print(table)
     if plot is not None:
         from patrolrl.game.viewer import plot_instance

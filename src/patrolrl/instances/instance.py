@@ -82,6 +82,21 @@ class Instance:
         """``m``: the mean of ``d[i][j]`` over unordered pairs ``i < j``."""
         return mean_pairwise_distance(self.dist)
 
+    @property
+    def sure_wins(self) -> np.ndarray:
+        """``(K, K)`` bool: ``sure_wins[i, j]`` when an attack on ``j`` started while the
+        patroller stands on ``i`` cannot be caught, as ``d[i][j] > a[j]``: no move reaches
+        ``j`` before the attack ends. An attacker that sees the patroller's vertex (SPEC
+        section 3) wins every game where each vertex has such a ``j``."""
+        k = self.num_vertices
+        return (self.dist > self.attack_times[None, :]) & ~np.eye(k, dtype=bool)
+
+    @property
+    def watched_value(self) -> float:
+        """Share of vertices from which a watching attacker has a sure win (1.0: it wins
+        every game, whatever the patroller does)."""
+        return float(self.sure_wins.any(axis=1).mean())
+
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Instance):
             return NotImplemented
@@ -140,6 +155,7 @@ class Instance:
             "subset": [int(v) for v in self.subset],
             "preferred_vertex": int(np.argmax(self.preference)),
             "preferred_probability": float(self.preference.max()),
+            "sure_win_vertices": float(self.watched_value),
         }
 
 
