@@ -7,7 +7,14 @@ import json
 
 import pytest
 
-from patrolrl.experiments.reproduce import _normalized, _table2, _table_md, reproduce_ablation
+from patrolrl.experiments.reproduce import (
+    WITH_BR,
+    _normalized,
+    _table2,
+    _table_csv,
+    _table_md,
+    reproduce_ablation,
+)
 from patrolrl.training.config import TrainConfig
 from patrolrl.training.run import read_run
 
@@ -26,7 +33,7 @@ def test_table1_markdown_bolds_the_best_of_each_column():
 
 def test_table2_is_average_worst_case_and_min_normalized():
     norm = {"A": [0.5] * 6, "B": [0.25] + [1.0] * 5}
-    text, md = _table2(ROWS, norm)
+    text, md = _table2(ROWS, norm, {"A": 0.25, "B": 0.0})
     rows = list(csv.DictReader(text.splitlines()))
     assert rows[0] == {
         "patroller": "A",
@@ -34,10 +41,19 @@ def test_table2_is_average_worst_case_and_min_normalized():
         "worst_case": "0.0000",
         "worst_attacker": "SIA",
         "min_normalized": "0.5000",
+        "vs_br": "0.2500",
     }
     assert rows[1]["worst_case"] == "1.0000" and rows[1]["worst_attacker"] == "AIA"
-    assert "| A | **2.2** | 0.0 (SIA) | **0.50** |" in md
-    assert "| B | 1.5 | **1.0** (AIA) | 0.25 |" in md
+    assert "| A | **2.2** | 0.0 (SIA) | **0.50** | 0.25 |" in md
+    assert "| B | 1.5 | **1.0** (AIA) | 0.25 | 0.00 |" in md
+
+
+def test_table1_has_a_best_response_column():
+    rows = {n: [*v, 0.5] for n, v in ROWS.items()}
+    md = _table_md(rows, columns=WITH_BR).splitlines()
+    assert md[0] == "| patroller | MIA | AIA | MISA | SIA | MVA | PA | BR |"
+    assert md[2].endswith("| **0.5** |")
+    assert _table_csv(rows, columns=WITH_BR).splitlines()[0] == "patroller," + ",".join(WITH_BR)
 
 
 def test_normalized_table_divides_by_the_best_specialist_of_each_column():
