@@ -14,6 +14,7 @@ from patrolrl.cli import (
     replay_cmd,
     reproduce_cmd,
     robust_cmd,
+    sweep_cmd,
     train_cmd,
 )
 from patrolrl.cli.common import set_argv
@@ -67,7 +68,7 @@ app.add_typer(instance_cmd.app, name="instance")
 app.command("evaluate")(evaluate_cmd.evaluate)
 
 
-for _module in (train_cmd, plot_cmd, reproduce_cmd, replay_cmd, exploit_cmd, robust_cmd):
+for _module in (train_cmd, plot_cmd, reproduce_cmd, replay_cmd, exploit_cmd, robust_cmd, sweep_cmd):
     _module.register(app)
 
 

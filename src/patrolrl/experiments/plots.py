@@ -177,3 +177,17 @@ def plot_robust(rows: Sequence[dict[str, Any]], out: str | Path, instance: str) 
     ax.set_title(f"PSRO on {instance}")
     ax.legend()
     return _save(fig, out)
+
+
+def plot_sweep(
+    labels: Sequence[str], stats: Sequence[tuple[float, float]], metric: str, out: str | Path
+) -> Path:
+    """A sweep's settings groups, best first: the metric's mean ± sd over seeds."""
+    n = len(labels)
+    fig, ax = plt.subplots(figsize=(7, 1.2 + 0.35 * n))
+    y = np.arange(n)[::-1]
+    ax.barh(y, [m for m, _ in stats], xerr=[s for _, s in stats], color="tab:blue", alpha=0.8)
+    ax.set_yticks(y, labels, fontsize=8)
+    ax.set_xlabel(f"{metric} (mean ± sd over seeds)")
+    ax.set_title("Sweep, best settings at the top")
+    return _save(fig, out)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -62,6 +63,7 @@ def train_run(
     env_params: EnvParams | None = None,
     dr: DRSetting | None = None,
     model_names: list[str] | None = None,
+    on_log: Callable[[dict[str, float]], None] | None = None,
 ) -> RunResult:
     """Train (or resume) the run in ``run_dir``.
 
@@ -70,7 +72,8 @@ def train_run(
 
     ``env_params``, ``dr`` and ``model_names`` replace the game, the attacker draw and the
     attackers' names that the config implies (an experiment whose opponents include
-    learned attackers gives them; a resume must give them again).
+    learned attackers gives them; a resume must give them again). ``on_log`` is called with
+    every row written to ``metrics.csv`` (a sweep reports them to its scheduler).
     """
     run_dir = Path(run_dir)
     if resume:
@@ -164,6 +167,8 @@ def train_run(
                     or int(learner.updates) == config.num_updates
                 ):
                     logger.log(row)
+                    if on_log is not None:
+                        on_log(row)
                 last_row = row
                 caps = np.nanmean(
                     [
