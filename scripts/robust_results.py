@@ -39,9 +39,16 @@ def main() -> None:
     ap.add_argument("--attacker-steps", type=int, default=200_000)
     ap.add_argument("--episodes", type=int, default=1000)
     ap.add_argument("--seeds", default="0,1")
+    ap.add_argument(
+        "--watching",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="Also run the watching attacker (SPEC section 3) on seed 0.",
+    )
     args = ap.parse_args()
     t0 = time.perf_counter()
-    cases = [(int(s), "static") for s in args.seeds.split(",")] + [(0, "all")]
+    cases = [(int(s), "static") for s in args.seeds.split(",")]
+    cases += [(0, "all")] if args.watching else []
     rows = []
     for seed, sees in cases:
         where = args.out / f"seed{seed}-{sees}"

@@ -54,6 +54,12 @@ def table1(
     quick: bool = typer.Option(
         False, "--quick", help="A tiny budget: a smoke test of the pipeline."
     ),
+    use_ray: bool = typer.Option(
+        False, "--ray", help="Run each instance as a Ray task (pip install -e '.[ray]')."
+    ),
+    address: str | None = typer.Option(
+        None, "--address", help="With --ray: an existing Ray cluster (default: a local Ray)."
+    ),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show progress bars."),
     watchdog: float | None = typer.Option(None, "--watchdog", help=WATCHDOG_HELP),
 ) -> None:
@@ -69,7 +75,14 @@ def table1(
         if value is not None:
             check_positive(value, name)
     seeds = _seeds(instance_seeds) if instance_seeds is not None else [instance_seed]
-    watch(watchdog)  # a restart reruns the same command, which resumes
+    if address is not None and not use_ray:
+        raise PatrolError("--address: only with --ray")
+    if use_ray:
+        from patrolrl.integrations.ray_tune import require_ray
+
+        require_ray()  # the tasks retry a lost worker; the watchdog watches in-process work
+    else:
+        watch(watchdog)  # a restart reruns the same command, which resumes
     try:
         res = reproduce_table1(
             out,
@@ -83,6 +96,8 @@ def table1(
             show_progress=progress,
             command=_command(),
             br_steps=br_steps,
+            use_ray=use_ray,
+            ray_address=address,
         )
     except KeyboardInterrupt:
         stderr("interrupted: finished trainings are kept; rerun the same command to continue")

@@ -361,8 +361,14 @@ def reproduce_table1(
     show_progress: bool = True,
     command: str | None = None,
     br_steps: int | None = None,
+    use_ray: bool = False,
+    ray_address: str | None = None,
 ) -> dict[str, Any]:
-    """Table I, Table II and the figures on one or several generated instances."""
+    """Table I, Table II and the figures on one or several generated instances.
+
+    With ``use_ray``, each instance is a Ray task (:mod:`patrolrl.integrations.ray_tasks`),
+    on a local Ray or the cluster at ``ray_address``.
+    """
     out = Path(out)
     budget = _budget(quick, specialist_steps, dr_steps, episodes)
     if br_steps is not None:
@@ -370,11 +376,20 @@ def reproduce_table1(
     cfg = _base_config(quick, seed, config)
     command = command or " ".join(sys.argv)
     t0 = time.perf_counter()
-    results = {}
+    calls = []
     for s in instance_seeds:
         inst = generate_instance(vertices, s)
         where = out if len(instance_seeds) == 1 else out / f"instance_seed_{s}"
-        results[s] = reproduce_one(where, inst, budget, cfg, seed, show_progress, command)
+        calls.append(
+            (where.resolve(), inst, budget, cfg, seed, show_progress and not use_ray, command)
+        )
+    if use_ray:
+        from patrolrl.integrations.ray_tasks import map_tasks
+
+        done = map_tasks(reproduce_one, calls, address=ray_address)
+    else:
+        done = [reproduce_one(*args) for args in calls]
+    results = dict(zip(instance_seeds, done, strict=True))
     if len(instance_seeds) > 1:
         _summarize(out, results, instance_seeds)
     summary = {"wall_seconds": time.perf_counter() - t0, "instance_seeds": list(instance_seeds)}
