@@ -113,3 +113,41 @@ def test_belief_never_rules_out_the_truth(model):
         post, _ = belief_posterior(state.belief, params)
         assert float(post[m]) > 1e-9, f"step {i}"
     assert captures >= 3  # the check saw captures, not only waiting
+
+
+@pytest.mark.parametrize("mode", ["always", "after-first-capture"])
+def test_oracle_model_block_by_hand(mode):
+    # 0 -10- 1, MIA (model 0): the block is MIA's one-hot, before the first capture only
+    # when shown "always".
+    cfg = ObsConfig(include_history=False, include_idleness=False, oracle_model=mode)
+    g = Game(line(attack_times=(10.0, 10.0)), "MIA", obs=cfg)
+    a = len(MODELS)
+    assert cfg.size(2) == 1 + a
+    mia = [1.0] + [0.0] * (a - 1)
+    before = np.asarray(observation(g.state, g.params))[1:].tolist()
+    assert before == (mia if mode == "always" else [0.0] * a)
+    g.move(1)
+    reward, *_ = g.move(0)  # the capture
+    assert reward == 5.0
+    assert np.asarray(observation(g.state, g.params))[1:].tolist() == mia
+
+
+def test_oracle_runs_are_refused_outside_training(tmp_path, capsys):
+    from patrolrl.cli.main import main
+    from patrolrl.errors import PatrolError
+    from patrolrl.gym_env import PatrolEnv
+
+    run = tmp_path / "oracle"
+    args = ["train", "--vertices", "5", "--attacker", "dr", "--steps", "2048", "--oracle-model"]
+    tiny = ["--config", str(tmp_path / "tiny.json"), "--no-progress", "--watchdog", "0"]
+    (tmp_path / "tiny.json").write_text(
+        '{"num_envs": 32, "num_steps": 32, "num_minibatches": 2, "update_epochs": 1}'
+    )
+    assert main([*args, "after-first-capture", "--out", str(run), *tiny]) == 0
+    capsys.readouterr()
+    assert main(["evaluate", "--patroller", str(run), "--episodes", "5"]) == 2
+    assert "--oracle-model" in capsys.readouterr().err
+    with pytest.raises(PatrolError, match="oracle_model"):
+        PatrolEnv(obs={"oracle_model": "always"})
+    assert main([*args, "sometimes", "--out", str(tmp_path / "x"), *tiny]) == 2
+    assert "oracle_model" in capsys.readouterr().err

@@ -20,6 +20,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from patrolrl.errors import PatrolError
 from patrolrl.game.attackers import attacker_names
 from patrolrl.game.env import AttackerSpec, make_params, observation, reset, step
 from patrolrl.game.numpy_engine import NumpyGame
@@ -73,8 +74,12 @@ def env_instance(
 
 
 def env_obs_config(obs: ObsConfig | dict[str, Any] | None) -> ObsConfig:
-    """An :class:`ObsConfig` from the ``obs`` keyword (a config, a dict of its fields, None)."""
-    return ObsConfig(**obs) if isinstance(obs, dict) else (obs or ObsConfig())
+    """An :class:`ObsConfig` from the ``obs`` keyword (a config, a dict of its fields, None);
+    an oracle observation (the attacker's model) is refused: it is for ablations only."""
+    cfg = ObsConfig(**obs) if isinstance(obs, dict) else (obs or ObsConfig())
+    if cfg.oracle_model != "none":
+        raise PatrolError("obs: oracle_model shows the attacker's model; ablations only")
+    return cfg
 
 
 class PatrolEnv(gym.Env):

@@ -62,6 +62,7 @@ def resolve_game(
     from patrolrl.patrollers import get_patroller
 
     spec = get_patroller(patroller, greedy=greedy)
+    refuse_oracle(spec.obs, f"--patroller: {patroller}")
     if spec.instance is not None and instance is None and vertices is None:
         inst = spec.instance
     else:
@@ -77,6 +78,15 @@ def resolve_game(
             f"{obs_cfg.size(inst.num_vertices)}"
         )
     return spec, inst, make_params(inst, attacker, obs=obs_cfg, **game_options)
+
+
+def refuse_oracle(obs: Any, where: str) -> None:
+    """An oracle observation (``--oracle-model``) is an ablation's bound: refuse to play it."""
+    if obs is not None and getattr(obs, "oracle_model", "none") != "none":
+        raise PatrolError(
+            f"{where} sees the attacker's model (--oracle-model {obs.oracle_model}): "
+            "an upper bound for training and ablations only"
+        )
 
 
 # The arguments of the command being run, kept here (not in ``main``, which also runs as

@@ -98,6 +98,12 @@ def train(
         help="The belief block: a Bayes filter's posterior over the known attacker models "
         "(model-aware: it assumes the attacker is one of them); on by default for --attacker dr.",
     ),
+    oracle_model: str | None = typer.Option(
+        None,
+        "--oracle-model",
+        help="Ablation bound only: the actor sees the attacker's model, always or "
+        "after-first-capture (default none). Evaluation and replays refuse such a run.",
+    ),
     teachers: list[Path] | None = typer.Option(
         None,
         "--teachers",
@@ -166,6 +172,7 @@ def train(
         "last_capture": last_capture,
         "mean_idleness": mean_idleness,
         "belief": belief,
+        "oracle_model": oracle_model,
         "teachers": [str(t.resolve()) for t in teachers] if teachers else None,
         "distill_coef": distill_coef,
         "distill_when": distill_when,

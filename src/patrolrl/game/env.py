@@ -181,6 +181,10 @@ def observation(state: EnvState, params: EnvParams) -> jax.Array:
         parts.append(jnp.where(params.vertex_mask, state.avg, 0.0))
     if cfg.belief:
         parts.extend(belief_posterior(state.belief, params))
+    if cfg.oracle_model != "none":  # an ablation's upper bound (ObsConfig): the model itself
+        shown = jnp.asarray(True) if cfg.oracle_model == "always" else state.captures > 0
+        model = jax.nn.one_hot(state.attacker, len(attacker_names()), dtype=state.t.dtype)
+        parts.append(jnp.where(shown, model, 0.0))
     return jnp.concatenate(parts).astype(jnp.float32)
 
 

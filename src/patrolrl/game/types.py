@@ -15,6 +15,8 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+ORACLE_MODES = ("none", "always", "after-first-capture")
+
 
 @dataclass(frozen=True)
 class ObsConfig:
@@ -33,7 +35,12 @@ class ObsConfig:
       that an attack is under way at each vertex (:mod:`patrolrl.game.belief`). It is
       *model-aware*: it assumes the attacker is one of the known models.
 
-    None of them holds the model, the deadline or an attack under way.
+    None of them holds the model, the deadline or an attack under way, except:
+
+    - ``oracle_model`` (an upper bound for ablations, never a default; length ``A``): the
+      one-hot of the game's attacker model, ``"always"`` or from the game's first capture on
+      (``"after-first-capture"``, zeros before). Evaluation, replays and the Gymnasium env
+      refuse a policy that reads it.
     """
 
     include_time: bool = True
@@ -45,15 +52,23 @@ class ObsConfig:
     mean_idleness: bool = False
     belief: bool = False
     capture_cap: int = 50
+    oracle_model: str = "none"  # none, always, after-first-capture
+
+    def __post_init__(self) -> None:
+        if self.oracle_model not in ORACLE_MODES:
+            from patrolrl.errors import PatrolError
+
+            raise PatrolError(
+                f"oracle_model: {self.oracle_model!r} is not one of {', '.join(ORACLE_MODES)}"
+            )
 
     def size(self, num_vertices: int) -> int:
         m = self.history_length or num_vertices
         hist = m * (num_vertices if self.one_hot_history else 1)
-        belief = 0
-        if self.belief:
-            from patrolrl.game.attackers import attacker_names
+        from patrolrl.game.attackers import attacker_names
 
-            belief = len(attacker_names()) + num_vertices
+        belief = len(attacker_names()) + num_vertices if self.belief else 0
+        oracle = len(attacker_names()) if self.oracle_model != "none" else 0
         return (
             int(self.include_time)
             + (hist if self.include_history else 0)
@@ -61,6 +76,7 @@ class ObsConfig:
             + (num_vertices + 2 if self.last_capture else 0)
             + (num_vertices if self.mean_idleness else 0)
             + belief
+            + oracle
         )
 
 

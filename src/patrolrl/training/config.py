@@ -63,6 +63,7 @@ class TrainConfig:
     last_capture: bool = False
     mean_idleness: bool = False
     belief: bool = False
+    oracle_model: str = "none"  # an ablation's upper bound: the actor sees the model
     # distillation from specialist teachers
     teachers: tuple[str, ...] = ()
     distill_coef: float = 1.0
@@ -140,6 +141,13 @@ class TrainConfig:
             raise PatrolError(
                 "config: distill_when must be after-first-capture, belief or always, "
                 f"not {self.distill_when!r}"
+            )
+        from patrolrl.game.types import ORACLE_MODES
+
+        if self.oracle_model not in ORACLE_MODES:
+            raise PatrolError(
+                f"config: oracle_model must be one of {', '.join(ORACLE_MODES)}, "
+                f"got {self.oracle_model!r}"
             )
         if self.distill_when == "belief" and self.teachers and not self.belief:
             raise PatrolError("config: distill_when 'belief' needs the belief block (--belief)")

@@ -119,6 +119,7 @@ def obs_config(config: TrainConfig) -> ObsConfig:
         last_capture=config.last_capture,
         mean_idleness=config.mean_idleness,
         belief=config.belief,
+        oracle_model=config.oracle_model,
     )
 
 
