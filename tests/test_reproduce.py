@@ -7,13 +7,13 @@ import json
 
 import pytest
 
-from patrolrl.experiments.reproduce import (
+from patrolrl.experiments.reproduce import reproduce_ablation
+from patrolrl.experiments.tables import (
     WITH_BR,
-    _normalized,
-    _table2,
-    _table_csv,
-    _table_md,
-    reproduce_ablation,
+    normalize_by_specialists,
+    table2,
+    table_csv,
+    table_md,
 )
 from patrolrl.training.config import TrainConfig
 from patrolrl.training.run import read_run
@@ -25,15 +25,15 @@ ROWS = {
 
 
 def test_table1_markdown_bolds_the_best_of_each_column():
-    md = _table_md(ROWS).splitlines()
+    md = table_md(ROWS).splitlines()
     assert md[0] == "| patroller | MIA | AIA | MISA | SIA | MVA | PA |"
     assert md[2] == "| A | 1.0 | **5.0** | **3.0** | 0.0 | **2.0** | **2.0** |"
     assert md[3] == "| B | **2.0** | 1.0 | **3.0** | **1.0** | 1.0 | 1.0 |"
 
 
-def test_table2_is_average_worst_case_and_min_normalized():
+def test_table2_is_average_worst_case_and_minnormalize_by_specialists():
     norm = {"A": [0.5] * 6, "B": [0.25] + [1.0] * 5}
-    text, md = _table2(ROWS, norm, {"A": 0.25, "B": 0.0})
+    text, md = table2(ROWS, norm, {"A": 0.25, "B": 0.0})
     rows = list(csv.DictReader(text.splitlines()))
     assert rows[0] == {
         "patroller": "A",
@@ -50,10 +50,10 @@ def test_table2_is_average_worst_case_and_min_normalized():
 
 def test_table1_has_a_best_response_column():
     rows = {n: [*v, 0.5] for n, v in ROWS.items()}
-    md = _table_md(rows, columns=WITH_BR).splitlines()
+    md = table_md(rows, columns=WITH_BR).splitlines()
     assert md[0] == "| patroller | MIA | AIA | MISA | SIA | MVA | PA | BR |"
     assert md[2].endswith("| **0.5** |")
-    assert _table_csv(rows, columns=WITH_BR).splitlines()[0] == "patroller," + ",".join(WITH_BR)
+    assert table_csv(rows, columns=WITH_BR).splitlines()[0] == "patroller," + ",".join(WITH_BR)
 
 
 def test_normalized_table_divides_by_the_best_specialist_of_each_column():
@@ -62,7 +62,7 @@ def test_normalized_table_divides_by_the_best_specialist_of_each_column():
         "PPO-AIA": [5.0, 4.0, 2.0, 2.0, 2.0, 1.0],
         "MI-P": [20.0, 2.0, 1.0, 0.0, 4.0, 1.0],
     }
-    norm = _normalized(means)
+    norm = normalize_by_specialists(means)
     assert norm["PPO-MIA"] == [1.0, 0.25, 1.0, 1.0, 1.0, 1.0]
     assert norm["MI-P"] == [2.0, 0.5, 0.5, 0.0, 2.0, 0.5]
 

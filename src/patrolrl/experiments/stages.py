@@ -1,0 +1,150 @@
+"""The shared stage runner of the experiments: budgets, trainings that skip what is done and
+resume what is not, a run's game, evaluation, and the timed stages recorded in ``run.json``.
+
+Every experiment (:mod:`.table1`, :mod:`.ablation`) is a sequence of named stages over one
+output directory. A stage is skipped or resumed from disk where its work is done (a finished
+run is read back; an unfinished one continues from its checkpoint), so an interrupted
+experiment continues where it stopped when the same command runs again.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+from patrolrl.experiments.evaluate import CellResult, evaluate
+from patrolrl.experiments.tables import MODELS
+from patrolrl.fileio import atomic_write_text
+from patrolrl.game.env import make_params
+from patrolrl.game.types import ObsConfig
+from patrolrl.instances import Instance
+from patrolrl.patrollers import get_patroller, max_idleness_patroller
+from patrolrl.provenance import git_commit, machine_info
+from patrolrl.training.config import TrainConfig
+from patrolrl.training.ppo import obs_config
+
+
+class Stages:
+    """Times an experiment's named stages and writes its ``run.json``."""
+
+    def __init__(self, command: str | None = None) -> None:
+        self.command = command or " ".join(sys.argv)
+        self.seconds: dict[str, float] = {}
+
+    @contextmanager
+    def stage(self, name: str) -> Iterator[None]:
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.seconds[name] = self.seconds.get(name, 0.0) + time.perf_counter() - t0
+
+    def record(self, out: Path, **fields: Any) -> dict[str, Any]:
+        """Write ``out/run.json``: command, commit, ``fields``, machine and stage times."""
+        run = {
+            "command": self.command,
+            "commit": git_commit(),
+            **fields,
+            "machine": machine_info(),
+            "stage_seconds": dict(self.seconds),
+            "wall_seconds": sum(self.seconds.values()),
+        }
+        atomic_write_text(out / "run.json", json.dumps(run, indent=1) + "\n")
+        return run
+
+
+# Budgets (env steps per run), chosen from learning curves on this project's 2-core machine:
+# see docs/reproduction.md.
+FULL_BUDGET = {
+    "specialist_steps": 4_000_000,
+    "dr_steps": 16_000_000,
+    "beyond_paper_steps": 24_000_000,
+    "br_steps": 400_000,
+    "episodes": 5000,
+}
+
+
+QUICK_BUDGET = {
+    "specialist_steps": 8192,
+    "dr_steps": 8192,
+    "beyond_paper_steps": 8192,
+    "br_steps": 512,
+    "episodes": 100,
+}
+
+
+QUICK_CONFIG = {"num_envs": 32, "num_steps": 32, "num_minibatches": 2, "update_epochs": 2}
+
+
+def make_budget(
+    quick: bool, specialist_steps: int | None, dr_steps: int | None, episodes: int | None
+) -> dict[str, int]:
+    b = dict(QUICK_BUDGET if quick else FULL_BUDGET)
+    for key, value in (
+        ("specialist_steps", specialist_steps),
+        ("dr_steps", dr_steps),
+        ("episodes", episodes),
+    ):
+        if value is not None:
+            b[key] = value
+    return b
+
+
+def base_config(quick: bool, seed: int, base: TrainConfig | None) -> TrainConfig:
+    cfg = base or TrainConfig()
+    cfg = cfg.replace(seed=seed)
+    return cfg.replace(**QUICK_CONFIG) if quick else cfg
+
+
+def run_game(run_dir: Path | None, instance: Instance, config: TrainConfig) -> tuple[Any, Any]:
+    """``(patroller, game params)`` of a run (MI-P for None) on ``instance``."""
+    spec = get_patroller(run_dir) if run_dir is not None else max_idleness_patroller
+    params = make_params(
+        instance,
+        "dr",
+        obs=obs_config(config) if run_dir is not None else ObsConfig(),
+        horizon=config.horizon,
+        capture_reward=config.capture_reward,
+        failure_penalty=config.failure_penalty,
+    )
+    return spec, params
+
+
+def evaluate_run(
+    run_dir: Path,
+    instance: Instance,
+    config: TrainConfig,
+    episodes: int,
+    seed: int,
+    show_progress: bool,
+) -> list[CellResult]:
+    spec, params = run_game(run_dir, instance, config)
+    return evaluate(
+        spec, params, MODELS, episodes, seed, name=run_dir.name, show_progress=show_progress
+    )
+
+
+def train_single(
+    config: TrainConfig, instance: Instance, run_dir: Path, show_progress: bool, command: str
+) -> dict[str, Any]:
+    """Train one run (resuming an unfinished one, skipping a finished one); its timings."""
+    from patrolrl.training.run import train_run
+
+    status = run_dir / "status.json"
+    if status.exists() and json.loads(status.read_text()).get("finished"):
+        return {"skipped": True}
+    resume = (run_dir / "config.json").exists()
+    result = train_run(
+        None if resume else config,
+        None if resume else instance,  # type: ignore[arg-type]
+        run_dir,
+        resume=resume,
+        show_progress=show_progress,
+        command=command,
+    )
+    return {"env_steps": result.env_steps, "wall_seconds": result.wall_time}
