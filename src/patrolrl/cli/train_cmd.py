@@ -98,6 +98,15 @@ def train(
         help="The belief block: a Bayes filter's posterior over the known attacker models "
         "(model-aware: it assumes the attacker is one of them); on by default for --attacker dr.",
     ),
+    policy: str | None = typer.Option(
+        None,
+        "--policy",
+        help="mlp (the paper's actor and critic MLPs, the default) or gru (an embedding, a GRU "
+        "that remembers the game so far, then the heads).",
+    ),
+    memory_size: int | None = typer.Option(
+        None, "--memory-size", help="--policy gru: the GRU's units (default 64)."
+    ),
     oracle_model: str | None = typer.Option(
         None,
         "--oracle-model",
@@ -173,6 +182,8 @@ def train(
         "mean_idleness": mean_idleness,
         "belief": belief,
         "oracle_model": oracle_model,
+        "policy": policy,
+        "memory_size": memory_size,
         "teachers": [str(t.resolve()) for t in teachers] if teachers else None,
         "distill_coef": distill_coef,
         "distill_when": distill_when,

@@ -19,6 +19,7 @@ from flax import struct
 from patrolrl.game.env import reset, step, step_autoreset
 from patrolrl.game.types import EnvParams, EnvState
 from patrolrl.patrollers.base import Apply, Patroller
+from patrolrl.patrollers.learned import memory_size
 
 
 @struct.dataclass
@@ -30,6 +31,7 @@ class EpisodeCarry:
     returns: jax.Array
     captures: jax.Array
     lengths: jax.Array
+    memory: jax.Array  # (episodes, M): a recurrent patroller's memory (M = 1, unused, else)
 
 
 def _split_batch(key: jax.Array, n: int) -> tuple[jax.Array, jax.Array, jax.Array]:
@@ -45,13 +47,15 @@ def make_episode_runner(
 
     ``init`` resets ``episodes`` games against the given model; ``advance`` plays ``chunk``
     transitions of every unfinished game with the patroller ``apply`` and its parameters
-    ``policy``. Call ``advance`` until ``carry.done.all()``. The game params, the attacker and
+    ``policy`` (a recurrent ``apply`` also carries each game's memory). Call ``advance``
+    until ``carry.done.all()``. The game params, the attacker and
     the policy are arguments, not constants, so one compilation serves every cell of a shape:
     every attacker, and every policy of one network shape (and XLA does not constant-fold the
     game's arrays). Runners are cached, so evaluations in one process share them.
     """
+    mem = memory_size(apply)
     v_reset = jax.vmap(reset, in_axes=(0, None))
-    v_act = jax.vmap(apply, in_axes=(None, 0, 0, 0, None))
+    v_act = jax.vmap(apply, in_axes=(None, 0, 0, 0, None) + ((0,) if mem else ()))
     v_step = jax.vmap(step, in_axes=(0, 0, 0, None))
 
     @jax.jit
@@ -68,11 +72,16 @@ def make_episode_runner(
             returns=zeros,
             captures=zeros.astype(jnp.int32),
             lengths=zeros.astype(jnp.int32),
+            memory=jnp.zeros((episodes, max(mem, 1))),
         )
 
     def one(c: EpisodeCarry, params: EnvParams, policy) -> tuple[EpisodeCarry, None]:
         key, k_act, k_step = _split_batch(c.key, episodes)
-        action = v_act(policy, k_act, c.obs, c.state, params)
+        memory = c.memory
+        if mem:  # a recurrent patroller carries its memory (reset at each game's start)
+            action, memory = v_act(policy, k_act, c.obs, c.state, params, memory)
+        else:
+            action = v_act(policy, k_act, c.obs, c.state, params)
         obs, state, reward, term, trunc, info = v_step(k_step, c.state, action, params)
         alive = ~c.done
         c = EpisodeCarry(
@@ -83,6 +92,7 @@ def make_episode_runner(
             returns=c.returns + jnp.where(alive, reward, 0.0),
             captures=c.captures + (alive & info["captured"]).astype(jnp.int32),
             lengths=c.lengths + alive.astype(jnp.int32),
+            memory=memory,
         )
         return c, None
 

@@ -17,6 +17,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from patrolrl.errors import PatrolError
+
 
 def _load(run_dir: str | os.PathLike[str]):
     from patrolrl.training.policy import load_trained
@@ -50,23 +52,64 @@ def _mlp_apply(
     return apply
 
 
+@functools.cache
+def _gru_apply(
+    num_vertices: int,
+    hidden: tuple[int, ...],
+    activation: str,
+    memory_size: int,
+    normalize_obs: bool,
+    obs_clip: float,
+    greedy: bool,
+):
+    """The recurrent :data:`~patrolrl.patrollers.base.Apply` of every GRU policy of one shape:
+    ``apply(policy, key, obs, state, params, memory) -> (action, memory)``, its memory reset
+    at each game's start (``state.n == 0``). ``apply.memory_size`` tells the players to carry
+    a memory."""
+    from patrolrl.training.networks import GRUActorCritic
+
+    net = GRUActorCritic(num_vertices, hidden, activation, memory_size)
+
+    def apply(policy: Any, key: jax.Array, obs: jax.Array, state: Any, params: Any, memory):
+        x = policy["obs_stats"].normalize(obs, obs_clip) if normalize_obs else obs
+        memory, logits, _ = net.apply(policy["params"], memory, x, state.n == 0, params.vertex_mask)
+        if greedy:
+            return jnp.argmax(logits).astype(jnp.int32), memory
+        return jax.random.categorical(key, logits).astype(jnp.int32), memory
+
+    apply.memory_size = memory_size  # type: ignore[attr-defined]
+    return apply
+
+
+def memory_size(apply: Any) -> int:
+    """The memory a patroller's ``apply`` carries from step to step (0: none)."""
+    return int(getattr(apply, "memory_size", 0))
+
+
 def load_patroller(run_dir: str | os.PathLike[str], greedy: bool = False):
-    """A :class:`~patrolrl.patrollers.PatrollerSpec` for the run's policy."""
+    """A :class:`~patrolrl.patrollers.PatrollerSpec` for the run's policy (an MLP or a GRU,
+    whose ``apply`` carries a memory: see :func:`memory_size`)."""
     from patrolrl.patrollers import PatrollerSpec
     from patrolrl.training.ppo import obs_config
 
     config, instance, env_params, tree, _ = _load(run_dir)
-    apply = _mlp_apply(
-        env_params.num_vertices,
-        tuple(config.hidden),
-        config.activation,
-        config.normalize_obs,
-        config.obs_clip,
-        greedy,
-    )
+    shape = (env_params.num_vertices, tuple(config.hidden), config.activation)
+    if config.policy == "gru":
+        apply = _gru_apply(
+            *shape, config.memory_size, config.normalize_obs, config.obs_clip, greedy
+        )
 
-    def act(key: jax.Array, obs: jax.Array, state: Any, params: Any) -> jax.Array:
-        return apply(tree, key, obs, state, params)
+        def act(key: jax.Array, obs: jax.Array, state: Any, params: Any) -> jax.Array:
+            raise PatrolError(
+                f"{run_dir}: a recurrent (GRU) policy plays with its memory: "
+                "evaluate it (patrolrl evaluate) or load_policy; replay and exploit take MLPs"
+            )
+
+    else:
+        apply = _mlp_apply(*shape, config.normalize_obs, config.obs_clip, greedy)
+
+        def act(key: jax.Array, obs: jax.Array, state: Any, params: Any) -> jax.Array:
+            return apply(tree, key, obs, state, params)
 
     name = Path(run_dir).name + (" (greedy)" if greedy else "")
     return PatrollerSpec(
@@ -74,19 +117,62 @@ def load_patroller(run_dir: str | os.PathLike[str], greedy: bool = False):
     )
 
 
+class RecurrentPolicy:
+    """``policy(obs) -> action`` of a GRU run, carrying its memory between calls.
+
+    The memory is reset by :meth:`reset` and, when the observation has the time (SPEC
+    section 4's first entry), on every observation at ``t == 0``: a game's first.
+    """
+
+    def __init__(self, run_dir: str | os.PathLike[str], greedy: bool, seed: int) -> None:
+        from patrolrl.training.policy import load_trained
+        from patrolrl.training.ppo import recurrent_logits
+
+        p = load_trained(run_dir)
+        self.greedy = greedy
+        self.rng = np.random.default_rng(seed)
+        self.reads_time = p.config.include_time
+        step = recurrent_logits(p.config, p.env_params)
+        tree = p.tree
+        self._step = jax.jit(lambda m, o, s: step(tree["params"], tree["obs_stats"], m, o, s))
+        self._zero = jnp.zeros(p.config.memory_size)
+        self.memory = self._zero
+        self._start = True
+
+    def reset(self) -> None:
+        self.memory, self._start = self._zero, True
+
+    def __call__(self, obs: Any) -> int:
+        obs = jnp.asarray(obs, jnp.float32)
+        start = self._start or (self.reads_time and float(obs[0]) == 0.0)
+        self.memory, logits = self._step(self.memory, obs, jnp.asarray(start))
+        self._start = False
+        return _choose(np.asarray(logits, dtype=np.float64), self.greedy, self.rng)
+
+
+def _choose(logits: np.ndarray, greedy: bool, rng: np.random.Generator) -> int:
+    if greedy:
+        return int(np.argmax(logits))
+    p = np.exp(logits - logits.max())
+    return int(rng.choice(p.size, p=p / p.sum()))
+
+
 def load_policy(
     run_dir: str | os.PathLike[str], greedy: bool = False, seed: int = 0
 ) -> Callable[[Any], int]:
-    """``policy(obs) -> action`` on numpy observations of the run's game."""
+    """``policy(obs) -> action`` on numpy observations of the run's game; a GRU run's is a
+    :class:`RecurrentPolicy`, which carries its memory (``policy.reset()`` between games, or
+    leave it to the observation's time)."""
+    from patrolrl.training.policy import read_run
+
+    if read_run(run_dir)[0].policy == "gru":
+        return RecurrentPolicy(run_dir, greedy, seed)
     _, _, _, tree, logits_fn = _load(run_dir)
     fn = jax.jit(lambda obs: logits_fn(tree["params"], tree["obs_stats"], obs))
     rng = np.random.default_rng(seed)
 
     def policy(obs: Any) -> int:
         logits = np.asarray(fn(jnp.asarray(obs, jnp.float32)), dtype=np.float64)
-        if greedy:
-            return int(np.argmax(logits))
-        p = np.exp(logits - logits.max())
-        return int(rng.choice(p.size, p=p / p.sum()))
+        return _choose(logits, greedy, rng)
 
     return policy

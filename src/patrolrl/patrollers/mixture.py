@@ -71,6 +71,8 @@ def load_mixture(path: str | os.PathLike[str], greedy: bool = False):
         raise PatrolError(f"{path / MIXTURE}: give one weight per member")
     specs = [load_patroller(path / m, greedy=greedy) for m in members]
     first = specs[0]
+    if getattr(first.apply, "memory_size", 0):
+        raise PatrolError(f"{path}: a mixture of recurrent (GRU) policies is not supported yet")
     for s in specs[1:]:
         if s.apply is not first.apply or s.obs != first.obs:
             raise PatrolError(f"{path}: members {first.name} and {s.name} differ in shape")

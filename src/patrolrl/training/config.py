@@ -86,6 +86,8 @@ class TrainConfig:
     max_grad_norm: float = 0.5
     hidden: tuple[int, ...] = (200, 100)
     activation: Literal["tanh", "relu"] = "tanh"
+    policy: Literal["mlp", "gru"] = "mlp"  # gru: an embedding, a GRU, then the heads
+    memory_size: int = 64  # the GRU's units (128 trains at 0.21x the MLP here, 64 at 0.47x)
     normalize_obs: bool = True
     normalize_reward: bool = True
     obs_clip: float = 10.0
@@ -142,6 +144,15 @@ class TrainConfig:
                 "config: distill_when must be after-first-capture, belief or always, "
                 f"not {self.distill_when!r}"
             )
+        if self.policy not in ("mlp", "gru"):
+            raise PatrolError(f"config: policy must be mlp or gru, not {self.policy!r}")
+        if self.policy == "gru" and self.num_envs % self.num_minibatches:
+            raise PatrolError(
+                f"config: a GRU's minibatches are whole games' sequences: num_envs "
+                f"({self.num_envs}) must divide into num_minibatches ({self.num_minibatches})"
+            )
+        if self.policy == "gru" and self.memory_size < 1:
+            raise PatrolError("config: memory_size must be >= 1")
         from patrolrl.game.types import ORACLE_MODES
 
         if self.oracle_model not in ORACLE_MODES:

@@ -78,3 +78,63 @@ class ActorCritic(nn.Module):
             logits = jnp.where(action_mask, logits, -1e9)
         value = MLP(self.hidden, 1, self.activation, 1.0, name="critic")(obs)
         return logits, value[..., 0]
+
+
+class GRUActorCritic(nn.Module):
+    """A recurrent actor-critic, ``(memory, logits, value)``, in the manner of PureJaxRL's
+    ``ppo_rnn.py``: a dense embedding, a GRU of ``memory_size`` units, and actor and critic
+    heads (MLPs of ``hidden[1:]``) on its output.
+
+    ``start`` marks the first step of a game: the memory is reset to zeros there, before the
+    step, so that no game sees the one before it. Called on a batch of steps, it is one step
+    of each game; :func:`unroll` runs it along a sequence.
+    """
+
+    num_actions: int
+    hidden: Sequence[int] = (200, 100)
+    activation: str = "tanh"
+    memory_size: int = 64
+
+    @nn.compact
+    def __call__(
+        self,
+        memory: jax.Array,
+        obs: jax.Array,
+        start: jax.Array,
+        action_mask: jax.Array | None = None,
+    ):
+        act = nn.tanh if self.activation == "tanh" else nn.relu
+        memory = jnp.where(start[..., None], jnp.zeros_like(memory), memory)
+        x = act(nn.Dense(self.hidden[0], kernel_init=orthogonal(np.sqrt(2)), name="embed")(obs))
+        cell = nn.GRUCell(
+            features=self.memory_size,
+            kernel_init=orthogonal(),
+            recurrent_kernel_init=orthogonal(),  # not LAPACK's QR: see the module docstring
+            name="gru",
+        )
+        memory, y = cell(memory, x)
+        logits = MLP(self.hidden[1:], self.num_actions, self.activation, 0.01, name="actor")(y)
+        if action_mask is not None:
+            logits = jnp.where(action_mask, logits, -1e9)
+        value = MLP(self.hidden[1:], 1, self.activation, 1.0, name="critic")(y)
+        return memory, logits, value[..., 0]
+
+
+def unroll(
+    net: GRUActorCritic,
+    params: object,
+    memory: jax.Array,
+    obs: jax.Array,
+    start: jax.Array,
+    action_mask: jax.Array | None = None,
+) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """Run ``net`` along sequences ``obs (T, B, ...)`` and ``start (T, B)`` from ``memory
+    (B, M)``: ``(final memory, logits (T, B, A), values (T, B))``."""
+
+    def step(mem, xs):
+        o, s = xs
+        mem, logits, value = net.apply(params, mem, o, s, action_mask)
+        return mem, (logits, value)
+
+    memory, (logits, values) = jax.lax.scan(step, memory, (obs, start))
+    return memory, logits, values

@@ -39,7 +39,7 @@ from patrolrl.training.distill import (
     teacher_log_probs,
 )
 from patrolrl.training.gae import compute_gae
-from patrolrl.training.networks import ActorCritic
+from patrolrl.training.networks import ActorCritic, GRUActorCritic, unroll
 from patrolrl.training.normalization import RewardScaler, RunningStats
 
 DR_MODES = {"uniform": 0, "balanced": 1, "adaptive": 2, "regret": 3}
@@ -108,6 +108,8 @@ class Learner:
     rng: jax.Array
     updates: jax.Array
     env_steps: jax.Array
+    memory: jax.Array  # (num_envs, M): a recurrent policy's memory (M = 1, unused, for an MLP)
+    start: jax.Array  # (num_envs,): the next step is the first of its game
 
 
 def obs_config(config: TrainConfig) -> ObsConfig:
@@ -232,19 +234,25 @@ def run_epochs(
     loss_fn: Callable[[Any, dict[str, jax.Array]], tuple[jax.Array, dict]],
     rng: jax.Array,
     config: Any,
+    axis: int = 0,
 ) -> tuple[TrainState, jax.Array, dict[str, jax.Array]]:
-    """``config.update_epochs`` passes over ``batch`` (flat samples) in
-    ``config.num_minibatches`` shuffled minibatches: ``(train state, rng, losses)``."""
+    """``config.update_epochs`` passes over ``batch`` in ``config.num_minibatches`` shuffled
+    minibatches: ``(train state, rng, losses)``. The samples lie along ``axis`` of every
+    leaf: 0 for flat samples, 1 for a recurrent policy's ``(T, envs, ...)`` sequences, whose
+    minibatches are whole sequences of some of the envs."""
     grad_fn = jax.value_and_grad(loss_fn, has_aux=True)
-    size = jax.tree.leaves(batch)[0].shape[0]
+    size = jax.tree.leaves(batch)[0].shape[axis]
+
+    def split(x: jax.Array, perm: jax.Array) -> jax.Array:
+        x = jnp.take(x, perm, axis=axis)
+        x = x.reshape(x.shape[:axis] + (config.num_minibatches, -1) + x.shape[axis + 1 :])
+        return jnp.moveaxis(x, axis, 0)
 
     def epoch(carry, _):
         ts, rng = carry
         rng, k_perm = jax.random.split(rng)
         perm = jax.random.permutation(k_perm, size)
-        mbs = jax.tree.map(
-            lambda x: x[perm].reshape((config.num_minibatches, -1) + x.shape[1:]), batch
-        )
+        mbs = jax.tree.map(lambda x: split(x, perm), batch)
 
         def minibatch(ts, mb):
             (_, aux), grads = grad_fn(ts.params, mb)
@@ -277,7 +285,9 @@ def make_learner(
     config.validate()
     n_envs, n_steps = config.num_envs, config.num_steps
     num_models = env_params.attacker_weights.shape[-1]
-    net = ActorCritic(env_params.num_vertices, tuple(config.hidden), config.activation)
+    net = policy_network(config, env_params.num_vertices)
+    recurrent = config.policy == "gru"
+    mem_size = config.memory_size if recurrent else 1
     tx = optax.chain(
         optax.clip_by_global_norm(config.max_grad_norm),
         optax.adam(lr_schedule(config), eps=1e-5),
@@ -292,7 +302,12 @@ def make_learner(
     def init(rng: jax.Array, dr: DRSetting) -> Learner:
         rng, k_net, k_env = jax.random.split(rng, 3)
         obs_dim = env_params.observation_size
-        net_params = net.init(k_net, jnp.zeros((obs_dim,)), action_mask)
+        if recurrent:
+            net_params = net.init(
+                k_net, jnp.zeros(mem_size), jnp.zeros((obs_dim,)), jnp.asarray(True), action_mask
+            )
+        else:
+            net_params = net.init(k_net, jnp.zeros((obs_dim,)), action_mask)
         ts = TrainState.create(apply_fn=net.apply, params=net_params, tx=tx)
         weights = dr.base_weights
         obs, env_state = v_reset(
@@ -311,6 +326,8 @@ def make_learner(
             rng=rng,
             updates=jnp.zeros((), jnp.int32),
             env_steps=jnp.zeros((), jnp.int32),
+            memory=jnp.zeros((n_envs, mem_size)),
+            start=jnp.ones(n_envs, bool),
         )
 
     def update(learner: Learner, dr: DRSetting) -> tuple[Learner, dict[str, jax.Array]]:
@@ -320,9 +337,14 @@ def make_learner(
 
         # ---------------------------------------------------------- rollout
         def env_step(carry, _):
-            env_state, obs, rng, ep_ret = carry
+            env_state, obs, rng, ep_ret, memory, start = carry
             rng, k_act, k_env = jax.random.split(rng, 3)
-            logits, value = net.apply(ts.params, normalize(obs_stats, obs), action_mask)
+            if recurrent:
+                memory, logits, value = net.apply(
+                    ts.params, memory, normalize(obs_stats, obs), start, action_mask
+                )
+            else:
+                logits, value = net.apply(ts.params, normalize(obs_stats, obs), action_mask)
             action = jax.random.categorical(k_act, logits)
             logp = jnp.take_along_axis(jax.nn.log_softmax(logits), action[:, None], 1)[:, 0]
             attacker = env_state.attacker
@@ -351,15 +373,50 @@ def make_learner(
                 "ep_captures": info["captures"],
                 "teacher_logp": t_logp,
                 "distill_w": d_w,
+                "start": start,
             }
-            return (env_state, next_obs, rng, jnp.where(done, 0.0, ep_ret)), out
+            if recurrent:
+                # The value of the final observation of a truncated game, to bootstrap it (other
+                # steps bootstrap from the next step's value; a termination needs none). Only the
+                # steps where some game was truncated pay for the extra pass.
+                out["final_value"] = jax.lax.cond(
+                    jnp.any(trunc),
+                    lambda: net.apply(
+                        ts.params,
+                        memory,
+                        normalize(obs_stats, info["final_obs"]),
+                        jnp.zeros(n_envs, bool),
+                        action_mask,
+                    )[2],
+                    lambda: jnp.zeros(n_envs),
+                )
+            carry = (env_state, next_obs, rng, jnp.where(done, 0.0, ep_ret), memory, done)
+            return carry, out
 
-        carry = (learner.env_state, learner.obs, learner.rng, learner.ep_return)
-        (env_state, last_obs, rng, ep_ret), traj = jax.lax.scan(env_step, carry, None, n_steps)
+        carry = (
+            learner.env_state,
+            learner.obs,
+            learner.rng,
+            learner.ep_return,
+            learner.memory,
+            learner.start,
+        )
+        (env_state, last_obs, rng, ep_ret, memory, start), traj = jax.lax.scan(
+            env_step, carry, None, n_steps
+        )
 
         # ---------------------------------------------------------- advantages
         obs_n = normalize(obs_stats, traj["obs"])
-        _, next_values = net.apply(ts.params, normalize(obs_stats, traj["final_obs"]), action_mask)
+        if recurrent:
+            _, _, last_value = net.apply(
+                ts.params, memory, normalize(obs_stats, last_obs), start, action_mask
+            )
+            following = jnp.concatenate([traj["value"][1:], last_value[None]])
+            next_values = jnp.where(traj["done"], traj["final_value"], following)
+        else:
+            _, next_values = net.apply(
+                ts.params, normalize(obs_stats, traj["final_obs"]), action_mask
+            )
         if config.normalize_reward:
             rewards = learner.reward_scaler.scale(traj["reward"])
             scaler = learner.reward_scaler.update(traj["reward"], traj["done"], config.gamma)
@@ -384,18 +441,30 @@ def make_learner(
 
         # ---------------------------------------------------------- update epochs
         batch = {
-            "obs": obs_n.reshape(-1, obs_n.shape[-1]),
-            "action": traj["action"].reshape(-1),
-            "logp": traj["logp"].reshape(-1),
-            "value": traj["value"].reshape(-1),
-            "adv": adv.reshape(-1),
-            "target": targets.reshape(-1),
-            "teacher_logp": traj["teacher_logp"].reshape((-1, traj["teacher_logp"].shape[-1])),
-            "distill_w": traj["distill_w"].reshape(-1),
+            "obs": obs_n,
+            "action": traj["action"],
+            "logp": traj["logp"],
+            "value": traj["value"],
+            "adv": adv,
+            "target": targets,
+            "teacher_logp": traj["teacher_logp"],
+            "distill_w": traj["distill_w"],
         }
+        flat = lambda x: x.reshape((-1,) + x.shape[2:])  # noqa: E731  (T, N, ...) -> (T N, ...)
+        if recurrent:  # minibatches of whole sequences: games (envs) are the samples
+            batch.update(start=traj["start"], memory0=learner.memory[None])
+        else:
+            batch = {k: flat(v) for k, v in batch.items()}
 
         def loss_fn(params, mb):
-            logits, value = net.apply(params, mb["obs"], action_mask)
+            if recurrent:
+                _, logits, value = unroll(
+                    net, params, mb["memory0"][0], mb["obs"], mb["start"], action_mask
+                )
+                logits, value = flat(logits), flat(value)
+                mb = {k: flat(v) for k, v in mb.items() if k != "memory0"}
+            else:
+                logits, value = net.apply(params, mb["obs"], action_mask)
             total, logp_all, aux = ppo_objective(logits, value, mb, config)
             if teachers is not None:
                 distill = jnp.mean(mb["distill_w"] * kl_to_teacher(mb["teacher_logp"], logp_all))
@@ -405,7 +474,7 @@ def make_learner(
             aux.update(loss=total, distill_loss=distill, distill_share=jnp.mean(mb["distill_w"]))
             return total, aux
 
-        ts, rng, losses = run_epochs(ts, batch, loss_fn, rng, config)
+        ts, rng, losses = run_epochs(ts, batch, loss_fn, rng, config, axis=1 if recurrent else 0)
 
         # ---------------------------------------------------------- statistics
         finished = traj["done"][None] & model_masks
@@ -441,6 +510,8 @@ def make_learner(
             rng=rng,
             updates=learner.updates + 1,
             env_steps=learner.env_steps + config.batch_size,
+            memory=memory,
+            start=start,
         )
         metrics = {k: v.mean() for k, v in losses.items()}
         metrics.update(
@@ -474,13 +545,36 @@ def make_train(
     return train
 
 
+def policy_network(config: TrainConfig, num_vertices: int) -> Any:
+    """The config's network: the MLP actor-critic or the GRU one (``config.policy``)."""
+    if config.policy == "gru":
+        return GRUActorCritic(
+            num_vertices, tuple(config.hidden), config.activation, config.memory_size
+        )
+    return ActorCritic(num_vertices, tuple(config.hidden), config.activation)
+
+
 def policy_logits(config: TrainConfig, env_params: EnvParams):
-    """``logits(net_params, obs_stats, obs)`` of a trained network, for playing."""
+    """``logits(net_params, obs_stats, obs)`` of a trained MLP network, for playing (a
+    recurrent one plays through :func:`recurrent_logits`)."""
     net = ActorCritic(env_params.num_vertices, tuple(config.hidden), config.activation)
 
     def logits(net_params: Any, obs_stats: RunningStats, obs: jax.Array) -> jax.Array:
         x = obs_stats.normalize(obs, config.obs_clip) if config.normalize_obs else obs
         return net.apply(net_params, x, env_params.vertex_mask)[0]
+
+    return logits
+
+
+def recurrent_logits(config: TrainConfig, env_params: EnvParams):
+    """``logits(net_params, obs_stats, memory, obs, start) -> (memory, logits)`` of a trained
+    GRU network, one step: the memory is reset where ``start``."""
+    net = policy_network(config, env_params.num_vertices)
+
+    def logits(net_params: Any, obs_stats: RunningStats, memory, obs, start):
+        x = obs_stats.normalize(obs, config.obs_clip) if config.normalize_obs else obs
+        memory, out, _ = net.apply(net_params, memory, x, start, env_params.vertex_mask)
+        return memory, out
 
     return logits
 
