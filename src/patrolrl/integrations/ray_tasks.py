@@ -31,6 +31,9 @@ def map_tasks(
     import ray
 
     if not ray.is_initialized():
+        # A local Ray runs its workers at niceness 15; trials are this command's main work,
+        # and niced they lose their cores to anything else running (twice the wall time).
+        os.environ.setdefault("RAY_worker_niceness", "0")
         ray.init(
             address=address,
             num_cpus=None if address else os.cpu_count(),

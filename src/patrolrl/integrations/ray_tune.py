@@ -82,6 +82,9 @@ def _fit(
     cpus = os.cpu_count() or 1
     concurrent = workers or (None if address else cpus)
     if not ray.is_initialized():
+        # A local Ray runs its workers at niceness 15; trials are this command's main work,
+        # and niced they lose their cores to anything else running (twice the wall time).
+        os.environ.setdefault("RAY_worker_niceness", "0")
         ray.init(
             address=address,
             num_cpus=None if address else max(cpus, concurrent or 1),
@@ -113,7 +116,8 @@ def _fit(
             tune.with_parameters(
                 _trainable, sweep=sweep, out=str(out), trials={t.name: t for t in todo}
             ),
-            {"cpu": 1},
+            # The cores a trial may use: Ray caps each worker's threads at its share.
+            {"cpu": max(1, cpus // (concurrent or cpus)) if not address else 1},
         )
         tuner = tune.Tuner(
             trainable,
@@ -134,6 +138,7 @@ def _fit(
         )
         with contextlib.redirect_stdout(sys.stderr):  # Tune's own report; stdout is ours
             grid = tuner.fit()
+    ray.shutdown()
     stopped = {r.config["trial"]: r for r in grid if r.config}
     for t in todo:
         path = out / "trials" / t.name / RESULT
