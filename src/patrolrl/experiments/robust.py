@@ -83,11 +83,13 @@ class Robust:
             "patrollers": [],
             "attackers": [],
             "payoffs": {},
+            "payoff_se": {},
             "rounds": [],
             "wall_seconds": 0.0,
         }
         if self.state_path.exists():
             self.state = json.loads(self.state_path.read_text())
+            self.state.setdefault("payoff_se", {})
 
     # ------------------------------------------------------------------ bookkeeping
     def _save(self) -> None:
@@ -106,11 +108,15 @@ class Robust:
             [[p[f"{i}|{j}"] for j in self._columns()] for i in self.state["patrollers"]]
         )
 
-    def _fill_payoffs(self) -> None:
-        """Evaluate every missing (patroller, attacker) cell."""
-        pay = self.state["payoffs"]
+    def _fill_payoffs(self, cells: list[tuple[str, str]] | None = None) -> None:
+        """Evaluate every missing (patroller, attacker) cell, or the given ``cells``' standard
+        errors where they are missing (the same games again: the same means)."""
+        pay, se = self.state["payoffs"], self.state["payoff_se"]
         for name in self.state["patrollers"]:
-            missing = [a for a in self._columns() if f"{name}|{a}" not in pay]
+            if cells is None:
+                missing = [a for a in self._columns() if f"{name}|{a}" not in pay]
+            else:
+                missing = [a for p, a in cells if p == name and f"{p}|{a}" not in se]
             if not missing:
                 continue
             spec = get_patroller(self.out / "patrollers" / name)
@@ -118,7 +124,7 @@ class Robust:
                 a if a in self.models else load_attacker(self.out / "attackers" / a)
                 for a in missing
             ]
-            cells = evaluate(
+            results = evaluate(
                 spec,
                 self.params,
                 opponents,
@@ -127,8 +133,9 @@ class Robust:
                 name=name,
                 show_progress=self.show,
             )
-            for a, cell in zip(missing, cells, strict=True):
+            for a, cell in zip(missing, results, strict=True):
                 pay[f"{name}|{a}"] = cell.mean_return
+                se[f"{name}|{a}"] = cell.stderr
             self._save()
 
     # ------------------------------------------------------------------ oracles
@@ -238,12 +245,22 @@ class Robust:
         from patrolrl.experiments.plots import plot_robust
 
         rows = self.state["rounds"]
+        for r in rows:  # the mixture's standard error against its round's best response
+            att = f"A{r['round'] + 1}"
+            members = self.state["patrollers"][: len(r["patroller_weights"])]
+            used = [(p, w) for p, w in zip(members, r["patroller_weights"], strict=True) if w > 0]
+            self._fill_payoffs([(p, att) for p, _ in used])
+            se = self.state["payoff_se"]
+            r["vs_best_response_stderr"] = float(
+                np.sqrt(sum(w**2 * se[f"{p}|{att}"] ** 2 for p, w in used))
+            )
         keys = [
             "round",
             "patrollers",
             "attackers",
             "meta_value",
             "vs_best_response",
+            "vs_best_response_stderr",
             "gap",
             "best_single_vs_best_response",
         ]
