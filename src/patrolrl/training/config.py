@@ -87,7 +87,7 @@ class TrainConfig:
     hidden: tuple[int, ...] = (200, 100)
     activation: Literal["tanh", "relu"] = "tanh"
     policy: Literal["mlp", "gru"] = "mlp"  # gru: an embedding, a GRU, then the heads
-    memory_size: int = 64  # the GRU's units (128 trains at 0.21x the MLP here, 64 at 0.47x)
+    memory_size: int = 64  # the GRU's units (see docs/training.md for the speed)
     normalize_obs: bool = True
     normalize_reward: bool = True
     obs_clip: float = 10.0
