@@ -68,11 +68,13 @@ def main() -> None:
             exploit.append("--resume")
         run(exploit)
         psro = [
-            dict(zip(("round", "meta", "vs_br"), r, strict=False))
-            for r in [
-                (int(x["round"]), x["meta_value"], x["vs_best_response"])
-                for x in json.loads((where / "psro" / "robust.json").read_text())["rounds"]
-            ]
+            {
+                "round": int(x["round"]),
+                "meta": x["meta_value"],
+                "vs_br": x["vs_best_response"],
+                "vs_br_stderr": x.get("vs_best_response_stderr", float("nan")),
+            }
+            for x in json.loads((where / "psro" / "robust.json").read_text())["rounds"]
         ]
         dr = json.loads((where / "dr_ppo" / "exploit.json").read_text())
         rows.append(
@@ -81,6 +83,7 @@ def main() -> None:
                 "attacker_sees": sees,
                 "psro_rounds": psro,
                 "psro_final_vs_br": psro[-1]["vs_br"],
+                "psro_final_vs_br_stderr": psro[-1]["vs_br_stderr"],
                 "dr_ppo": DR_PPO[seed],
                 "dr_ppo_vs_br": dr["best_response_return"],
                 "dr_ppo_vs_br_stderr": dr["best_response_stderr"],
@@ -93,11 +96,12 @@ def main() -> None:
         "|---|---|---|---|---|---|",
     ]
     for r in rows:
-        per_round = ", ".join(f"{x['vs_br']:.2f}" for x in r["psro_rounds"])
+        per_round = ", ".join(f"{x['vs_br']:.3f}" for x in r["psro_rounds"])
         md.append(
             f"| {r['instance_seed']} | {r['attacker_sees']} | {per_round} | "
-            f"{r['psro_final_vs_br']:.2f} | {r['dr_ppo_vs_br']:.2f} ± "
-            f"{r['dr_ppo_vs_br_stderr']:.2f} | {r['dr_ppo_worst_model']:.2f} |"
+            f"{r['psro_final_vs_br']:.3f} ± {r['psro_final_vs_br_stderr']:.3f} | "
+            f"{r['dr_ppo_vs_br']:.3f} ± "
+            f"{r['dr_ppo_vs_br_stderr']:.3f} | {r['dr_ppo_worst_model']:.2f} |"
         )
     atomic_write_text(args.out / "summary.md", "\n".join(md) + "\n")
     record = script_record(time.perf_counter() - t0, settings=vars(args) | {"out": str(args.out)})

@@ -254,6 +254,7 @@ class Robust:
             r["vs_best_response_stderr"] = float(
                 np.sqrt(sum(w**2 * se[f"{p}|{att}"] ** 2 for p, w in used))
             )
+        self._save()
         keys = [
             "round",
             "patrollers",
