@@ -48,10 +48,10 @@ def robust(
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show progress bars."),
     watchdog: float | None = typer.Option(None, "--watchdog", help="See `patrolrl train`."),
 ) -> None:
-    """PSRO (double oracle): alternate best-response patrollers and attackers, solving the
-    zero-sum meta-game between them by linear programming.
+    """PSRO (double oracle): train a patroller that is hard to exploit.
 
-    Writes robust.csv (per round: the meta-game's value and the meta-strategy's return
+    Alternates best-response patrollers and attackers, and solves the zero-sum meta-game
+    between them by linear programming. Writes robust.csv (per round: the meta-game's value and the meta-strategy's return
     against a fresh best response), robust.png, payoffs.json, and final/ (the final
     meta-strategy, usable wherever a run directory is).
     """

@@ -26,8 +26,10 @@ def sweep(
     as_json: bool = typer.Option(False, "--json", help="Print the trials' results as JSON."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
 ) -> None:
-    """Train and evaluate every trial of SWEEP.yaml on Ray Tune; write sweep.csv, sweep.md
-    (best settings first, mean ± sd over seeds) and sweep.png."""
+    """Train and evaluate every trial of SWEEP.yaml on Ray Tune.
+
+    Writes sweep.csv (a row per trial), sweep.md (best settings first, mean ± sd over seeds)
+    and sweep.png; see docs/sweeps.md for the YAML."""
     from patrolrl.experiments.sweep import load_sweep, write_summary
     from patrolrl.integrations.ray_tune import require_ray, run_sweep
 
