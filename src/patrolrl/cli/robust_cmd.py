@@ -51,9 +51,9 @@ def robust(
     """PSRO (double oracle): train a patroller that is hard to exploit.
 
     Alternates best-response patrollers and attackers, and solves the zero-sum meta-game
-    between them by linear programming. Writes robust.csv (per round: the meta-game's value and the meta-strategy's return
-    against a fresh best response), robust.png, payoffs.json, and final/ (the final
-    meta-strategy, usable wherever a run directory is).
+    between them by linear programming. Writes robust.csv (per round: the meta-game's
+    value and the meta-strategy's return against a fresh best response), robust.png,
+    payoffs.json, and final/ (the final meta-strategy, usable wherever a run directory is).
     """
     from patrolrl.adversaries.learned import sight_mask
     from patrolrl.adversaries.train import AttackerConfig
