@@ -19,7 +19,7 @@ import functools
 import json
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -40,11 +40,10 @@ from patrolrl.training.checkpoint import load_tree, save_tree
 from patrolrl.training.gae import compute_gae
 from patrolrl.training.networks import ActorCritic
 from patrolrl.training.normalization import RunningStats
-from patrolrl.training.ppo import ppo_objective, run_epochs
+from patrolrl.training.ppo import moving_average, ppo_objective, run_epochs, sample_action
 from patrolrl.watchdog import heartbeat
 
 CHECKPOINT = "checkpoint.msgpack"
-EMA = 0.1
 
 
 @dataclass(frozen=True)
@@ -95,17 +94,6 @@ class AttackerConfig:
         d = asdict(self)
         d["hidden"] = list(self.hidden)
         return d
-
-    @staticmethod
-    def from_dict(d: dict[str, Any]) -> AttackerConfig:
-        known = {f.name for f in fields(AttackerConfig)}
-        unknown = sorted(set(d) - known)
-        if unknown:
-            raise PatrolError(f"attacker config: unknown settings {unknown}")
-        d = dict(d)
-        if "hidden" in d:
-            d["hidden"] = tuple(d["hidden"])
-        return AttackerConfig(**d)
 
 
 @struct.dataclass
@@ -174,8 +162,7 @@ def make_attacker_learner(
             carry, obs, allowed, rng, ep_ret = c
             rng, k_act, k_env = jax.random.split(rng, 3)
             logits, value = net.apply(ts.params, stats.normalize(obs, config.obs_clip), allowed)
-            action = jax.random.categorical(k_act, logits)
-            logp = jnp.take_along_axis(jax.nn.log_softmax(logits), action[:, None], 1)[:, 0]
+            action, logp = sample_action(k_act, logits)
             n_obs, n_allowed, carry, reward, ended = v_step(
                 jax.random.split(k_env, n), carry, action
             )
@@ -239,13 +226,7 @@ def make_attacker_learner(
         # The patroller's return per finished game is minus the attacker's (in reward units).
         mean_patroller = -jnp.sum(jnp.where(done, traj["ep_return"], 0.0)) / jnp.maximum(games, 1)
         got = games > 0
-        ema = jnp.where(
-            got,
-            jnp.where(
-                learner.seen, (1 - EMA) * learner.ema_return + EMA * mean_patroller, mean_patroller
-            ),
-            learner.ema_return,
-        )
+        ema = moving_average(learner.ema_return, mean_patroller, learner.seen, got)
         new = AttackerLearner(
             train_state=ts,
             obs_stats=stats.update(traj["obs"]),

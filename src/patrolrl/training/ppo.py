@@ -180,6 +180,19 @@ def regret_tilt(dr: DRSetting, stats: ModelStats) -> jax.Array:
     return jnp.where(active, jnp.exp(-dr.temperature * (norm - lowest)), 0.0)
 
 
+def sample_action(key: jax.Array, logits: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """An action drawn from each row of ``logits``, and its log-probability."""
+    action = jax.random.categorical(key, logits)
+    logp = jnp.take_along_axis(jax.nn.log_softmax(logits), action[:, None], 1)[:, 0]
+    return action, logp
+
+
+def moving_average(old: jax.Array, new: jax.Array, seen: jax.Array, got: jax.Array) -> jax.Array:
+    """The exponential moving average (weight ``EMA``) of statistics that got a new value
+    (``got``); the first value seen is taken as it is."""
+    return jnp.where(got, jnp.where(seen, (1 - EMA) * old + EMA * new, new), old)
+
+
 def clipped_surrogate(ratio: jax.Array, adv: jax.Array, clip_eps: float) -> jax.Array:
     """PPO's clipped policy loss: ``-mean(min(r A, clip(r, 1-eps, 1+eps) A))``."""
     clipped = jnp.clip(ratio, 1 - clip_eps, 1 + clip_eps)
@@ -345,8 +358,7 @@ def make_learner(
                 )
             else:
                 logits, value = net.apply(ts.params, normalize(obs_stats, obs), action_mask)
-            action = jax.random.categorical(k_act, logits)
-            logp = jnp.take_along_axis(jax.nn.log_softmax(logits), action[:, None], 1)[:, 0]
+            action, logp = sample_action(k_act, logits)
             attacker = env_state.attacker
             if teachers is not None:
                 t_logp, has = teacher_log_probs(teachers, env_state, params_env)
@@ -485,14 +497,10 @@ def make_learner(
         share = jnp.mean(model_masks, axis=(1, 2))
         got = m_eps > 0
         old = learner.model_stats
-        returns = jnp.where(
-            got, jnp.where(old.seen, (1 - EMA) * old.returns + EMA * m_ret, m_ret), old.returns
-        )
+        returns = moving_average(old.returns, m_ret, old.seen, got)
         stats = ModelStats(
             returns=returns,
-            lengths=jnp.where(
-                got, jnp.where(old.seen, (1 - EMA) * old.lengths + EMA * m_len, m_len), old.lengths
-            ),
+            lengths=moving_average(old.lengths, m_len, old.seen, got),
             seen=old.seen | got,
             best=jnp.where(got, jnp.maximum(old.best, returns), old.best),
         )
