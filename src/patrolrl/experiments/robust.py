@@ -108,15 +108,11 @@ class Robust:
             [[p[f"{i}|{j}"] for j in self._columns()] for i in self.state["patrollers"]]
         )
 
-    def _fill_payoffs(self, cells: list[tuple[str, str]] | None = None) -> None:
-        """Evaluate every missing (patroller, attacker) cell, or the given ``cells``' standard
-        errors where they are missing (the same games again: the same means)."""
+    def _fill_payoffs(self) -> None:
+        """Evaluate every missing (patroller, attacker) cell: its mean and standard error."""
         pay, se = self.state["payoffs"], self.state["payoff_se"]
         for name in self.state["patrollers"]:
-            if cells is None:
-                missing = [a for a in self._columns() if f"{name}|{a}" not in pay]
-            else:
-                missing = [a for p, a in cells if p == name and f"{p}|{a}" not in se]
+            missing = [a for a in self._columns() if f"{name}|{a}" not in pay]
             if not missing:
                 continue
             spec = get_patroller(self.out / "patrollers" / name)
@@ -212,12 +208,14 @@ class Robust:
             self._fill_payoffs()
             m = self._payoff()
             exploit = float(x @ m[:, -1])
+            se = np.array([st["payoff_se"][f"{p}|{att}"] for p in st["patrollers"]])
             row = {
                 "round": r,
                 "patrollers": len(st["patrollers"]),
                 "attackers": len(self._columns()),
                 "meta_value": value,
                 "vs_best_response": exploit,
+                "vs_best_response_stderr": float(np.sqrt(np.sum((x * se) ** 2))),
                 "gap": value - exploit,
                 "best_single_vs_best_response": float(m[:, -1].max()),
                 "patroller_weights": x.tolist(),
@@ -245,16 +243,6 @@ class Robust:
         from patrolrl.experiments.plots import plot_robust
 
         rows = self.state["rounds"]
-        for r in rows:  # the mixture's standard error against its round's best response
-            att = f"A{r['round'] + 1}"
-            members = self.state["patrollers"][: len(r["patroller_weights"])]
-            used = [(p, w) for p, w in zip(members, r["patroller_weights"], strict=True) if w > 0]
-            self._fill_payoffs([(p, att) for p, _ in used])
-            se = self.state["payoff_se"]
-            r["vs_best_response_stderr"] = float(
-                np.sqrt(sum(w**2 * se[f"{p}|{att}"] ** 2 for p, w in used))
-            )
-        self._save()
         keys = [
             "round",
             "patrollers",
