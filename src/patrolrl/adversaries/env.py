@@ -177,6 +177,14 @@ class AttackerGame:
         a_obs, allowed = attacker_view(carry.state, self.params)
         return a_obs, allowed, carry
 
+    def _attack(
+        self, key: jax.Array, carry: AttackerCarry, target: jax.Array, restart: bool
+    ) -> tuple[jax.Array, jax.Array, AttackerCarry, jax.Array, Ended]:
+        state = start_attack(carry.state, target, self.params)
+        carry, patroller_reward, ended = self._advance(key, carry.replace(state=state), restart)
+        a_obs, allowed = attacker_view(carry.state, self.params)
+        return a_obs, allowed, carry, -patroller_reward, ended
+
     def step(
         self, key: jax.Array, carry: AttackerCarry, target: jax.Array
     ) -> tuple[jax.Array, jax.Array, AttackerCarry, jax.Array, Ended]:
@@ -188,17 +196,11 @@ class AttackerGame:
         H transitions), its captures and the attacker's final observation. The game then
         stays over (see :meth:`step_autoreset`).
         """
-        state = start_attack(carry.state, target, self.params)
-        carry, patroller_reward, ended = self._advance(key, carry.replace(state=state), False)
-        a_obs, allowed = attacker_view(carry.state, self.params)
-        return a_obs, allowed, carry, -patroller_reward, ended
+        return self._attack(key, carry, target, restart=False)
 
     def step_autoreset(
         self, key: jax.Array, carry: AttackerCarry, target: jax.Array
     ) -> tuple[jax.Array, jax.Array, AttackerCarry, jax.Array, Ended]:
         """:meth:`step`, with a game that ends replaced by a fresh one at its first decision
         (in the same loop, so a batch waits for no separate reset)."""
-        state = start_attack(carry.state, target, self.params)
-        carry, patroller_reward, ended = self._advance(key, carry.replace(state=state), True)
-        a_obs, allowed = attacker_view(carry.state, self.params)
-        return a_obs, allowed, carry, -patroller_reward, ended
+        return self._attack(key, carry, target, restart=True)

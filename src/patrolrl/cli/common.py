@@ -130,6 +130,12 @@ def watch(timeout: float | None, restart: list[str] | None = None) -> None:
     start(limit, again)
 
 
+def watch_resuming(timeout: float | None) -> None:
+    """:func:`watch` for a command whose restart is itself with ``--resume``."""
+    argv = current_argv()
+    watch(timeout, argv + ([] if "--resume" in argv else ["--resume"]))
+
+
 def check_positive(value: int, option: str) -> int:
     if value < 1:
         raise PatrolError(f"{option}: must be >= 1, got {value}")

@@ -19,7 +19,7 @@ from patrolrl.cli.common import (
     print_json,
     resolve_instance,
     stderr,
-    watch,
+    watch_resuming,
 )
 from patrolrl.errors import PatrolError
 
@@ -86,7 +86,7 @@ def robust(
     if quick:
         acfg = AttackerConfig(total_steps=attacker_steps, sees=sees, num_envs=32, num_steps=8)
     argv = current_argv()
-    watch(watchdog, argv + (["--resume"] if "--resume" not in argv else []))
+    watch_resuming(watchdog)
     result = Robust(
         inst,
         out,

@@ -11,11 +11,10 @@ the workers (it is, on one machine).
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from patrolrl.integrations.ray_tune import require_ray
+from patrolrl.integrations.ray_tune import prepare_worker, require_ray, start_ray
 
 
 def map_tasks(
@@ -30,23 +29,10 @@ def map_tasks(
     require_ray()
     import ray
 
-    if not ray.is_initialized():
-        # A local Ray runs its workers at niceness 15; trials are this command's main work,
-        # and niced they lose their cores to anything else running (twice the wall time).
-        os.environ.setdefault("RAY_worker_niceness", "0")
-        ray.init(
-            address=address,
-            num_cpus=None if address else os.cpu_count(),
-            include_dashboard=False,
-            log_to_driver=False,
-            configure_logging=False,
-        )
+    start_ray(address)
 
     def task(*args: Any) -> Any:
-        from patrolrl.cache import cache_enabled_by_default, enable_compile_cache
-
-        if cache_enabled_by_default():
-            enable_compile_cache()
+        prepare_worker()
         return fn(*args)
 
     remote = ray.remote(max_retries=retries, retry_exceptions=True, num_cpus=1)(task)

@@ -33,14 +33,38 @@ def require_ray() -> None:
         raise PatrolError(INSTALL_HINT) from None
 
 
-def _trainable(config: dict[str, Any], sweep: Sweep, out: str, trials: dict[str, Trial]) -> None:
-    """One Tune trial (runs in a Ray worker)."""
-    from ray import tune
+def start_ray(address: str | None, num_cpus: int | None = None) -> None:
+    """Connect to the Ray cluster at ``address``, or start a local one with ``num_cpus``
+    (default: every core), unless Ray is running already."""
+    import ray
 
+    if ray.is_initialized():
+        return
+    # A local Ray runs its workers at niceness 15; trials are this command's main work,
+    # and niced they lose their cores to anything else running (twice the wall time).
+    os.environ.setdefault("RAY_worker_niceness", "0")
+    ray.init(
+        address=address,
+        num_cpus=None if address else (num_cpus or os.cpu_count()),
+        include_dashboard=False,
+        log_to_driver=False,
+        configure_logging=False,
+    )
+
+
+def prepare_worker() -> None:
+    """What a Ray worker does before patrolrl's work: the compilation cache, as the CLI."""
     from patrolrl.cache import cache_enabled_by_default, enable_compile_cache
 
     if cache_enabled_by_default():
         enable_compile_cache()
+
+
+def _trainable(config: dict[str, Any], sweep: Sweep, out: str, trials: dict[str, Trial]) -> None:
+    """One Tune trial (runs in a Ray worker)."""
+    from ray import tune
+
+    prepare_worker()
     trial = trials[config["trial"]]
     run_trial(sweep, trial, Path(out) / "trials" / trial.name, report=tune.report)
 
@@ -81,17 +105,7 @@ def _fit(
 
     cpus = os.cpu_count() or 1
     concurrent = workers or (None if address else cpus)
-    if not ray.is_initialized():
-        # A local Ray runs its workers at niceness 15; trials are this command's main work,
-        # and niced they lose their cores to anything else running (twice the wall time).
-        os.environ.setdefault("RAY_worker_niceness", "0")
-        ray.init(
-            address=address,
-            num_cpus=None if address else max(cpus, concurrent or 1),
-            include_dashboard=False,
-            log_to_driver=False,
-            configure_logging=False,
-        )
+    start_ray(address, max(cpus, concurrent or 1))
     scheduler = None
     if sweep.scheduler == "asha":
         from ray.tune.schedulers import ASHAScheduler

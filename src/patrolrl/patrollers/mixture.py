@@ -59,7 +59,7 @@ def write_mixture(path: str | os.PathLike[str], members: list[Path], weights: An
 def load_mixture(path: str | os.PathLike[str], greedy: bool = False):
     """The :class:`~patrolrl.patrollers.PatrollerSpec` of the mixture directory ``path``."""
     from patrolrl.patrollers import PatrollerSpec
-    from patrolrl.patrollers.learned import load_patroller
+    from patrolrl.patrollers.learned import load_patroller, memory_size
 
     path = Path(path)
     try:
@@ -71,7 +71,7 @@ def load_mixture(path: str | os.PathLike[str], greedy: bool = False):
         raise PatrolError(f"{path / MIXTURE}: give one weight per member")
     specs = [load_patroller(path / m, greedy=greedy) for m in members]
     first = specs[0]
-    if getattr(first.apply, "memory_size", 0):
+    if memory_size(first.apply):
         raise PatrolError(f"{path}: a mixture of recurrent (GRU) policies is not supported yet")
     for s in specs[1:]:
         if s.apply is not first.apply or s.obs != first.obs:
