@@ -101,11 +101,25 @@ def train(
     policy: str | None = typer.Option(
         None,
         "--policy",
-        help="mlp (the paper's actor and critic MLPs, the default) or gru (an embedding, a GRU "
-        "that remembers the game so far, then the heads).",
+        help="mlp (the paper's actor and critic MLPs, the default), gru (an embedding, a GRU "
+        "that remembers the game so far, then the heads) or gnn (a graph network that plays "
+        "any graph of any size).",
     ),
     memory_size: int | None = typer.Option(
         None, "--memory-size", help="--policy gru: the GRU's units (default 64)."
+    ),
+    instances: str | None = typer.Option(
+        None,
+        "--instances",
+        help="Train across a set of instances, each game drawing one: e.g. 10-20:0-99 (sizes "
+        "10 to 20, seeds 0 to 99), maps (the bundled maps), files or map names, joined by "
+        "commas. Several sizes need --policy gnn.",
+    ),
+    init: str | None = typer.Option(
+        None,
+        "--init",
+        help="Start from a run's policy (a run directory, or pretrained: the shipped graph "
+        "network), to fine-tune it.",
     ),
     oracle_model: str | None = typer.Option(
         None,
@@ -184,6 +198,8 @@ def train(
         "oracle_model": oracle_model,
         "policy": policy,
         "memory_size": memory_size,
+        "instances": instances,
+        "init": str(Path(init).resolve()) if init and init.lower() != "pretrained" else init,
         "teachers": [str(t.resolve()) for t in teachers] if teachers else None,
         "distill_coef": distill_coef,
         "distill_when": distill_when,
@@ -193,7 +209,16 @@ def train(
         # The recommended DR variant (docs/dr.md), unless the config file or a flag says else.
         settings = {**DR_DEFAULTS, **settings}
     cfg = resolve_config(preset, settings, **overrides)
-    inst = resolve_instance(instance, vertices, instance_seed, deadlines=deadlines)
+    if instances is not None:
+        if instance is not None or vertices is not None:
+            raise PatrolError("--instances and --instance/--vertices are exclusive: give one")
+        from patrolrl.instances.sets import parse_instance_set
+
+        if deadlines != "scaled":
+            raise PatrolError("--instances: a set's maps take the scaled deadlines")
+        inst = parse_instance_set(instances)[0]  # the run's instance.json
+    else:
+        inst = resolve_instance(instance, vertices, instance_seed, deadlines=deadlines)
     result = _run(lambda: train_run(cfg, inst, out, show_progress=progress, command=command))
     stderr(
         f"{result.run_dir}: {result.env_steps} steps in {result.wall_time:.0f} s; "

@@ -31,6 +31,7 @@ from patrolrl.game.attackers import (
     pick_target,
 )
 from patrolrl.game.belief import belief_posterior, init_belief, update_belief
+from patrolrl.game.graph_obs import graph_observation
 from patrolrl.game.types import (
     EnvParams,
     EnvState,
@@ -162,6 +163,8 @@ def with_attacker(params: EnvParams, attacker: AttackerSpec) -> EnvParams:
 def observation(state: EnvState, params: EnvParams) -> jax.Array:
     """The patroller's observation vector (SPEC section 4), float32."""
     cfg = params.obs
+    if cfg.layout == "graph":
+        return graph_observation(state, params)
     k = params.num_vertices
     parts = []
     if cfg.include_time:

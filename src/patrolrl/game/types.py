@@ -16,6 +16,7 @@ import jax.numpy as jnp
 from flax import struct
 
 ORACLE_MODES = ("none", "always", "after-first-capture")
+LAYOUTS = ("flat", "graph")
 
 
 @dataclass(frozen=True)
@@ -35,6 +36,10 @@ class ObsConfig:
       that an attack is under way at each vertex (:mod:`patrolrl.game.belief`). It is
       *model-aware*: it assumes the attacker is one of the known models.
 
+    ``layout="graph"`` (beyond the SPEC, for graph networks) replaces the vector by per-vertex
+    features and the graph's weights (:mod:`patrolrl.game.graph_obs`); the blocks above then
+    become per-vertex features, and ``t`` and the history are left out.
+
     None of them holds the model, the deadline or an attack under way, except:
 
     - ``oracle_model`` (an upper bound for ablations, never a default; length ``A``): the
@@ -53,8 +58,13 @@ class ObsConfig:
     belief: bool = False
     capture_cap: int = 50
     oracle_model: str = "none"  # none, always, after-first-capture
+    layout: str = "flat"  # flat (SPEC section 4's vector) or graph (graph_obs)
 
     def __post_init__(self) -> None:
+        if self.layout not in LAYOUTS:
+            from patrolrl.errors import PatrolError
+
+            raise PatrolError(f"layout: {self.layout!r} is not one of {', '.join(LAYOUTS)}")
         if self.oracle_model not in ORACLE_MODES:
             from patrolrl.errors import PatrolError
 
@@ -63,6 +73,10 @@ class ObsConfig:
             )
 
     def size(self, num_vertices: int) -> int:
+        if self.layout == "graph":
+            from patrolrl.game.graph_obs import graph_observation_size
+
+            return graph_observation_size(self, num_vertices)
         m = self.history_length or num_vertices
         hist = m * (num_vertices if self.one_hot_history else 1)
         from patrolrl.game.attackers import attacker_names

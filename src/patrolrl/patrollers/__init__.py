@@ -1,7 +1,7 @@
 """Patrollers: the baselines (MI-P, Random) and learned policies, behind one interface.
 
-:func:`get_patroller` resolves what a user names: ``mip``, ``random``, or a training run
-directory (a learned policy).
+:func:`get_patroller` resolves what a user names: ``mip``, ``random``, ``pretrained`` (the
+shipped graph network), or a training run directory (a learned policy).
 """
 
 from __future__ import annotations
@@ -48,10 +48,16 @@ class PatrollerSpec:
 
 
 def get_patroller(name: str | os.PathLike[str], greedy: bool = False) -> PatrollerSpec:
-    """Resolve ``mip``, ``random``, a training run directory or a mixture directory."""
+    """Resolve ``mip``, ``random``, ``pretrained`` (the shipped graph network), a training
+    run directory or a mixture directory."""
     text = os.fspath(name)
     if text.lower() in BASELINES:
         return PatrollerSpec(DISPLAY_NAMES[text.lower()], BASELINES[text.lower()])
+    if text.lower() == "pretrained":
+        from patrolrl.patrollers.learned import load_patroller
+        from patrolrl.patrollers.pretrained import resolve_run
+
+        return load_patroller(resolve_run(text), greedy=greedy)
     if os.path.isdir(text):
         from patrolrl.patrollers.learned import load_patroller
         from patrolrl.patrollers.mixture import MIXTURE, load_mixture

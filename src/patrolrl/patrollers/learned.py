@@ -53,6 +53,24 @@ def _mlp_apply(
 
 
 @functools.cache
+def _gnn_apply(num_features: int, width: int, layers: int, greedy: bool):
+    """The :data:`~patrolrl.patrollers.base.Apply` of every graph-network policy of one
+    shape, on any instance: its parameters are data, and nothing in it depends on the number
+    of vertices."""
+    from patrolrl.training.graph_networks import GraphActorCritic
+
+    net = GraphActorCritic(num_features, width, layers)
+
+    def apply(policy: Any, key: jax.Array, obs: jax.Array, state: Any, params: Any) -> jax.Array:
+        logits = net.apply(policy["params"], obs, params.vertex_mask)[0]
+        if greedy:
+            return jnp.argmax(logits).astype(jnp.int32)
+        return jax.random.categorical(key, logits).astype(jnp.int32)
+
+    return apply
+
+
+@functools.cache
 def _gru_apply(
     num_vertices: int,
     hidden: tuple[int, ...],
@@ -87,8 +105,9 @@ def memory_size(apply: Any) -> int:
 
 
 def load_patroller(run_dir: str | os.PathLike[str], greedy: bool = False):
-    """A :class:`~patrolrl.patrollers.PatrollerSpec` for the run's policy (an MLP or a GRU,
-    whose ``apply`` carries a memory: see :func:`memory_size`)."""
+    """A :class:`~patrolrl.patrollers.PatrollerSpec` for the run's policy: an MLP, a GRU
+    (whose ``apply`` carries a memory: see :func:`memory_size`) or a graph network (which
+    plays any instance, so its spec has no observation size)."""
     from patrolrl.patrollers import PatrollerSpec
     from patrolrl.training.ppo import obs_config
 
@@ -106,15 +125,21 @@ def load_patroller(run_dir: str | os.PathLike[str], greedy: bool = False):
             )
 
     else:
-        apply = _mlp_apply(*shape, config.normalize_obs, config.obs_clip, greedy)
+        if config.policy == "gnn":
+            from patrolrl.game.graph_obs import graph_feature_names
+
+            width = len(graph_feature_names(obs_config(config)))
+            apply = _gnn_apply(width, config.gnn_width, config.gnn_layers, greedy)
+        else:
+            apply = _mlp_apply(*shape, config.normalize_obs, config.obs_clip, greedy)
 
         def act(key: jax.Array, obs: jax.Array, state: Any, params: Any) -> jax.Array:
             return apply(tree, key, obs, state, params)
 
     name = Path(run_dir).name + (" (greedy)" if greedy else "")
-    return PatrollerSpec(
-        name, act, obs_config(config), env_params.observation_size, instance, apply, tree
-    )
+    # A graph network plays any instance; the others, observations of their own length.
+    size = None if config.policy == "gnn" else env_params.observation_size
+    return PatrollerSpec(name, act, obs_config(config), size, instance, apply, tree)
 
 
 class RecurrentPolicy:

@@ -40,6 +40,11 @@ class TrainConfig:
     Observation: ``last_capture``, ``mean_idleness`` (SPEC section 4) and ``belief`` (a
     model-aware Bayes filter over the attacker models) add blocks to the paper's state.
 
+    Instances: ``instances`` (``patrolrl train --instances``) trains across a set of
+    instances (:mod:`patrolrl.instances.sets`), each game drawing its own; instances of
+    several sizes need the graph network (``policy="gnn"``). ``init`` starts the networks
+    from another run's policy, for fine-tuning.
+
     Distillation: ``teachers`` names specialist runs (or a folder of them); the student then
     also minimizes ``distill_coef`` times the KL from the teacher of each game's model,
     where ``distill_when`` says (see :mod:`patrolrl.training.distill`).
@@ -64,6 +69,8 @@ class TrainConfig:
     mean_idleness: bool = False
     belief: bool = False
     oracle_model: str = "none"  # an ablation's upper bound: the actor sees the model
+    instances: str = ""  # a set of instances to train across (instances.sets); "" = one
+    init: str = ""  # a run directory whose policy starts this one (fine-tuning); "" = fresh
     # distillation from specialist teachers
     teachers: tuple[str, ...] = ()
     distill_coef: float = 1.0
@@ -86,8 +93,10 @@ class TrainConfig:
     max_grad_norm: float = 0.5
     hidden: tuple[int, ...] = (200, 100)
     activation: Literal["tanh", "relu"] = "tanh"
-    policy: Literal["mlp", "gru"] = "mlp"  # gru: an embedding, a GRU, then the heads
+    policy: Literal["mlp", "gru", "gnn"] = "mlp"  # gru: a GRU core; gnn: a graph network
     memory_size: int = 64  # the GRU's units (see docs/training.md for the speed)
+    gnn_width: int = 32  # the graph network's units per vertex
+    gnn_layers: int = 2  # its rounds of message passing
     normalize_obs: bool = True
     normalize_reward: bool = True
     obs_clip: float = 10.0
@@ -98,6 +107,12 @@ class TrainConfig:
     extra: dict[str, Any] = field(default_factory=dict)
 
     # ------------------------------------------------------------- derived
+    @property
+    def normalizes_obs(self) -> bool:
+        """Whether the learner normalizes observations: never for a graph network, whose
+        features are already in units of ``m`` and whose input length follows the graph."""
+        return self.normalize_obs and self.policy != "gnn"
+
     @property
     def batch_size(self) -> int:
         return self.num_envs * self.num_steps
@@ -144,8 +159,12 @@ class TrainConfig:
                 "config: distill_when must be after-first-capture, belief or always, "
                 f"not {self.distill_when!r}"
             )
-        if self.policy not in ("mlp", "gru"):
-            raise PatrolError(f"config: policy must be mlp or gru, not {self.policy!r}")
+        if self.policy not in ("mlp", "gru", "gnn"):
+            raise PatrolError(f"config: policy must be mlp, gru or gnn, not {self.policy!r}")
+        if self.policy == "gnn" and (self.gnn_width < 1 or self.gnn_layers < 0):
+            raise PatrolError("config: gnn_width must be >= 1 and gnn_layers >= 0")
+        if self.policy == "gnn" and self.teachers:
+            raise PatrolError("config: distillation (teachers) takes an mlp or gru student")
         if self.policy == "gru" and self.num_envs % self.num_minibatches:
             raise PatrolError(
                 f"config: a GRU's minibatches are whole games' sequences: num_envs "

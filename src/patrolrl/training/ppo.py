@@ -28,7 +28,8 @@ from flax.training.train_state import TrainState
 
 from patrolrl.errors import PatrolError
 from patrolrl.game.attackers import attacker_names
-from patrolrl.game.env import attacker_weights, make_params, reset, stack_params, step_autoreset
+from patrolrl.game.env import attacker_weights, make_params, stack_params
+from patrolrl.game.graph_obs import graph_feature_names
 from patrolrl.game.types import EnvParams, EnvState, ObsConfig
 from patrolrl.instances import Instance
 from patrolrl.training.config import TrainConfig
@@ -39,6 +40,8 @@ from patrolrl.training.distill import (
     teacher_log_probs,
 )
 from patrolrl.training.gae import compute_gae
+from patrolrl.training.games import Games
+from patrolrl.training.graph_networks import GraphActorCritic
 from patrolrl.training.networks import ActorCritic, GRUActorCritic, unroll
 from patrolrl.training.normalization import RewardScaler, RunningStats
 
@@ -110,6 +113,7 @@ class Learner:
     env_steps: jax.Array
     memory: jax.Array  # (num_envs, M): a recurrent policy's memory (M = 1, unused, for an MLP)
     start: jax.Array  # (num_envs,): the next step is the first of its game
+    instance: jax.Array  # (num_envs,): each game's instance, in a set of instances (Games)
 
 
 def obs_config(config: TrainConfig) -> ObsConfig:
@@ -122,6 +126,7 @@ def obs_config(config: TrainConfig) -> ObsConfig:
         mean_idleness=config.mean_idleness,
         belief=config.belief,
         oracle_model=config.oracle_model,
+        layout="graph" if config.policy == "gnn" else "flat",
     )
 
 
@@ -297,24 +302,25 @@ def make_learner(
     """
     config.validate()
     n_envs, n_steps = config.num_envs, config.num_steps
+    games = Games(env_params)
+    if games.multi and teachers is not None:
+        raise PatrolError("distillation trains on one instance, not a set of instances")
     num_models = env_params.attacker_weights.shape[-1]
-    net = policy_network(config, env_params.num_vertices)
+    net = policy_network(config, games.template.num_vertices)
     recurrent = config.policy == "gru"
     mem_size = config.memory_size if recurrent else 1
     tx = optax.chain(
         optax.clip_by_global_norm(config.max_grad_norm),
         optax.adam(lr_schedule(config), eps=1e-5),
     )
-    action_mask = env_params.vertex_mask
-    v_reset = jax.vmap(reset, in_axes=(0, None))
-    v_step = jax.vmap(step_autoreset, in_axes=(0, 0, 0, None))
+    action_mask = games.action_mask
 
     def normalize(stats: RunningStats, obs: jax.Array) -> jax.Array:
-        return stats.normalize(obs, config.obs_clip) if config.normalize_obs else obs
+        return stats.normalize(obs, config.obs_clip) if config.normalizes_obs else obs
 
     def init(rng: jax.Array, dr: DRSetting) -> Learner:
         rng, k_net, k_env = jax.random.split(rng, 3)
-        obs_dim = env_params.observation_size
+        obs_dim = games.template.observation_size
         if recurrent:
             net_params = net.init(
                 k_net, jnp.zeros(mem_size), jnp.zeros((obs_dim,)), jnp.asarray(True), action_mask
@@ -323,13 +329,13 @@ def make_learner(
             net_params = net.init(k_net, jnp.zeros((obs_dim,)), action_mask)
         ts = TrainState.create(apply_fn=net.apply, params=net_params, tx=tx)
         weights = dr.base_weights
-        obs, env_state = v_reset(
-            jax.random.split(k_env, n_envs), env_params.replace(attacker_weights=weights)
-        )
+        obs, env_state, instance = games.reset(k_env, n_envs, weights)
         zeros = jnp.zeros(num_models)
         return Learner(
             train_state=ts,
-            obs_stats=RunningStats.create((obs_dim,)),
+            # Unused without normalization, and then of no size: a graph network's policy
+            # then has no array whose shape depends on the instance.
+            obs_stats=RunningStats.create((obs_dim if config.normalizes_obs else 1,)),
             reward_scaler=RewardScaler.create(n_envs),
             env_state=env_state,
             obs=obs,
@@ -341,6 +347,7 @@ def make_learner(
             env_steps=jnp.zeros((), jnp.int32),
             memory=jnp.zeros((n_envs, mem_size)),
             start=jnp.ones(n_envs, bool),
+            instance=instance,
         )
 
     def update(learner: Learner, dr: DRSetting) -> tuple[Learner, dict[str, jax.Array]]:
@@ -350,7 +357,7 @@ def make_learner(
 
         # ---------------------------------------------------------- rollout
         def env_step(carry, _):
-            env_state, obs, rng, ep_ret, memory, start = carry
+            env_state, obs, rng, ep_ret, memory, start, instance = carry
             rng, k_act, k_env = jax.random.split(rng, 3)
             if recurrent:
                 memory, logits, value = net.apply(
@@ -365,8 +372,8 @@ def make_learner(
                 d_w = distill_weight(config.distill_when, env_state, has, params_env)
             else:
                 t_logp, d_w = jnp.zeros((n_envs, 1)), jnp.zeros(n_envs)
-            next_obs, env_state, reward, term, trunc, info = v_step(
-                jax.random.split(k_env, n_envs), env_state, action, params_env
+            next_obs, env_state, instance, reward, term, trunc, info = games.step(
+                k_env, env_state, instance, action, learner.weights
             )
             done = term | trunc
             ep_ret = ep_ret + reward
@@ -402,7 +409,7 @@ def make_learner(
                     )[2],
                     lambda: jnp.zeros(n_envs),
                 )
-            carry = (env_state, next_obs, rng, jnp.where(done, 0.0, ep_ret), memory, done)
+            carry = (env_state, next_obs, rng, jnp.where(done, 0.0, ep_ret), memory, done, instance)
             return carry, out
 
         carry = (
@@ -412,8 +419,9 @@ def make_learner(
             learner.ep_return,
             learner.memory,
             learner.start,
+            learner.instance,
         )
-        (env_state, last_obs, rng, ep_ret, memory, start), traj = jax.lax.scan(
+        (env_state, last_obs, rng, ep_ret, memory, start, instance), traj = jax.lax.scan(
             env_step, carry, None, n_steps
         )
 
@@ -505,7 +513,7 @@ def make_learner(
             best=jnp.where(got, jnp.maximum(old.best, returns), old.best),
         )
         n_done = jnp.sum(traj["done"])
-        new_obs_stats = obs_stats.update(traj["obs"]) if config.normalize_obs else obs_stats
+        new_obs_stats = obs_stats.update(traj["obs"]) if config.normalizes_obs else obs_stats
         new = Learner(
             train_state=ts,
             obs_stats=new_obs_stats,
@@ -520,6 +528,7 @@ def make_learner(
             env_steps=learner.env_steps + config.batch_size,
             memory=memory,
             start=start,
+            instance=instance,
         )
         metrics = {k: v.mean() for k, v in losses.items()}
         metrics.update(
@@ -554,7 +563,12 @@ def make_train(
 
 
 def policy_network(config: TrainConfig, num_vertices: int) -> Any:
-    """The config's network: the MLP actor-critic or the GRU one (``config.policy``)."""
+    """The config's network (``config.policy``): the MLP actor-critic, the GRU one, or the
+    graph network (which plays any number of vertices)."""
+    if config.policy == "gnn":
+        return GraphActorCritic(
+            len(graph_feature_names(obs_config(config))), config.gnn_width, config.gnn_layers
+        )
     if config.policy == "gru":
         return GRUActorCritic(
             num_vertices, tuple(config.hidden), config.activation, config.memory_size
@@ -563,12 +577,12 @@ def policy_network(config: TrainConfig, num_vertices: int) -> Any:
 
 
 def policy_logits(config: TrainConfig, env_params: EnvParams):
-    """``logits(net_params, obs_stats, obs)`` of a trained MLP network, for playing (a
-    recurrent one plays through :func:`recurrent_logits`)."""
-    net = ActorCritic(env_params.num_vertices, tuple(config.hidden), config.activation)
+    """``logits(net_params, obs_stats, obs)`` of a trained MLP or graph network, for playing
+    (a recurrent one plays through :func:`recurrent_logits`)."""
+    net = policy_network(config, env_params.num_vertices)
 
     def logits(net_params: Any, obs_stats: RunningStats, obs: jax.Array) -> jax.Array:
-        x = obs_stats.normalize(obs, config.obs_clip) if config.normalize_obs else obs
+        x = obs_stats.normalize(obs, config.obs_clip) if config.normalizes_obs else obs
         return net.apply(net_params, x, env_params.vertex_mask)[0]
 
     return logits
@@ -580,7 +594,7 @@ def recurrent_logits(config: TrainConfig, env_params: EnvParams):
     net = policy_network(config, env_params.num_vertices)
 
     def logits(net_params: Any, obs_stats: RunningStats, memory, obs, start):
-        x = obs_stats.normalize(obs, config.obs_clip) if config.normalize_obs else obs
+        x = obs_stats.normalize(obs, config.obs_clip) if config.normalizes_obs else obs
         memory, out, _ = net.apply(net_params, memory, x, start, env_params.vertex_mask)
         return memory, out
 

@@ -30,9 +30,10 @@ from patrolrl.provenance import git_commit, machine_info
 from patrolrl.training.checkpoint import load_tree, save_tree
 from patrolrl.training.config import TrainConfig
 from patrolrl.training.distill import load_teachers
+from patrolrl.training.games import stack_instances
 from patrolrl.training.logger import MetricsLogger, flatten
-from patrolrl.training.policy import CHECKPOINT, POLICY, policy_tree, read_run
-from patrolrl.training.ppo import DRSetting, env_params_for, make_learner
+from patrolrl.training.policy import CHECKPOINT, POLICY, load_trained, policy_tree, read_run
+from patrolrl.training.ppo import DRSetting, Learner, env_params_for, make_learner
 from patrolrl.watchdog import heartbeat, injected_stall
 
 __all__ = ["CHECKPOINT", "POLICY", "RunResult", "policy_tree", "read_run", "train_run"]
@@ -49,6 +50,53 @@ class RunResult:
 
 def write_json(path: Path, data: Any) -> None:
     atomic_write_text(path, json.dumps(data, indent=1) + "\n")
+
+
+def training_params(config: TrainConfig, instance: Instance) -> EnvParams:
+    """The game a config trains on: ``instance``'s, or its set of instances
+    (``config.instances``) padded to their largest size and stacked (each game draws one)."""
+    if not config.instances:
+        return env_params_for(config, instance)
+    from patrolrl.instances.sets import parse_instance_set
+
+    members = parse_instance_set(config.instances)
+    sizes = sorted({m.num_vertices for m in members})
+    if len(sizes) > 1 and config.policy != "gnn":
+        raise PatrolError(
+            f"--instances: the set has sizes {sizes[0]} to {sizes[-1]}; instances of several "
+            "sizes train together only with --policy gnn"
+        )
+    pad = sizes[-1]
+    return stack_instances([env_params_for(config, m, pad_to=pad) for m in members])
+
+
+def start_from(learner: Learner, config: TrainConfig) -> Learner:
+    """``learner`` with the networks (and observation statistics) of ``config.init``'s
+    policy: a run directory or ``pretrained``. The optimizer starts afresh."""
+    from patrolrl.patrollers.pretrained import resolve_run
+
+    source = resolve_run(config.init)
+    other, _ = read_run(source)
+    shape = ("policy", "hidden", "activation", "memory_size", "gnn_width", "gnn_layers")
+    shape = shape + ("last_capture", "mean_idleness", "belief", "oracle_model")
+    differs = [k for k in shape if getattr(other, k) != getattr(config, k)]
+    if differs:
+        raise PatrolError(f"--init: {source} has other network or observation settings: {differs}")
+    tree = load_trained(source).tree
+    ts = learner.train_state
+    try:
+        fits = jax.tree.map(lambda a, b: a.shape == b.shape, ts.params, tree["params"])
+    except ValueError:  # another structure
+        fits = False
+    if not all(jax.tree.leaves(fits)):
+        raise PatrolError(f"--init: {source}'s network does not fit this game")
+    params = jax.tree.map(lambda a, b: jax.numpy.asarray(b, a.dtype), ts.params, tree["params"])
+    same = jax.tree.map(lambda a, b: a.shape == b.shape, tree["obs_stats"], learner.obs_stats)
+    if all(jax.tree.leaves(same)):
+        learner = learner.replace(obs_stats=tree["obs_stats"])
+    elif config.normalizes_obs:
+        raise PatrolError(f"--init: {source} was trained on observations of another length")
+    return learner.replace(train_state=ts.replace(params=params))
 
 
 def train_run(
@@ -86,12 +134,14 @@ def train_run(
     models = model_names or attacker_names()
     dr = dr or DRSetting.from_config(config)
     present = np.asarray(dr.base_weights) > 0
-    env_params = env_params if env_params is not None else env_params_for(config, instance)
+    env_params = env_params if env_params is not None else training_params(config, instance)
     teachers = load_teachers(config.teachers, instance, env_params) if config.teachers else None
     init, update = make_learner(config, env_params, teachers)
     init_j = jax.jit(init)
     update_j = jax.jit(update)
     learner = init_j(jax.random.key(config.seed), dr)
+    if config.init and not (resume and (run_dir / CHECKPOINT).exists()):
+        learner = start_from(learner, config)
     status: dict[str, Any] = {"wall_time": 0.0, "finished": False}
     if resume and (run_dir / CHECKPOINT).exists():
         learner = load_tree(run_dir / CHECKPOINT, learner)

@@ -1,0 +1,94 @@
+"""A graph network actor-critic, ``(logits, value)``, for any graph and any number of vertices.
+
+It reads the flat graph observation of :mod:`patrolrl.game.graph_obs` (per-vertex features
+and the graph's weights, times divided by ``m``) and has no parameter whose shape depends on
+the number of vertices, so one network plays every instance.
+
+- **Message passing over the original graph**, dense and padded. Each layer mixes a
+  vertex's state with its neighbours', through ``C`` edge kernels ``exp(-w_uv / s_c)`` of
+  the edge weight ``w_uv`` (in units of ``m``) at length scales ``s_c`` (the edge weight as
+  a feature), averaged over the neighbours: ``h_v += act(W [h_v, mean_u k_1(w_uv) h_u, ...,
+  mean_u k_C(w_uv) h_u])``. Written as ``(K, K) @ (K, H)`` products, a layer costs
+  ``O(C K^2 H)`` and never builds a ``(K, K, H)`` tensor; a dense adjacency is the simple
+  choice up to a few hundred
+  vertices (200 vertices: a 160 KB matrix per game), where sparse gathers would not pay.
+- **Per-vertex logits**: the action is a vertex, so the number of actions follows the
+  graph. Each vertex's logit reads its own state and a pooled summary of the graph.
+- **The value** is a readout of the mean and the max of the vertex states.
+
+The actor and the critic share the message-passing trunk: the trunk is most of the cost,
+and two of them would halve the training speed.
+
+Padding vertices (feature ``real`` = 0) are masked out of the messages, the pooling and the
+actions, so padding changes nothing; relabelling the vertices permutes the logits alike.
+"""
+
+from __future__ import annotations
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from patrolrl.game.graph_obs import split_graph_observation
+from patrolrl.training.networks import orthogonal
+
+KERNEL_SCALES = (0.5, 2.0)  # the edge kernels' length scales, in units of m
+
+
+class GraphTrunk(nn.Module):
+    """Vertex states ``(..., K, H)`` after ``layers`` rounds of message passing, and the
+    pooled graph state ``(..., 2H)``."""
+
+    width: int = 32
+    layers: int = 2
+
+    @nn.compact
+    def __call__(self, x: jax.Array, w: jax.Array, real: jax.Array):
+        edge = (w > 0) & real[..., :, None] & real[..., None, :]
+        deg = jnp.maximum(jnp.sum(edge, axis=-1, keepdims=True), 1).astype(x.dtype)
+        # (..., C, K, K): fixed functions of the weights, so no gradient flows through them.
+        kernels = jnp.stack(
+            [jnp.where(edge, jnp.exp(-w / s), 0.0) / deg for s in KERNEL_SCALES], axis=-3
+        )
+        keep = real[..., None].astype(x.dtype)
+        h = nn.tanh(nn.Dense(self.width, kernel_init=orthogonal(np.sqrt(2)), name="embed")(x))
+        h = h * keep
+        for layer in range(self.layers):
+            agg = jnp.einsum("...cuv,...vh->...uch", kernels, h)  # one batched product
+            mixed = jnp.concatenate([h, agg.reshape(h.shape[:-1] + (-1,))], axis=-1)
+            upd = nn.Dense(self.width, kernel_init=orthogonal(1.0), name=f"update_{layer}")(mixed)
+            h = (h + nn.tanh(upd)) * keep
+        count = jnp.maximum(jnp.sum(keep, axis=-2), 1.0)
+        mean = jnp.sum(h, axis=-2) / count
+        top = jnp.max(jnp.where(keep > 0, h, -1e9), axis=-2)
+        return h, jnp.concatenate([mean, top], axis=-1)
+
+
+class GraphActorCritic(nn.Module):
+    """``(logits (..., K), value (...))`` of flat graph observations of ``num_features``
+    features per vertex; ``action_mask`` (optional) is applied on top of the padding mask."""
+
+    num_features: int
+    width: int = 32
+    layers: int = 2
+
+    @nn.compact
+    def __call__(self, obs: jax.Array, action_mask: jax.Array | None = None):
+        x, w = split_graph_observation(obs, self.num_features)
+        real = x[..., 0] > 0.5
+        h, pooled = GraphTrunk(self.width, self.layers, name="trunk")(x, w, real)
+
+        def dense(name: str, width: int, scale: float = np.sqrt(2)) -> nn.Dense:
+            return nn.Dense(width, kernel_init=orthogonal(scale), name=name)
+
+        g = nn.tanh(dense("actor_pool", self.width)(pooled))
+        g = jnp.broadcast_to(g[..., None, :], h.shape)
+        z = nn.tanh(dense("actor_head", self.width)(jnp.concatenate([h, g], axis=-1)))
+        logits = dense("actor_out", 1, 0.01)(z)[..., 0]
+        allowed = real if action_mask is None else real & action_mask
+        logits = jnp.where(allowed, logits, -1e9)
+
+        v = nn.tanh(dense("critic_head", 2 * self.width)(pooled))
+        value = dense("critic_out", 1, 1.0)(v)[..., 0]
+        return logits, value
