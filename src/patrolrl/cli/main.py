@@ -9,6 +9,7 @@ import typer
 from patrolrl.cli import (
     evaluate_cmd,
     exploit_cmd,
+    generalize_cmd,
     instance_cmd,
     plot_cmd,
     replay_cmd,
@@ -68,7 +69,16 @@ app.add_typer(instance_cmd.app, name="instance")
 app.command("evaluate")(evaluate_cmd.evaluate)
 
 
-for _module in (train_cmd, plot_cmd, reproduce_cmd, replay_cmd, exploit_cmd, robust_cmd, sweep_cmd):
+for _module in (
+    train_cmd,
+    plot_cmd,
+    reproduce_cmd,
+    replay_cmd,
+    exploit_cmd,
+    robust_cmd,
+    sweep_cmd,
+    generalize_cmd,
+):
     _module.register(app)
 
 

@@ -191,3 +191,33 @@ def plot_sweep(
     ax.set_xlabel(f"{metric} (mean ± sd over seeds)")
     ax.set_title("Sweep, best settings at the top")
     return _save(fig, out)
+
+
+def plot_generalize(per_instance: Sequence[dict[str, Any]], out: str | Path) -> Path:
+    """``patrolrl generalize``: each patroller's mean return over the attackers against the
+    graph's size (one point per test instance), and the graph network's ratio to the MLP."""
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(10, 4))
+    sizes = np.array([e["vertices"] for e in per_instance], dtype=float)
+    for key, label, marker in (
+        ("gnn", "GNN (zero-shot)", "o"),
+        ("mip", "MI-P", "s"),
+        ("mlp", "MLP (this instance)", "^"),
+    ):
+        y = np.array([e[f"{key}_mean"] for e in per_instance], dtype=float)
+        keep = ~np.isnan(y)
+        if keep.any():
+            ax.scatter(sizes[keep], y[keep], marker=marker, label=label, alpha=0.8)
+    ax.set_xscale("log")
+    _symlog(ax)
+    ax.set_xlabel("vertices")
+    ax.set_ylabel("mean return over the six attackers")
+    ax.legend()
+    ratio = np.array([e["gnn_over_mlp"] for e in per_instance], dtype=float)
+    keep = ~np.isnan(ratio)
+    bx.scatter(sizes[keep], ratio[keep], color="tab:blue")
+    bx.axhline(1.0, color="grey", lw=0.8, ls="--")
+    bx.set_xscale("log")
+    bx.set_xlabel("vertices")
+    bx.set_ylabel("GNN / per-instance MLP (mean return)")
+    fig.suptitle("Zero-shot generalization across graphs")
+    return _save(fig, out)
