@@ -27,6 +27,11 @@ def generalize(
         "--mlp-max-vertices",
         help="Train the per-instance MLP on test instances of at most this many vertices.",
     ),
+    mlp_instances: str | None = typer.Option(
+        None,
+        "--mlp-instances",
+        help="Train the per-instance MLP only on these test instances (a set, as --test).",
+    ),
     seed: int = typer.Option(0, "--seed", help="Seed of the trainings and the games."),
     quick: bool = typer.Option(False, "--quick", help="A smoke-test network batch."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
@@ -46,6 +51,8 @@ def generalize(
     check_positive(episodes, "--episodes")
     parse_instance_set(train)  # bad sets fail here, before any work
     parse_instance_set(test)
+    if mlp_instances:
+        parse_instance_set(mlp_instances)
     watch(watchdog)  # the same command again resumes
     cfg = GeneralizeConfig(
         train=train,
@@ -54,6 +61,7 @@ def generalize(
         episodes=episodes,
         seed=seed,
         mlp_max_vertices=mlp_max_vertices,
+        mlp_instances=mlp_instances or "",
         quick=quick,
     )
     summary = run_generalize(cfg, out, show_progress=progress)

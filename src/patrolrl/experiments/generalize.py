@@ -3,7 +3,8 @@
 One graph-network patroller is trained across the training set of instances and evaluated,
 without any further training, on every test instance against the six attackers. Beside it
 on each test instance: MI-P, and an MLP trained on that instance alone with the same budget
-(up to ``mlp_max_vertices``, where the per-instance MLP's cost grows with the size).
+(on the instances of at most ``mlp_max_vertices`` vertices, or on the set
+``mlp_instances``: each MLP is a full training).
 
 Stages (each resumes or is skipped where its work is on disk, :mod:`.stages`):
 ``runs/gnn`` (the graph network), ``runs/mlp-INSTANCE`` (the per-instance MLPs), and
@@ -48,7 +49,13 @@ class GeneralizeConfig:
     episodes: int = 1000
     seed: int = 0
     mlp_max_vertices: int = 50
+    mlp_instances: str = ""  # a set: only these test instances get an MLP ("" = by size)
     quick: bool = False
+
+    def gets_mlp(self, inst: Instance, chosen: set[str] | None) -> bool:
+        if chosen is not None:
+            return inst.name in chosen
+        return inst.num_vertices <= self.mlp_max_vertices
 
     def network_config(self, policy: str, instances: str = "") -> TrainConfig:
         cfg = TrainConfig(**DR_DEFAULTS).replace(
@@ -98,6 +105,7 @@ def run_generalize(
     stages = Stages(command)
     train_set = parse_instance_set(cfg.train)
     test_set = parse_instance_set(cfg.test)
+    chosen = {i.name for i in parse_instance_set(cfg.mlp_instances)} if cfg.mlp_instances else None
     gnn_dir = out / "runs" / "gnn"
     with stages.stage("train_gnn"):
         train_single(
@@ -115,7 +123,7 @@ def run_generalize(
                 "gnn": _evaluate(out, "gnn", gnn_dir, inst, cfg, show_progress),
                 "mip": _evaluate(out, "mip", None, inst, cfg, show_progress),
             }
-        if inst.num_vertices <= cfg.mlp_max_vertices:
+        if cfg.gets_mlp(inst, chosen):
             mlp_dir = out / "runs" / f"mlp-{inst.name}"
             with stages.stage("train_mlp"):
                 train_single(

@@ -16,6 +16,7 @@ Generated items use the Delaunay topology; maps use the scaled deadlines unless 
 
 from __future__ import annotations
 
+import os
 import re
 
 from patrolrl.errors import PatrolError
@@ -28,7 +29,6 @@ from patrolrl.instances import (
 )
 from patrolrl.instances.generator import check_deadline_mode
 
-_GENERATED = re.compile(r"^[\d|\-]+:[\d|\-]+$")
 MAX_INSTANCES = 5000
 
 
@@ -63,8 +63,8 @@ def parse_instance_set(spec: str, deadlines: DeadlineMode = "scaled") -> list[In
             raise PatrolError(f"instance set: more than {MAX_INSTANCES} instances")
 
     for item in items:
-        if _GENERATED.match(item):
-            sizes_text, seeds_text = item.split(":")
+        if ":" in item and not os.path.exists(item):
+            sizes_text, _, seeds_text = item.partition(":")
             sizes = _numbers(sizes_text, "size", item)
             seeds = _numbers(seeds_text, "seed", item)
             if len(sizes) * len(seeds) > MAX_INSTANCES:

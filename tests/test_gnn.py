@@ -1,0 +1,249 @@
+"""The graph network patroller: its observation, its invariances, training across instances,
+fine-tuning, and the `generalize` command."""
+
+from __future__ import annotations
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from patrolrl.cli.main import main
+from patrolrl.errors import PatrolError
+from patrolrl.game.env import make_params, reset, step, step_autoreset
+from patrolrl.game.graph_obs import graph_feature_names, split_graph_observation
+from patrolrl.game.types import ObsConfig
+from patrolrl.instances import generate_instance, make_instance
+from patrolrl.instances.sets import parse_instance_set
+from patrolrl.training.config import DR_DEFAULTS, TrainConfig
+from patrolrl.training.games import Games, stack_instances
+from patrolrl.training.graph_networks import GraphActorCritic
+from patrolrl.training.ppo import env_params_for
+from patrolrl.training.run import train_run
+
+OBS = ObsConfig(layout="graph", last_capture=True, mean_idleness=True, belief=True)
+F = len(graph_feature_names(OBS))
+
+
+def _played(params, moves=(3, 1, 4, 1, 5), seed=0):
+    """The observation and state after a few fixed moves from a fixed reset."""
+    obs, state = reset(jax.random.key(seed), params)
+    for i, a in enumerate(moves):
+        obs, state, *_ = step(jax.random.key(100 + i), state, jnp.asarray(a), params)
+    return obs, state
+
+
+def _relabel(inst, perm):
+    """The same instance with vertex ``v`` renamed ``perm[v]``."""
+    inv = np.argsort(perm)
+    edges = [[perm[int(i)], perm[int(j)], w] for i, j, w in inst.edges]
+    return make_instance(
+        edges=edges,
+        values=inst.values[inv],
+        attack_times=inst.attack_times[inv],
+        deadlines=inst.deadlines,
+        subset=[perm[v] for v in inst.subset],
+        preference=inst.preference[inv],
+        name="relabelled",
+    )
+
+
+def _net_and_params(obs):
+    net = GraphActorCritic(F, width=16, layers=2)
+    return net, net.init(jax.random.key(1), obs)
+
+
+def test_feature_names_follow_the_blocks():
+    assert graph_feature_names(ObsConfig(layout="graph"))[:3] == ("real", "current", "distance")
+    assert len(graph_feature_names(ObsConfig(layout="graph"))) == 8
+    assert F == 8 + 1 + 3 + 1 + 6
+    assert ObsConfig(layout="graph").size(10) == 10 * (8 + 10)
+    with pytest.raises(PatrolError, match="layout"):
+        ObsConfig(layout="tree")
+
+
+def test_features_hold_the_state_in_units_of_m():
+    inst = generate_instance(8, 3)
+    params = make_params(inst, obs=ObsConfig(layout="graph"))
+    obs, state = _played(params)
+    x, w = split_graph_observation(obs, 8)
+    m = inst.mean_distance
+    assert np.allclose(x[:, 0], 1.0)
+    assert int(np.argmax(x[:, 1])) == int(state.pos) and x[:, 1].sum() == 1
+    assert np.allclose(x[:, 2], inst.dist[int(state.pos)] / m, rtol=1e-5)
+    assert np.allclose(x[:, 3], (state.t - state.last) / m, rtol=1e-5)
+    assert np.allclose(x[:, 4], inst.values, rtol=1e-6)
+    assert np.allclose(x[:, 5], inst.attack_times / m, rtol=1e-5)
+    assert np.allclose(w, inst.weights / m, rtol=1e-5)
+
+
+def test_features_do_not_depend_on_the_map_units():
+    inst = generate_instance(9, 4)
+    c = 37.5
+    scaled = make_instance(
+        edges=[[i, j, w * c] for i, j, w in inst.edges],
+        values=inst.values,
+        attack_times=inst.attack_times * c,
+        deadlines=inst.deadlines * c,
+        subset=inst.subset,
+        preference=inst.preference,
+    )
+    a = _played(make_params(inst, obs=OBS))[0]
+    b = _played(make_params(scaled, obs=OBS))[0]
+    assert np.allclose(a, b, rtol=1e-4, atol=1e-5)
+
+
+def _permuted(obs, perm, num_features):
+    """A flat graph observation with vertex ``v`` renamed ``perm[v]``."""
+    x, w = split_graph_observation(obs, num_features)
+    inv = np.argsort(perm)
+    return jnp.concatenate([x[inv].reshape(-1), w[inv][:, inv].reshape(-1)])
+
+
+def test_observation_is_permutation_equivariant():
+    cfg = ObsConfig(layout="graph", last_capture=True, mean_idleness=True)
+    inst = generate_instance(9, 5)
+    perm = np.random.default_rng(0).permutation(9)
+    inv = np.argsort(perm)
+    _, state = _played(make_params(inst, obs=cfg))
+    state = state.replace(v_cap=jnp.asarray(int(state.pos)), captures=jnp.asarray(2))
+    from patrolrl.game.env import observation
+
+    obs = observation(state, make_params(inst, obs=cfg))
+    moved = state.replace(
+        pos=jnp.asarray(perm[int(state.pos)]),
+        last=state.last[inv],
+        avg=state.avg[inv],
+        v_cap=jnp.asarray(perm[int(state.v_cap)]),
+    )
+    relabelled = observation(moved, make_params(_relabel(inst, perm), obs=cfg))
+    f = len(graph_feature_names(cfg))
+    assert np.allclose(relabelled, _permuted(obs, perm, f), rtol=1e-5, atol=1e-6)
+
+
+def test_logits_are_permutation_equivariant():
+    obs, _ = _played(make_params(generate_instance(9, 5), obs=OBS))
+    perm = np.random.default_rng(1).permutation(9)
+    net, variables = _net_and_params(obs)
+    logits, value = net.apply(variables, obs)
+    logits2, value2 = net.apply(variables, _permuted(obs, perm, F))
+    assert np.allclose(np.asarray(logits2)[perm], np.asarray(logits), atol=1e-5)
+    assert np.isclose(float(value), float(value2), atol=1e-5)
+
+
+def test_padding_changes_nothing():
+    inst = generate_instance(7, 6)
+    obs, _ = _played(make_params(inst, obs=OBS))
+    padded, _ = _played(make_params(inst, obs=OBS, pad_to=12))
+    net, variables = _net_and_params(obs)
+    logits, value = net.apply(variables, obs)
+    logits_p, value_p = net.apply(variables, padded)
+    assert logits_p.shape == (12,)
+    assert np.allclose(logits_p[:7], logits, atol=1e-5)
+    assert np.all(logits_p[7:] < -1e8)
+    assert np.isclose(float(value_p), float(value), atol=1e-5)
+
+
+def test_instance_sets():
+    insts = parse_instance_set("6-7:0-1, 5|9:3, grid@2")
+    assert [i.name for i in insts] == [
+        "delaunay-6-seed0",
+        "delaunay-6-seed1",
+        "delaunay-7-seed0",
+        "delaunay-7-seed1",
+        "delaunay-5-seed3",
+        "delaunay-9-seed3",
+        "grid-seed2",
+    ]
+    assert len(parse_instance_set("maps")) >= 6
+    for bad, msg in (
+        ("", "empty"),
+        ("9-5:0", "empty"),
+        ("2:0", ">= 3"),
+        ("x-1:0", "not a number"),
+        ("grid@x", "seed"),
+    ):
+        with pytest.raises(PatrolError, match=msg):
+            parse_instance_set(bad)
+
+
+def test_games_on_a_stack_play_each_instance_exactly():
+    cfg = TrainConfig(policy="gnn")
+    members = [generate_instance(k, s) for k, s in ((6, 0), (8, 1), (7, 2))]
+    stacked = stack_instances([env_params_for(cfg, m, pad_to=8) for m in members])
+    games = Games(stacked)
+    assert games.multi and games.num_instances == 3
+    w = stacked.attacker_weights[0]
+    obs, state, idx = games.reset(jax.random.key(0), 64, w)
+    assert set(np.asarray(idx).tolist()) == {0, 1, 2}
+    action = jnp.zeros(64, jnp.int32)
+    key = jax.random.key(7)
+    obs2, state2, idx2, reward, term, trunc, _ = games.step(key, state, idx, action, w)
+    keys = jax.random.split(jax.random.split(key)[0], 64)
+    for e in range(64):
+        one = env_params_for(cfg, members[int(idx[e])], pad_to=8)
+        s_e = jax.tree.map(lambda x, e=e: x[e], state)
+        o_ref, s_ref, r_ref, te, tr, _ = step_autoreset(keys[e], s_e, action[e], one)
+        assert float(reward[e]) == float(r_ref)
+        if not (te or tr):  # a game that goes on stays on its instance, exactly
+            assert int(idx2[e]) == int(idx[e])
+            assert np.array_equal(obs2[e], o_ref)
+
+
+def test_training_across_sizes_needs_the_graph_network(tmp_path):
+    small = dict(num_envs=16, num_steps=8, num_minibatches=2, update_epochs=1, total_steps=256)
+    cfg = TrainConfig(instances="6-8:0", **small)
+    with pytest.raises(PatrolError, match="--policy gnn"):
+        train_run(cfg, generate_instance(6, 0), tmp_path / "mlp", show_progress=False)
+    gnn = cfg.replace(policy="gnn", **DR_DEFAULTS)
+    result = train_run(gnn, generate_instance(6, 0), tmp_path / "gnn", show_progress=False)
+    assert result.finished and (tmp_path / "gnn" / "policy.msgpack").exists()
+    # It plays an instance of another size, and --init starts a run from it.
+    from patrolrl.experiments.evaluate import evaluate
+    from patrolrl.patrollers import get_patroller
+
+    spec = get_patroller(tmp_path / "gnn")
+    assert spec.observation_size is None
+    cells = evaluate(spec, make_params(generate_instance(15, 9), obs=spec.obs), ["MIA"], 8, 0)
+    assert cells[0].episodes == 8
+    # --init: a new run's networks start as the source's.
+    from patrolrl.training.policy import load_trained
+    from patrolrl.training.ppo import DRSetting, make_learner
+    from patrolrl.training.run import start_from
+
+    tuned = gnn.replace(instances="", init=str(tmp_path / "gnn"))
+    init, _ = make_learner(tuned, env_params_for(tuned, generate_instance(15, 9)))
+    fresh = init(jax.random.key(3), DRSetting.from_config(tuned))
+    started = start_from(fresh, tuned)
+    source = load_trained(tmp_path / "gnn").tree["params"]
+    same = jax.tree.map(np.array_equal, started.train_state.params, source)
+    assert all(jax.tree.leaves(same))
+    differ = jax.tree.map(np.array_equal, fresh.train_state.params, source)
+    assert not all(jax.tree.leaves(differ))
+    mlp = TrainConfig(**small, init=str(tmp_path / "gnn"))
+    with pytest.raises(PatrolError, match="--init"):
+        train_run(mlp, generate_instance(6, 0), tmp_path / "bad", show_progress=False)
+
+
+def test_generalize_cli(tmp_path, capsys):
+    out = tmp_path / "gen"
+    args = [
+        "generalize", "--train", "6:0-1", "--test", "6:5,9:5", "--steps", "512",
+        "--episodes", "8", "--quick", "--out", str(out), "--no-progress", "--json",
+    ]  # fmt: skip
+    assert main(args) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert [e["vertices"] for e in summary["instances"]] == [6, 9]
+    assert all(not np.isnan(e["mlp_mean"]) for e in summary["instances"])
+    for name in ("generalize.csv", "generalize.md", "generalize.png", "run.json"):
+        assert (out / name).stat().st_size > 0
+    rows = (out / "generalize.csv").read_text().splitlines()
+    assert len(rows) == 1 + 2 * 3 * 6  # two instances, three patrollers, six attackers
+    # Running it again trains and evaluates nothing.
+    before = {p: p.stat().st_mtime for p in (out / "cells").iterdir()}
+    assert main(args) == 0
+    assert before == {p: p.stat().st_mtime for p in (out / "cells").iterdir()}
+    assert main(["generalize", "--train", "6:0", "--test", "1:0", "--out", str(out)]) == 2
+    assert "sizes must be >= 3" in capsys.readouterr().err
