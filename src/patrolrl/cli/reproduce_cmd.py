@@ -14,15 +14,15 @@ from patrolrl.errors import PatrolError
 app = typer.Typer(help="Reproduce the paper's tables and figures.", no_args_is_help=True)
 
 
-def _seeds(text: str) -> list[int]:
+def _seeds(text: str, option: str = "--instance-seeds") -> list[int]:
     try:
         seeds = [int(s) for s in text.split(",") if s.strip()]
     except ValueError:
         raise PatrolError(
-            f"--instance-seeds: expected integers separated by commas, got {text!r}"
+            f"{option}: expected integers separated by commas, got {text!r}"
         ) from None
     if not seeds or len(set(seeds)) != len(seeds):
-        raise PatrolError("--instance-seeds: give distinct seeds, e.g. 0,1,2")
+        raise PatrolError(f"{option}: give distinct seeds, e.g. 0,1,2")
     return seeds
 
 
@@ -145,6 +145,61 @@ def ablation(
         stderr("interrupted: finished trainings are kept; rerun the same command to continue")
         raise typer.Exit(130) from None
     typer.echo((out / "ablation.csv").read_text())
+    stderr(f"wrote {out} in {run['wall_seconds']:.0f} s")
+
+
+@app.command("dr-ablation")
+def dr_ablation(
+    out: Path = typer.Option(..., "--out", help="Directory for the tables, curves and runs."),
+    instance_seeds: str = typer.Option("0", "--instance-seeds", help="Instances, e.g. 0,1,2."),
+    seeds: str = typer.Option("0", "--seeds", help="Training seeds per variant, e.g. 0,1."),
+    steps: int = typer.Option(8_000_000, "--steps", help="Env steps of each variant's run."),
+    specialist_steps: int = typer.Option(
+        4_000_000, "--specialist-steps", help="Env steps of each specialist (the reference)."
+    ),
+    episodes: int = typer.Option(1000, "--episodes", help="Games per cell."),
+    variants: str | None = typer.Option(
+        None, "--variants", help="A comma list of variants (default: all; see --help)."
+    ),
+    vertices: int = typer.Option(10, "--vertices", help="Vertices of the generated instances."),
+    quick: bool = typer.Option(False, "--quick", help="A smoke-test network batch."),
+    progress: bool = typer.Option(True, "--progress/--no-progress", help="Show progress bars."),
+    watchdog: float | None = typer.Option(None, "--watchdog", help=WATCHDOG_HELP),
+) -> None:
+    """The DR ablation: every DR variant at one budget, scored by its worst normalized return.
+
+    Variants: paper, balanced, balanced+last-capture, belief (the default), belief+regret,
+    gru+last-capture, gru+belief, distilled+last-capture, distilled+belief, and two bounds that
+    see the model (bound: oracle; bound: delayed oracle+distilled). Writes dr_ablation.csv,
+    dr_ablation.md (mean, worst and min normalized, mean ± sd over runs, best first) and
+    per-model learning curves; running it again resumes.
+    """
+    from patrolrl.experiments.dr_ablation import AblationConfig, run_dr_ablation
+
+    for value, name in (
+        (steps, "--steps"),
+        (specialist_steps, "--specialist-steps"),
+        (episodes, "--episodes"),
+    ):
+        check_positive(value, name)
+    cfg = AblationConfig(
+        instance_seeds=tuple(_seeds(instance_seeds)),
+        seeds=tuple(_seeds(seeds, "--seeds")),
+        steps=steps,
+        specialist_steps=specialist_steps,
+        episodes=episodes,
+        vertices=vertices,
+        variants=tuple(v.strip() for v in variants.split(",")) if variants else None,  # type: ignore[arg-type]
+        quick=quick,
+    )
+    watch(watchdog)  # a restart reruns the same command, which resumes
+    try:
+        run = run_dr_ablation(cfg, out, show_progress=progress, command=_command())
+    except KeyboardInterrupt:
+        stderr("interrupted: finished trainings are kept; rerun the same command to continue")
+        raise typer.Exit(130) from None
+    typer.echo((out / "dr_ablation.md").read_text())
+    stderr(f"best variant that does not see the model: {run['best']}")
     stderr(f"wrote {out} in {run['wall_seconds']:.0f} s")
 
 

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -26,8 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from patrolrl.experiments.evaluate import CellResult
-from patrolrl.experiments.stages import QUICK_CONFIG, Stages, evaluate_run, train_single
+from patrolrl.experiments.stages import QUICK_CONFIG, Stages, cached_cells, train_single
 from patrolrl.experiments.tables import MODELS
 from patrolrl.fileio import atomic_write_text
 from patrolrl.instances import Instance
@@ -64,10 +62,6 @@ class GeneralizeConfig:
         return cfg.replace(**QUICK_CONFIG) if self.quick else cfg
 
 
-def _cell_path(out: Path, patroller: str, inst: Instance) -> Path:
-    return out / "cells" / f"{patroller}--{inst.name}.json"
-
-
 def _evaluate(
     out: Path,
     patroller: str,
@@ -76,24 +70,9 @@ def _evaluate(
     cfg: GeneralizeConfig,
     show_progress: bool,
 ) -> list[dict[str, Any]]:
-    path = _cell_path(out, patroller, inst)
-    if path.exists():
-        return json.loads(path.read_text())
+    path = out / "cells" / f"{patroller}--{inst.name}.json"
     config = TrainConfig() if run_dir is None else cfg.network_config(patroller)
-    if run_dir is None:
-        from patrolrl.experiments.evaluate import evaluate
-        from patrolrl.experiments.stages import run_game
-
-        spec, params = run_game(None, inst, config)
-        cells: list[CellResult] = evaluate(
-            spec, params, MODELS, cfg.episodes, cfg.seed, name="MI-P", show_progress=show_progress
-        )
-    else:
-        cells = evaluate_run(run_dir, inst, config, cfg.episodes, cfg.seed, show_progress)
-    rows = [asdict(c) for c in cells]
-    path.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(path, json.dumps(rows, indent=1) + "\n")
-    return rows
+    return cached_cells(path, run_dir, inst, config, cfg.episodes, cfg.seed, show_progress)
 
 
 def run_generalize(

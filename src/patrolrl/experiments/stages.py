@@ -9,10 +9,11 @@ experiment continues where it stopped when the same command runs again.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -127,6 +128,32 @@ def evaluate_run(
     return evaluate(
         spec, params, MODELS, episodes, seed, name=run_dir.name, show_progress=show_progress
     )
+
+
+def cached_cells(
+    path: Path,
+    run_dir: Path | None,
+    instance: Instance,
+    config: TrainConfig,
+    episodes: int,
+    seed: int,
+    show_progress: bool,
+    models: Sequence[str] = MODELS,
+) -> list[dict[str, Any]]:
+    """The cells of ``run_dir`` (MI-P for None) against ``models`` on ``instance``, as
+    dicts, read from ``path`` where an earlier run of the stage left them, else evaluated
+    and written there."""
+    if path.exists():
+        return json.loads(path.read_text())
+    spec, params = run_game(run_dir, instance, config)
+    name = run_dir.name if run_dir is not None else "MI-P"
+    cells = evaluate(
+        spec, params, list(models), episodes, seed, name=name, show_progress=show_progress
+    )
+    rows = [dataclasses.asdict(c) for c in cells]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(path, json.dumps(rows, indent=1) + "\n")
+    return rows
 
 
 def train_single(
