@@ -32,3 +32,53 @@ def test_second_process_hits_the_cache_and_gives_the_same_results(tmp_path):
     # --no-cache leaves the folder alone and changes nothing either.
     third = _train(tmp_path / "c", tmp_path / "unused", "--no-cache")
     assert not (tmp_path / "unused").exists() and third == first
+    # The update was kept as an exported module beside the cache, and reused.
+    kept = os.listdir(tmp_path / "cache-exported")
+    assert len(kept) == 2 and sum(k.endswith(".bin") for k in kept) == 1
+    assert not (tmp_path / "unused-exported").exists()
+
+
+def _toy_update(calls):
+    import jax.numpy as jnp
+
+    def update(state, data):
+        calls.append(1)  # counts the traces
+        new = {"w": state["w"] * data + 1.0, "n": state["n"] + 1}
+        return new, {"loss": jnp.sum(new["w"] ** 2), "n": new["n"]}
+
+    return update
+
+
+def test_exported_update_is_the_same_program_and_is_not_traced_again(tmp_path):
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    from patrolrl.exported import cached_update, export_dir
+
+    state = {"w": jnp.arange(3.0), "n": jnp.asarray(0)}
+    before = jax.config.jax_compilation_cache_dir
+    plain = jax.jit(_toy_update([]))(state, jnp.asarray(2.0))
+    try:
+        jax.config.update("jax_compilation_cache_dir", str(tmp_path / "jax"))
+        calls: list[int] = []
+        first = cached_update(_toy_update(calls), "toy", {"a": 1})
+        out = first(state, jnp.asarray(2.0))
+        assert len(calls) == 1 and len(os.listdir(tmp_path / "jax-exported")) == 2
+        for a, b in zip(jax.tree.leaves(out), jax.tree.leaves(plain), strict=True):
+            assert np.array_equal(a, b)
+        again: list[int] = []  # a new process: the module is read back, nothing traced
+        second = cached_update(_toy_update(again), "toy", {"a": 1})
+        out2 = second(state, jnp.asarray(2.0))
+        assert again == [] and set(out2[1]) == {"loss", "n"}
+        for a, b in zip(jax.tree.leaves(out2), jax.tree.leaves(plain), strict=True):
+            assert np.array_equal(a, b)
+        other = cached_update(_toy_update(again), "toy", {"a": 2})  # other settings
+        other(state, jnp.asarray(2.0))
+        assert again == [1] and len(os.listdir(tmp_path / "jax-exported")) == 4
+        jax.config.update("jax_compilation_cache_dir", None)  # the cache off: a plain jit
+        assert export_dir() is None
+        cached_update(_toy_update(again), "toy", {"a": 1})(state, jnp.asarray(2.0))
+        assert again == [1, 1] and len(os.listdir(tmp_path / "jax-exported")) == 4
+    finally:
+        jax.config.update("jax_compilation_cache_dir", before)

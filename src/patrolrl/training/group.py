@@ -21,6 +21,7 @@ import numpy as np
 from rich.progress import TextColumn
 
 from patrolrl.errors import PatrolError
+from patrolrl.exported import cached_update
 from patrolrl.game.attackers import attacker_names
 from patrolrl.game.env import stack_params
 from patrolrl.instances import Instance
@@ -30,7 +31,7 @@ from patrolrl.training.checkpoint import load_tree, save_tree
 from patrolrl.training.config import TrainConfig
 from patrolrl.training.logger import MetricsLogger, flatten
 from patrolrl.training.ppo import DRSetting, env_params_for, make_learner, stack_settings
-from patrolrl.training.run import POLICY, policy_tree, write_json
+from patrolrl.training.run import POLICY, policy_tree, program_settings, write_json
 from patrolrl.watchdog import heartbeat
 
 _DATA_FIELDS = {
@@ -81,7 +82,9 @@ def train_group(
     present = [np.asarray(d.base_weights) > 0 for d in drs]
     env_params = env_params_for(cfg0, instance)
     init, update = make_learner(cfg0, env_params)
-    update_v = jax.jit(jax.vmap(update))
+    update_v = cached_update(
+        jax.vmap(update), "ppo-update-group", program_settings(cfg0, env_params, None)
+    )
     # Each run is initialized on its own and the learners stacked: on the CPU backend a
     # vmapped init of large batches of games was seen to wedge XLA's thread pool now and then.
     init_j = jax.jit(init)

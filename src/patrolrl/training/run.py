@@ -21,6 +21,7 @@ import numpy as np
 from rich.progress import TextColumn
 
 from patrolrl.errors import PatrolError
+from patrolrl.exported import cached_update, tree_digest
 from patrolrl.fileio import atomic_write_text
 from patrolrl.game.attackers import attacker_names
 from patrolrl.game.types import EnvParams
@@ -99,6 +100,15 @@ def start_from(learner: Learner, config: TrainConfig) -> Learner:
     return learner.replace(train_state=ts.replace(params=params))
 
 
+def program_settings(config: TrainConfig, env_params: EnvParams, teachers: Any) -> dict:
+    """What fixes a run's update program, beyond its arguments: the settings (not the seed
+    or the bookkeeping), the game and the teachers it closes over."""
+    settings = config.to_dict()
+    for k in ("seed", "log_every", "checkpoint_every_steps", "init"):
+        settings.pop(k, None)
+    return {"config": settings, "game": tree_digest(env_params), "teachers": tree_digest(teachers)}
+
+
 def train_run(
     config: TrainConfig,
     instance: Instance,
@@ -138,7 +148,7 @@ def train_run(
     teachers = load_teachers(config.teachers, instance, env_params) if config.teachers else None
     init, update = make_learner(config, env_params, teachers)
     init_j = jax.jit(init)
-    update_j = jax.jit(update)
+    update_j = cached_update(update, "ppo-update", program_settings(config, env_params, teachers))
     learner = init_j(jax.random.key(config.seed), dr)
     if config.init and not (resume and (run_dir / CHECKPOINT).exists()):
         learner = start_from(learner, config)

@@ -1,0 +1,153 @@
+"""Traced programs kept on disk, so that a second process neither traces nor lowers them.
+
+JAX's persistent compilation cache (:mod:`patrolrl.cache`) saves the compile, but a new
+process still traces and lowers every program to find its cache key, and for the PPO update
+that is most of a warm start. :func:`cached_update` keeps the update as a serialized
+:mod:`jax.export` module instead: a later process deserializes it, and the compile of the
+small program that calls it hits the persistent cache. Nothing is traced again.
+
+A module is reused only under the same key: the program's name, the caller's settings, the
+structure, shapes and dtypes of the arguments, the jax and jaxlib versions, and a hash of
+patrolrl's own source files (so any change to the code traces afresh). It is used only when
+the compilation cache is on (the CLI's default; ``--no-cache`` turns both off). The module is
+the same program, so results do not change (``tests/test_cache.py`` checks them bit for
+bit); where export fails, the plain ``jax.jit`` is used.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import re
+import warnings
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import jax
+
+from patrolrl.fileio import atomic_write_bytes, atomic_write_text
+
+
+@functools.cache
+def source_hash() -> str:
+    """A hash of every Python file of the installed patrolrl package."""
+    root = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        h.update(str(path.relative_to(root)).encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()
+
+
+def export_dir() -> Path | None:
+    """Where modules are kept: beside the compilation cache (``DIR-exported``), or None when
+    it is off."""
+    folder = jax.config.jax_compilation_cache_dir
+    return Path(folder).with_name(Path(folder).name + "-exported") if folder else None
+
+
+def _structure(tree: Any) -> str:
+    """A pytree's structure as text that is the same in every process (no addresses)."""
+    return re.sub(r" at 0x[0-9a-fA-F]+", "", str(jax.tree.structure(tree)))
+
+
+def tree_digest(tree: Any) -> str:
+    """A hash of a pytree's structure (static fields included) and of its arrays' bytes: of
+    what a program closes over, which becomes part of it."""
+    import numpy as np
+
+    h = hashlib.sha256(_structure(tree).encode())
+    for leaf in jax.tree.leaves(tree):
+        a = np.asarray(
+            jax.random.key_data(leaf)
+            if jax.dtypes.issubdtype(leaf.dtype, jax.dtypes.prng_key)
+            else leaf
+        )
+        h.update(str((a.shape, a.dtype)).encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def _key(name: str, settings: Mapping[str, Any], leaves: list[Any], tree: str) -> str:
+    import jaxlib
+
+    parts = {
+        "name": name,
+        "settings": settings,
+        "tree": tree,
+        "leaves": [(tuple(x.shape), str(x.dtype)) for x in leaves],
+        "jax": jax.__version__,
+        "jaxlib": jaxlib.__version__,
+        "source": source_hash(),
+    }
+    return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()[:32]
+
+
+def cached_update(
+    update: Callable[[Any, Any], tuple[Any, dict[str, Any]]],
+    name: str,
+    settings: Mapping[str, Any],
+) -> Callable[[Any, Any], tuple[Any, dict[str, Any]]]:
+    """A jitted ``update(state, data) -> (state, metrics)``, whose new state has the old
+    one's structure and whose metrics are a flat dict of arrays, kept on disk (module
+    docstring) under ``name`` and ``settings`` (JSON-able: what fixes the program)."""
+    plain = jax.jit(update)
+    folder = export_dir()
+    if folder is None:
+        return plain
+    compiled: dict[str, Any] = {}
+
+    def call(state: Any, data: Any) -> tuple[Any, dict[str, Any]]:
+        leaves, tree = jax.tree.flatten((state, data))
+        n_state = len(jax.tree.leaves(state))
+        key = _key(name, settings, leaves, _structure((state, data)))
+        if key not in compiled:
+            compiled[key] = _load(folder, key) or _export(update, folder, key, state, data, tree)
+        fn = compiled[key]
+        if fn is None:
+            return plain(state, data)
+        program, metric_names = fn
+        out = program(*leaves)
+        state_tree = jax.tree.structure(state)
+        new_state = jax.tree.unflatten(state_tree, out[:n_state])
+        return new_state, dict(zip(metric_names, out[n_state:], strict=True))
+
+    return call
+
+
+def _load(folder: Path, key: str):
+    blob, meta = folder / f"{key}.bin", folder / f"{key}.json"
+    if not (blob.exists() and meta.exists()):
+        return None
+    try:
+        exported = jax.export.deserialize(bytearray(blob.read_bytes()))
+        names = json.loads(meta.read_text())["metrics"]
+    except Exception:  # a torn or foreign file: trace afresh
+        return None
+    return jax.jit(exported.call), names
+
+
+def _export(update, folder: Path, key: str, state, data, tree):
+    names: list[str] = []
+
+    def flat(*leaves):
+        s, d = jax.tree.unflatten(tree, leaves)
+        new, metrics = update(s, d)
+        if jax.tree.structure(new) != jax.tree.structure(s):
+            raise ValueError("the update changed its state's structure")
+        names[:] = sorted(metrics)
+        if not all(isinstance(metrics[k], jax.Array) for k in names):
+            raise ValueError("the update's metrics are not a flat dict of arrays")
+        return [*jax.tree.leaves(new), *(metrics[k] for k in names)]
+
+    try:
+        exported = jax.export.export(jax.jit(flat))(*jax.tree.leaves((state, data)))
+        blob = exported.serialize()
+    except Exception as exc:  # the plain jit still works: say why, once
+        warnings.warn(f"not keeping the update on disk ({exc})", stacklevel=3)
+        return None
+    atomic_write_bytes(folder / f"{key}.bin", bytes(blob))
+    atomic_write_text(folder / f"{key}.json", json.dumps({"metrics": names}) + "\n")
+    return jax.jit(exported.call), names
