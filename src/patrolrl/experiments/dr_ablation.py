@@ -16,8 +16,6 @@ reference and the teachers), ``runs/VARIANT-seedN``, and ``cells/RUN.json``.
 
 from __future__ import annotations
 
-import csv
-import io
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -28,7 +26,7 @@ import numpy as np
 from patrolrl.errors import PatrolError
 from patrolrl.experiments.stages import QUICK_CONFIG, Stages, cached_cells, train_single
 from patrolrl.experiments.tables import MODELS
-from patrolrl.fileio import atomic_write_text
+from patrolrl.fileio import atomic_write_csv, atomic_write_text
 from patrolrl.instances import Instance, generate_instance
 from patrolrl.training.config import DR_DEFAULTS, TrainConfig
 from patrolrl.training.group import train_group
@@ -199,11 +197,7 @@ def run_dr_ablation(
     for s in cfg.instance_seeds:
         rows += run_instance(cfg, s, out / f"instance_seed_{s}", stages, show_progress)
     summary = summarize(rows, cfg.variants)
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=list(rows[0]))
-    writer.writeheader()
-    writer.writerows(rows)
-    atomic_write_text(out / "dr_ablation.csv", buf.getvalue())
+    atomic_write_csv(out / "dr_ablation.csv", rows)
     atomic_write_text(out / "dr_ablation.md", markdown(summary))
     from patrolrl.experiments.plots import plot_dr_per_model
 

@@ -16,8 +16,6 @@ MI-P) and ``generalize.png`` (mean return against graph size).
 
 from __future__ import annotations
 
-import csv
-import io
 import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -27,7 +25,7 @@ import numpy as np
 
 from patrolrl.experiments.stages import QUICK_CONFIG, Stages, cached_cells, train_single
 from patrolrl.experiments.tables import MODELS
-from patrolrl.fileio import atomic_write_text
+from patrolrl.fileio import atomic_write_csv, atomic_write_text
 from patrolrl.instances import Instance
 from patrolrl.instances.sets import parse_instance_set
 from patrolrl.training.config import DR_DEFAULTS, TrainConfig
@@ -167,11 +165,7 @@ def _mean(by: dict, sizes: dict[str, int], patroller: str, model: str) -> float:
 
 
 def write_outputs(out: Path, rows: list[dict[str, Any]], summary: dict[str, Any]) -> None:
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=list(rows[0]))
-    writer.writeheader()
-    writer.writerows(rows)
-    atomic_write_text(out / "generalize.csv", buf.getvalue())
+    atomic_write_csv(out / "generalize.csv", rows)
     atomic_write_text(out / "generalize.md", markdown(summary))
     from patrolrl.experiments.plots import plot_generalize
 
