@@ -98,6 +98,12 @@ def train(
         help="The belief block: a Bayes filter's posterior over the known attacker models "
         "(model-aware: it assumes the attacker is one of them); on by default for --attacker dr.",
     ),
+    targets: bool | None = typer.Option(
+        None,
+        "--targets/--no-targets",
+        help="--policy gnn: per vertex, the odds that each known model would attack it now "
+        "(model-aware, like --belief).",
+    ),
     policy: str | None = typer.Option(
         None,
         "--policy",
@@ -195,6 +201,7 @@ def train(
         "last_capture": last_capture,
         "mean_idleness": mean_idleness,
         "belief": belief,
+        "targets": targets,
         "oracle_model": oracle_model,
         "policy": policy,
         "memory_size": memory_size,

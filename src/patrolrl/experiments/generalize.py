@@ -46,6 +46,7 @@ class GeneralizeConfig:
     seed: int = 0
     mlp_max_vertices: int = 50
     mlp_instances: str = ""  # a set: only these test instances get an MLP ("" = by size)
+    targets: bool = True  # the graph network's targets features (ObsConfig.targets)
     quick: bool = False
 
     def gets_mlp(self, inst: Instance, chosen: set[str] | None) -> bool:
@@ -55,7 +56,11 @@ class GeneralizeConfig:
 
     def network_config(self, policy: str, instances: str = "") -> TrainConfig:
         cfg = TrainConfig(**DR_DEFAULTS).replace(
-            policy=policy, instances=instances, total_steps=self.steps, seed=self.seed
+            policy=policy,
+            instances=instances,
+            total_steps=self.steps,
+            seed=self.seed,
+            targets=self.targets and policy == "gnn",
         )
         return cfg.replace(**QUICK_CONFIG) if self.quick else cfg
 

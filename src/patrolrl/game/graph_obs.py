@@ -12,8 +12,10 @@ flat vector, so that every rollout, evaluator and buffer carries it unchanged::
   and PA's preference; ``mean_idleness`` adds ``avg[v]``; ``last_capture`` adds whether ``v``
   is the last capture's vertex, ``t - t_cap`` and the capped number of captures (the same
   on every vertex); ``belief`` adds the posterior that an attack is under way at ``v`` and
-  the posterior over the models (the same on every vertex); ``oracle_model`` the model's
-  one-hot (likewise).
+  the posterior over the models (the same on every vertex); ``targets`` adds each registered
+  model's odds of attacking ``v`` if an attack started now (model-aware, like the belief: a
+  function of the patroller's own knowledge); ``oracle_model`` the model's one-hot (the
+  same on every vertex).
 - ``weights[u, v]``: the original graph's edge weight, 0 without an edge.
 
 Every time and distance is divided by the instance's ``m`` (the mean shortest-path distance
@@ -27,7 +29,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from patrolrl.game.attackers import attacker_names
+from patrolrl.game.attackers import AttackerView, attacker_names, target_distributions
 from patrolrl.game.belief import belief_posterior
 from patrolrl.game.types import EnvParams, EnvState, ObsConfig
 
@@ -53,6 +55,8 @@ def graph_feature_names(cfg: ObsConfig) -> tuple[str, ...]:
     models = attacker_names()
     if cfg.belief:
         names += ["threat"] + [f"posterior/{m}" for m in models]
+    if cfg.targets:
+        names += [f"target/{m}" for m in models]
     if cfg.oracle_model != "none":
         names += [f"model/{m}" for m in models]
     return tuple(names)
@@ -103,6 +107,18 @@ def graph_observation(state: EnvState, params: EnvParams) -> jax.Array:
         posterior, threat = belief_posterior(state.belief, params)
         cols.append(threat)
         cols += [each(p) for p in posterior]
+    if cfg.targets:
+        view = AttackerView(
+            pos=state.pos,
+            idle=state.t - state.last,
+            avg=state.avg,
+            values=params.values,
+            subset_mask=params.subset_mask,
+            preference=params.preference,
+            vertex_mask=real,
+            draw=jnp.zeros((), fdt),
+        )
+        cols += list(target_distributions(view))
     if cfg.oracle_model != "none":
         shown = jnp.asarray(True) if cfg.oracle_model == "always" else state.captures > 0
         model = jax.nn.one_hot(state.attacker, len(attacker_names()), dtype=fdt)

@@ -38,7 +38,9 @@ class ObsConfig:
 
     ``layout="graph"`` (beyond the SPEC, for graph networks) replaces the vector by per-vertex
     features and the graph's weights (:mod:`patrolrl.game.graph_obs`); the blocks above then
-    become per-vertex features, and ``t`` and the history are left out.
+    become per-vertex features, and ``t`` and the history are left out. ``targets`` (graph
+    layout only, model-aware like ``belief``) adds, per vertex, the odds that each registered
+    model would attack it if an attack started now: a function of what the patroller knows.
 
     None of them holds the model, the deadline or an attack under way, except:
 
@@ -59,12 +61,17 @@ class ObsConfig:
     capture_cap: int = 50
     oracle_model: str = "none"  # none, always, after-first-capture
     layout: str = "flat"  # flat (SPEC section 4's vector) or graph (graph_obs)
+    targets: bool = False  # graph layout: each known model's odds of attacking each vertex now
 
     def __post_init__(self) -> None:
         if self.layout not in LAYOUTS:
             from patrolrl.errors import PatrolError
 
             raise PatrolError(f"layout: {self.layout!r} is not one of {', '.join(LAYOUTS)}")
+        if self.targets and self.layout != "graph":
+            from patrolrl.errors import PatrolError
+
+            raise PatrolError("targets: a block of the graph layout (layout='graph')")
         if self.oracle_model not in ORACLE_MODES:
             from patrolrl.errors import PatrolError
 

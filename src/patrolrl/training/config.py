@@ -68,6 +68,7 @@ class TrainConfig:
     last_capture: bool = False
     mean_idleness: bool = False
     belief: bool = False
+    targets: bool = False  # graph layout (--policy gnn): each model's odds of attacking now
     oracle_model: str = "none"  # an ablation's upper bound: the actor sees the model
     instances: str = ""  # a set of instances to train across (instances.sets); "" = one
     init: str = ""  # a run directory whose policy starts this one (fine-tuning); "" = fresh
@@ -163,6 +164,8 @@ class TrainConfig:
             raise PatrolError(f"config: policy must be mlp, gru or gnn, not {self.policy!r}")
         if self.policy == "gnn" and (self.gnn_width < 1 or self.gnn_layers < 0):
             raise PatrolError("config: gnn_width must be >= 1 and gnn_layers >= 0")
+        if self.targets and self.policy != "gnn":
+            raise PatrolError("config: targets is a block of the graph network's observation")
         if self.policy == "gnn" and self.teachers:
             raise PatrolError("config: distillation (teachers) takes an mlp or gru student")
         if self.policy == "gru" and self.num_envs % self.num_minibatches:

@@ -127,6 +127,7 @@ def obs_config(config: TrainConfig) -> ObsConfig:
         belief=config.belief,
         oracle_model=config.oracle_model,
         layout="graph" if config.policy == "gnn" else "flat",
+        targets=config.targets,
     )
 
 

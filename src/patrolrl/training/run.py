@@ -79,7 +79,7 @@ def start_from(learner: Learner, config: TrainConfig) -> Learner:
     source = resolve_run(config.init)
     other, _ = read_run(source)
     shape = ("policy", "hidden", "activation", "memory_size", "gnn_width", "gnn_layers")
-    shape = shape + ("last_capture", "mean_idleness", "belief", "oracle_model")
+    shape = shape + ("last_capture", "mean_idleness", "belief", "targets", "oracle_model")
     differs = [k for k in shape if getattr(other, k) != getattr(config, k)]
     if differs:
         raise PatrolError(f"--init: {source} has other network or observation settings: {differs}")
