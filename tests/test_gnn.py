@@ -23,7 +23,7 @@ from patrolrl.training.graph_networks import GraphActorCritic
 from patrolrl.training.ppo import env_params_for
 from patrolrl.training.run import train_run
 
-OBS = ObsConfig(layout="graph", last_capture=True, mean_idleness=True, belief=True)
+OBS = ObsConfig(layout="graph", last_capture=True, mean_idleness=True, belief=True, targets=True)
 F = len(graph_feature_names(OBS))
 
 
@@ -58,10 +58,34 @@ def _net_and_params(obs):
 def test_feature_names_follow_the_blocks():
     assert graph_feature_names(ObsConfig(layout="graph"))[:3] == ("real", "current", "distance")
     assert len(graph_feature_names(ObsConfig(layout="graph"))) == 8
-    assert F == 8 + 1 + 3 + 1 + 6
+    assert F == 8 + 1 + 3 + 1 + 6 + 6
     assert ObsConfig(layout="graph").size(10) == 10 * (8 + 10)
     with pytest.raises(PatrolError, match="layout"):
         ObsConfig(layout="tree")
+
+
+def test_targets_are_each_models_pick():
+    from patrolrl.game.attackers import attacker_names
+
+    cfg = ObsConfig(layout="graph", targets=True)
+    inst = generate_instance(8, 2)
+    params = make_params(inst, obs=cfg)
+    obs, state = _played(params)
+    names = graph_feature_names(cfg)
+    x, _ = split_graph_observation(obs, len(names))
+    idle = np.asarray(state.t - state.last)
+    pos = int(state.pos)
+    col = {m: x[:, names.index(f"target/{m}")] for m in attacker_names()}
+    others = [v for v in range(8) if v != pos]
+    assert int(np.argmax(col["MIA"])) == others[int(np.argmax(idle[others]))]
+    best = int(np.argmax(inst.values))  # MVA waits while the patroller stands on it
+    assert np.array_equal(col["MVA"], np.eye(8)[best] * (best != pos))
+    # PA attacks by its preference; a draw of the patroller's vertex waits.
+    assert np.allclose(col["PA"], np.where(np.arange(8) == pos, 0.0, inst.preference))
+    with pytest.raises(PatrolError, match="graph layout"):
+        ObsConfig(targets=True)
+    with pytest.raises(PatrolError, match="targets"):
+        TrainConfig(targets=True).validate()
 
 
 def test_features_hold_the_state_in_units_of_m():
