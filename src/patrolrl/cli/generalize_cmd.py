@@ -32,6 +32,9 @@ def generalize(
         "--mlp-instances",
         help="Train the per-instance MLP only on these test instances (a set, as --test).",
     ),
+    targets: bool = typer.Option(
+        False, "--targets/--no-targets", help="The graph network's targets block (see train)."
+    ),
     seed: int = typer.Option(0, "--seed", help="Seed of the trainings and the games."),
     quick: bool = typer.Option(False, "--quick", help="A smoke-test network batch."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
@@ -62,6 +65,7 @@ def generalize(
         seed=seed,
         mlp_max_vertices=mlp_max_vertices,
         mlp_instances=mlp_instances or "",
+        targets=targets,
         quick=quick,
     )
     summary = run_generalize(cfg, out, show_progress=progress)
