@@ -271,3 +271,24 @@ def test_generalize_cli(tmp_path, capsys):
     assert before == {p: p.stat().st_mtime for p in (out / "cells").iterdir()}
     assert main(["generalize", "--train", "6:0", "--test", "1:0", "--out", str(out)]) == 2
     assert "sizes must be >= 3" in capsys.readouterr().err
+
+
+def test_the_pretrained_patroller_plays_any_map_and_fine_tunes(tmp_path, capsys):
+    from patrolrl.patrollers.pretrained import pretrained_dir
+
+    assert (pretrained_dir() / "policy.msgpack").stat().st_size < 4 * 2**20  # a few MB at most
+    assert (pretrained_dir() / "PROVENANCE.md").exists()
+    args = ["evaluate", "--patroller", "pretrained", "--instance", "grid", "--episodes", "4"]
+    assert main([*args, "--json"]) == 0
+    cells = json.loads(capsys.readouterr().out)
+    assert [c["attacker"] for c in cells] == ["MIA", "AIA", "MISA", "SIA", "MVA", "PA"]
+    assert main([*args[:-4], "--vertices", "30", "--episodes", "4"]) == 0  # another size
+    config = tmp_path / "small.json"
+    config.write_text(json.dumps({"num_envs": 16, "num_steps": 8, "num_minibatches": 2}))
+    run = tmp_path / "tuned"
+    tune = ["train", "--policy", "gnn", "--init", "pretrained", "--instance", "grid"]
+    assert main([*tune, "--config", str(config), "--steps", "128", "--out", str(run)]) == 0
+    assert json.loads((run / "config.json").read_text())["config"]["init"] == "pretrained"
+    bad = ["train", "--init", "pretrained", "--vertices", "6", "--steps", "128"]
+    assert main([*bad, "--out", str(tmp_path / "bad")]) == 2
+    assert "--init" in capsys.readouterr().err
