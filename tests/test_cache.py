@@ -62,23 +62,48 @@ def test_exported_update_is_the_same_program_and_is_not_traced_again(tmp_path):
     try:
         jax.config.update("jax_compilation_cache_dir", str(tmp_path / "jax"))
         calls: list[int] = []
-        first = cached_update(_toy_update(calls), "toy", {"a": 1})
+        first = cached_update(_toy_update(calls), "toy", lambda: {"a": 1})
         out = first(state, jnp.asarray(2.0))
         assert len(calls) == 1 and len(os.listdir(tmp_path / "jax-exported")) == 2
         for a, b in zip(jax.tree.leaves(out), jax.tree.leaves(plain), strict=True):
             assert np.array_equal(a, b)
         again: list[int] = []  # a new process: the module is read back, nothing traced
-        second = cached_update(_toy_update(again), "toy", {"a": 1})
+        second = cached_update(_toy_update(again), "toy", lambda: {"a": 1})
         out2 = second(state, jnp.asarray(2.0))
         assert again == [] and set(out2[1]) == {"loss", "n"}
         for a, b in zip(jax.tree.leaves(out2), jax.tree.leaves(plain), strict=True):
             assert np.array_equal(a, b)
-        other = cached_update(_toy_update(again), "toy", {"a": 2})  # other settings
+        other = cached_update(_toy_update(again), "toy", lambda: {"a": 2})  # other settings
         other(state, jnp.asarray(2.0))
         assert again == [1] and len(os.listdir(tmp_path / "jax-exported")) == 4
         jax.config.update("jax_compilation_cache_dir", None)  # the cache off: a plain jit
         assert export_dir() is None
-        cached_update(_toy_update(again), "toy", {"a": 1})(state, jnp.asarray(2.0))
+        cached_update(_toy_update(again), "toy", lambda: {"a": 1})(state, jnp.asarray(2.0))
         assert again == [1, 1] and len(os.listdir(tmp_path / "jax-exported")) == 4
     finally:
         jax.config.update("jax_compilation_cache_dir", before)
+
+
+def test_program_settings_digest_what_the_update_closes_over():
+    from types import SimpleNamespace
+
+    import jax.numpy as jnp
+
+    from patrolrl.game.env import make_params
+    from patrolrl.instances import generate_instance
+    from patrolrl.training.config import TrainConfig
+    from patrolrl.training.distill import Teachers
+    from patrolrl.training.run import program_settings
+
+    cfg = TrainConfig()
+    params = make_params(generate_instance(5, 0))
+
+    def teachers(w):
+        mia = SimpleNamespace(config=TrainConfig(attacker="MIA"), tree={"w": jnp.asarray(w)})
+        return Teachers((mia, None, None, None, None, None))
+
+    base = program_settings(cfg, params, teachers([1.0, 2.0]))
+    assert base == program_settings(cfg.replace(seed=7), params, teachers([1.0, 2.0]))
+    assert base != program_settings(cfg, params, teachers([1.0, 3.0]))
+    assert base != program_settings(cfg, make_params(generate_instance(5, 1)), teachers([1.0, 2.0]))
+    assert base != program_settings(cfg.replace(lr=1e-3), params, teachers([1.0, 2.0]))

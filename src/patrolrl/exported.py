@@ -54,19 +54,21 @@ def _structure(tree: Any) -> str:
 
 
 def tree_digest(tree: Any) -> str:
-    """A hash of a pytree's structure (static fields included) and of its arrays' bytes: of
-    what a program closes over, which becomes part of it."""
+    """A hash of a pytree's structure (static fields included) and of its leaves: of what a
+    program closes over, which becomes part of it. Arrays count by their bytes, any other
+    leaf (a string, a number) by its text."""
     import numpy as np
 
     h = hashlib.sha256(_structure(tree).encode())
     for leaf in jax.tree.leaves(tree):
-        a = np.asarray(
-            jax.random.key_data(leaf)
-            if jax.dtypes.issubdtype(leaf.dtype, jax.dtypes.prng_key)
-            else leaf
-        )
-        h.update(str((a.shape, a.dtype)).encode())
-        h.update(a.tobytes())
+        if isinstance(leaf, jax.Array) and jax.dtypes.issubdtype(leaf.dtype, jax.dtypes.prng_key):
+            leaf = jax.random.key_data(leaf)
+        if isinstance(leaf, jax.Array | np.ndarray | np.generic):
+            a = np.asarray(leaf)
+            h.update(str((a.shape, a.dtype)).encode())
+            h.update(a.tobytes())
+        else:
+            h.update(re.sub(r" at 0x[0-9a-fA-F]+", "", repr(leaf)).encode())
     return h.hexdigest()
 
 
@@ -88,21 +90,23 @@ def _key(name: str, settings: Mapping[str, Any], leaves: list[Any], tree: str) -
 def cached_update(
     update: Callable[[Any, Any], tuple[Any, dict[str, Any]]],
     name: str,
-    settings: Mapping[str, Any],
+    settings: Callable[[], Mapping[str, Any]],
 ) -> Callable[[Any, Any], tuple[Any, dict[str, Any]]]:
     """A jitted ``update(state, data) -> (state, metrics)``, whose new state has the old
     one's structure and whose metrics are a flat dict of arrays, kept on disk (module
-    docstring) under ``name`` and ``settings`` (JSON-able: what fixes the program)."""
+    docstring) under ``name`` and ``settings()`` (JSON-able: what fixes the program, asked
+    for only when the cache is on)."""
     plain = jax.jit(update)
     folder = export_dir()
     if folder is None:
         return plain
+    fixed = settings()
     compiled: dict[str, Any] = {}
 
     def call(state: Any, data: Any) -> tuple[Any, dict[str, Any]]:
         leaves, tree = jax.tree.flatten((state, data))
         n_state = len(jax.tree.leaves(state))
-        key = _key(name, settings, leaves, _structure((state, data)))
+        key = _key(name, fixed, leaves, _structure((state, data)))
         if key not in compiled:
             compiled[key] = _load(folder, key) or _export(update, folder, key, state, data, tree)
         fn = compiled[key]

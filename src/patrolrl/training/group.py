@@ -83,7 +83,7 @@ def train_group(
     env_params = env_params_for(cfg0, instance)
     init, update = make_learner(cfg0, env_params)
     update_v = cached_update(
-        jax.vmap(update), "ppo-update-group", program_settings(cfg0, env_params, None)
+        jax.vmap(update), "ppo-update-group", lambda: program_settings(cfg0, env_params, None)
     )
     # Each run is initialized on its own and the learners stacked: on the CPU backend a
     # vmapped init of large batches of games was seen to wedge XLA's thread pool now and then.

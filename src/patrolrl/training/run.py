@@ -106,7 +106,13 @@ def program_settings(config: TrainConfig, env_params: EnvParams, teachers: Any) 
     settings = config.to_dict()
     for k in ("seed", "log_every", "checkpoint_every_steps", "init"):
         settings.pop(k, None)
-    return {"config": settings, "game": tree_digest(env_params), "teachers": tree_digest(teachers)}
+    taught = None
+    if teachers is not None:
+        taught = [
+            None if p is None else {"config": p.config.to_dict(), "policy": p.tree}
+            for p in teachers.policies
+        ]
+    return {"config": settings, "game": tree_digest(env_params), "teachers": tree_digest(taught)}
 
 
 def train_run(
@@ -148,7 +154,9 @@ def train_run(
     teachers = load_teachers(config.teachers, instance, env_params) if config.teachers else None
     init, update = make_learner(config, env_params, teachers)
     init_j = jax.jit(init)
-    update_j = cached_update(update, "ppo-update", program_settings(config, env_params, teachers))
+    update_j = cached_update(
+        update, "ppo-update", lambda: program_settings(config, env_params, teachers)
+    )
     learner = init_j(jax.random.key(config.seed), dr)
     if config.init and not (resume and (run_dir / CHECKPOINT).exists()):
         learner = start_from(learner, config)
