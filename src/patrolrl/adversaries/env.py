@@ -21,10 +21,10 @@ import jax.numpy as jnp
 from flax import struct
 
 from patrolrl.game.attackers import (
-    AttackerView,
     attacker_names,
     attacker_observation,
     attacker_observation_size,
+    view_of_state,
 )
 from patrolrl.game.env import attack_pending, reset, start_attack, step
 from patrolrl.game.types import EnvParams, EnvState, categorical_from_uniform
@@ -45,16 +45,7 @@ class AttackerCarry:
 
 def attacker_view(state: EnvState, params: EnvParams) -> tuple[jax.Array, jax.Array]:
     """``(observation, allowed targets)`` of the attacker asked in ``state``."""
-    view = AttackerView(
-        pos=state.pos,
-        idle=state.t - state.last,
-        avg=state.avg,
-        values=params.values,
-        subset_mask=params.subset_mask,
-        preference=params.preference,
-        vertex_mask=params.vertex_mask,
-        draw=jnp.zeros(()),
-    )
+    view = view_of_state(state, params)
     obs = attacker_observation(state.t - state.deadline, view, params.attack_times)
     return obs, view.allowed
 

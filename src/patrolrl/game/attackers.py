@@ -17,7 +17,7 @@ occupied vertex is never picked. The game dispatches on the model index of each 
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -139,6 +139,20 @@ def _preference_distribution(view: AttackerView) -> jax.Array:
 def preference(view: AttackerView):
     target = categorical_from_uniform(view.draw, jnp.where(view.vertex_mask, view.preference, 0.0))
     return target, target != view.pos
+
+
+def view_of_state(state: Any, params: Any) -> AttackerView:
+    """What an attacker asked in game state ``state`` sees (with no random draw)."""
+    return AttackerView(
+        pos=state.pos,
+        idle=state.t - state.last,
+        avg=state.avg,
+        values=params.values,
+        subset_mask=params.subset_mask,
+        preference=params.preference,
+        vertex_mask=params.vertex_mask,
+        draw=jnp.zeros((), state.t.dtype),
+    )
 
 
 def target_distributions(view: AttackerView) -> jax.Array:

@@ -29,7 +29,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from patrolrl.game.attackers import AttackerView, attacker_names, target_distributions
+from patrolrl.game.attackers import attacker_names, target_distributions, view_of_state
 from patrolrl.game.belief import belief_posterior
 from patrolrl.game.types import EnvParams, EnvState, ObsConfig
 
@@ -108,17 +108,7 @@ def graph_observation(state: EnvState, params: EnvParams) -> jax.Array:
         cols.append(threat)
         cols += [each(p) for p in posterior]
     if cfg.targets:
-        view = AttackerView(
-            pos=state.pos,
-            idle=state.t - state.last,
-            avg=state.avg,
-            values=params.values,
-            subset_mask=params.subset_mask,
-            preference=params.preference,
-            vertex_mask=real,
-            draw=jnp.zeros((), fdt),
-        )
-        cols += list(target_distributions(view))
+        cols += list(target_distributions(view_of_state(state, params)))
     if cfg.oracle_model != "none":
         shown = jnp.asarray(True) if cfg.oracle_model == "always" else state.captures > 0
         model = jax.nn.one_hot(state.attacker, len(attacker_names()), dtype=fdt)
