@@ -293,3 +293,31 @@ def test_the_pretrained_patroller_plays_any_map_and_fine_tunes(tmp_path, capsys)
     bad = ["train", "--init", "pretrained", "--vertices", "6", "--steps", "128"]
     assert main([*bad, "--out", str(tmp_path / "bad")]) == 2
     assert "--init" in capsys.readouterr().err
+
+
+def test_sets_pad_the_deadlines_and_refuse_clashes(tmp_path):
+    from patrolrl.training.run import training_params
+
+    base = generate_instance(6, 0)
+
+    def variant(name, deadlines, values):
+        inst = make_instance(
+            edges=base.edges,
+            values=values,
+            attack_times=base.attack_times,
+            deadlines=deadlines,
+            subset=base.subset,
+            preference=base.preference,
+            name=name,
+        )
+        return inst.save(tmp_path / f"{name}-{len(deadlines)}.json")
+
+    three = variant("three", [100.0, 150.0, 200.0], base.values)
+    params = training_params(TrainConfig(policy="gnn", instances=f"7:0,{three}"), base)
+    assert params.deadlines.shape == (2, 4)
+    assert np.asarray(params.num_deadlines).tolist() == [4, 3]
+    other = variant("three", [100.0, 150.0], base.values * 1.1)
+    with pytest.raises(PatrolError, match="two different instances are named three"):
+        parse_instance_set(f"{three},{other}")
+    with pytest.raises(PatrolError, match="more than"):
+        parse_instance_set("10:0-99999999999")

@@ -7,11 +7,12 @@ that is most of a warm start. :func:`cached_update` keeps the update as a serial
 small program that calls it hits the persistent cache. Nothing is traced again.
 
 A module is reused only under the same key: the program's name, the caller's settings, the
-structure, shapes and dtypes of the arguments, the jax and jaxlib versions, and a hash of
-patrolrl's own source files (so any change to the code traces afresh). It is used only when
-the compilation cache is on (the CLI's default; ``--no-cache`` turns both off). The module is
-the same program, so results do not change (``tests/test_cache.py`` checks them bit for
-bit); where export fails, the plain ``jax.jit`` is used.
+structure, shapes and dtypes of the arguments, the jax and jaxlib versions, the backend and
+device kind, and a hash of patrolrl's own source files (so any change to the code traces
+afresh). It is used only when the compilation cache is on (the CLI's default;
+``--no-cache`` turns both off). The module is the same program, so results do not change
+(``tests/test_cache.py`` checks them bit for bit); where export fails, or the cache folder
+cannot be written, the plain ``jax.jit`` (or the module in memory) serves.
 """
 
 from __future__ import annotations
@@ -82,6 +83,9 @@ def _key(name: str, settings: Mapping[str, Any], leaves: list[Any], tree: str) -
         "leaves": [(tuple(x.shape), str(x.dtype)) for x in leaves],
         "jax": jax.__version__,
         "jaxlib": jaxlib.__version__,
+        # a module is locked to the backend it was exported on
+        "backend": jax.default_backend(),
+        "device": jax.devices()[0].device_kind,
         "source": source_hash(),
     }
     return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()[:32]
@@ -152,6 +156,9 @@ def _export(update, folder: Path, key: str, state, data, tree):
     except Exception as exc:  # the plain jit still works: say why, once
         warnings.warn(f"not keeping the update on disk ({exc})", stacklevel=3)
         return None
-    atomic_write_bytes(folder / f"{key}.bin", bytes(blob))
-    atomic_write_text(folder / f"{key}.json", json.dumps({"metrics": names}) + "\n")
+    try:
+        atomic_write_text(folder / f"{key}.json", json.dumps({"metrics": names}) + "\n")
+        atomic_write_bytes(folder / f"{key}.bin", bytes(blob))
+    except OSError as exc:  # a full or read-only cache folder: keep the module in memory only
+        warnings.warn(f"not keeping the update on disk ({exc})", stacklevel=3)
     return jax.jit(exported.call), names

@@ -75,6 +75,10 @@ class AblationConfig:
     def __post_init__(self) -> None:
         if self.variants is None:
             object.__setattr__(self, "variants", tuple(VARIANTS))
+        if len(set(self.variants)) != len(self.variants):
+            raise PatrolError("--variants: a variant is named twice")
+        if self.vertices < 3:
+            raise PatrolError(f"--vertices: must be >= 3, got {self.vertices}")
         unknown = [v for v in self.variants if v not in VARIANTS]
         if unknown:
             raise PatrolError(

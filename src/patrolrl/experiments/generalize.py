@@ -189,13 +189,13 @@ def markdown(summary: dict[str, Any]) -> str:
     lines = [
         f"| {e['instance']} | {e['vertices']} | {f(e['gnn_mean'])} | {f(e['gnn_worst'])} | "
         f"{f(e['mip_mean'])} | {f(e['mip_worst'])} | {f(e['mlp_mean'])} | "
-        f"{f(e['mlp_worst'])} | {f(e['gnn_over_mlp'], 2)} | {e['beats_mip']}/6 |"
+        f"{f(e['mlp_worst'])} | {f(e['gnn_over_mlp'], 2)} | {e['beats_mip']}/{len(MODELS)} |"
         for e in summary["instances"]
     ]
     o = summary["overall"]
     tail = (
         f"\nOver the {o['instances']} instances, the GNN's mean return beats MI-P's against "
-        f"{o['beats_mip_on_mean_over_instances']} of the 6 attackers; its mean ratio to the "
-        f"per-instance MLP is {f(o['gnn_over_mlp_mean'], 2)}.\n"
+        f"{o['beats_mip_on_mean_over_instances']} of the {len(MODELS)} attackers; its mean "
+        f"ratio to the per-instance MLP is {f(o['gnn_over_mlp_mean'], 2)}.\n"
     )
     return head + "\n".join(lines) + "\n" + tail

@@ -27,7 +27,6 @@ from patrolrl.instances import Instance
 from patrolrl.patrollers import get_patroller, max_idleness_patroller
 from patrolrl.provenance import git_commit, machine_info
 from patrolrl.training.config import TrainConfig
-from patrolrl.training.ppo import obs_config
 
 
 class Stages:
@@ -108,7 +107,7 @@ def run_game(run_dir: Path | None, instance: Instance, config: TrainConfig) -> t
     params = make_params(
         instance,
         "dr",
-        obs=obs_config(config) if run_dir is not None else ObsConfig(),
+        obs=spec.obs if run_dir is not None else ObsConfig(),  # the run's own layout
         horizon=config.horizon,
         capture_reward=config.capture_reward,
         failure_penalty=config.failure_penalty,

@@ -42,23 +42,29 @@ def _numbers(text: str, what: str, item: str) -> list[int]:
         hi = int(m.group(2)) if m.group(2) is not None else lo
         if hi < lo:
             raise PatrolError(f"instance set: {item!r}: the range {part!r} is empty")
+        if hi - lo + 1 + len(out) > MAX_INSTANCES:
+            raise PatrolError(f"instance set: {item!r}: more than {MAX_INSTANCES} {what}s")
         out.extend(range(lo, hi + 1))
     return out
 
 
 def parse_instance_set(spec: str, deadlines: DeadlineMode = "scaled") -> list[Instance]:
-    """The instances named by ``spec`` (module docstring), in order, without repeats."""
+    """The instances named by ``spec`` (module docstring), in order, without repeats; two
+    different instances of one name are refused (names key the outputs)."""
     check_deadline_mode(deadlines, "deadlines")
     items = [s.strip() for s in spec.split(",") if s.strip()]
     if not items:
         raise PatrolError("instance set: empty; give e.g. 10-20:0-9 or maps")
     out: list[Instance] = []
-    seen: set[str] = set()
+    seen: dict[str, Instance] = {}
 
     def add(inst: Instance) -> None:
-        if inst.name not in seen:
-            seen.add(inst.name)
-            out.append(inst)
+        if inst.name in seen:
+            if seen[inst.name] != inst:
+                raise PatrolError(f"instance set: two different instances are named {inst.name}")
+            return
+        seen[inst.name] = inst
+        out.append(inst)
         if len(out) > MAX_INSTANCES:
             raise PatrolError(f"instance set: more than {MAX_INSTANCES} instances")
 

@@ -23,9 +23,13 @@ from patrolrl.game.types import EnvParams, EnvState
 
 def stack_instances(params: Sequence[EnvParams]) -> EnvParams:
     """Params of several instances, already padded to one size, stacked for :class:`Games`."""
-    sizes = {p.num_vertices for p in params}
-    if len(sizes) != 1:
-        raise PatrolError(f"instances must be padded to one size to train together, got {sizes}")
+    shapes = {tuple(jax.tree.map(jnp.shape, jax.tree.leaves(p))) for p in params}
+    if len(shapes) != 1:
+        sizes = sorted({p.num_vertices for p in params})
+        raise PatrolError(
+            f"instances must be padded to one shape to train together (sizes {sizes}, "
+            "deadline sets of several lengths?)"
+        )
     return stack_params(list(params))
 
 

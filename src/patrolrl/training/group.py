@@ -75,6 +75,10 @@ def train_group(
     if all((out_dir / n / POLICY).exists() for n in configs):
         return {"skipped": True}
     cfg0 = _check_compatible(configs).validate()
+    if cfg0.instances or cfg0.init:
+        raise PatrolError(
+            "a group of runs trains on one instance from scratch (no instances, init)"
+        )
     names = list(configs)
     models = attacker_names()
     drs = [DRSetting.from_config(c) for c in configs.values()]

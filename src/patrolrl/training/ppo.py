@@ -131,8 +131,13 @@ def obs_config(config: TrainConfig) -> ObsConfig:
     )
 
 
-def env_params_for(config: TrainConfig, instance: Instance, pad_to: int | None = None) -> EnvParams:
-    """The game parameters a config trains on."""
+def env_params_for(
+    config: TrainConfig,
+    instance: Instance,
+    pad_to: int | None = None,
+    pad_deadlines_to: int | None = None,
+) -> EnvParams:
+    """The game parameters a config trains on (padded, to stack with other instances)."""
     return make_params(
         instance,
         "dr",
@@ -141,6 +146,7 @@ def env_params_for(config: TrainConfig, instance: Instance, pad_to: int | None =
         horizon=config.horizon,
         obs=obs_config(config),
         pad_to=pad_to,
+        pad_deadlines_to=pad_deadlines_to,
     )
 
 

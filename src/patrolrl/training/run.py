@@ -68,7 +68,10 @@ def training_params(config: TrainConfig, instance: Instance) -> EnvParams:
             "sizes train together only with --policy gnn"
         )
     pad = sizes[-1]
-    return stack_instances([env_params_for(config, m, pad_to=pad) for m in members])
+    pad_d = max(m.deadlines.shape[0] for m in members)
+    return stack_instances(
+        [env_params_for(config, m, pad_to=pad, pad_deadlines_to=pad_d) for m in members]
+    )
 
 
 def start_from(learner: Learner, config: TrainConfig) -> Learner:
@@ -78,8 +81,14 @@ def start_from(learner: Learner, config: TrainConfig) -> Learner:
 
     source = resolve_run(config.init)
     other, _ = read_run(source)
-    shape = ("policy", "hidden", "activation", "memory_size", "gnn_width", "gnn_layers")
-    shape = shape + ("last_capture", "mean_idleness", "belief", "targets", "oracle_model")
+    shape: tuple[str, ...] = ("policy", "last_capture", "mean_idleness", "belief", "targets")
+    shape += ("oracle_model",)
+    if config.policy == "gnn":
+        shape += ("gnn_width", "gnn_layers")
+    else:
+        shape += ("hidden", "activation", "normalize_obs", "obs_clip", "include_time")
+        shape += ("include_history", "include_idleness", "one_hot_history")
+        shape += ("memory_size",) if config.policy == "gru" else ()
     differs = [k for k in shape if getattr(other, k) != getattr(config, k)]
     if differs:
         raise PatrolError(f"--init: {source} has other network or observation settings: {differs}")
