@@ -105,20 +105,24 @@ def cached_update(
     if folder is None:
         return plain
     fixed = settings()
-    compiled: dict[str, Any] = {}
+    compiled: dict[Any, Any] = {}  # by the arguments' structure, shapes and dtypes
 
     def call(state: Any, data: Any) -> tuple[Any, dict[str, Any]]:
-        leaves, tree = jax.tree.flatten((state, data))
-        n_state = len(jax.tree.leaves(state))
-        key = _key(name, fixed, leaves, _structure((state, data)))
-        if key not in compiled:
-            compiled[key] = _load(folder, key) or _export(update, folder, key, state, data, tree)
-        fn = compiled[key]
+        state_leaves, state_tree = jax.tree.flatten(state)
+        leaves = state_leaves + jax.tree.leaves(data)
+        signature = (state_tree, jax.tree.structure(data), *((x.shape, x.dtype) for x in leaves))
+        if signature not in compiled:  # the key (hashing, file reads) only on a new signature
+            tree = jax.tree.structure((state, data))
+            key = _key(name, fixed, leaves, _structure((state, data)))
+            compiled[signature] = _load(folder, key) or _export(
+                update, folder, key, state, data, tree
+            )
+        fn = compiled[signature]
         if fn is None:
             return plain(state, data)
         program, metric_names = fn
         out = program(*leaves)
-        state_tree = jax.tree.structure(state)
+        n_state = len(state_leaves)
         new_state = jax.tree.unflatten(state_tree, out[:n_state])
         return new_state, dict(zip(metric_names, out[n_state:], strict=True))
 
