@@ -27,6 +27,14 @@ def _load(run_dir: str | os.PathLike[str]):
     return p.config, p.instance, p.env_params, p.tree, p.logits
 
 
+def _pick(key: jax.Array, logits: jax.Array, greedy: bool) -> jax.Array:
+    """The action a policy plays from its logits: the best one, or a draw (the mixed
+    strategy)."""
+    if greedy:
+        return jnp.argmax(logits).astype(jnp.int32)
+    return jax.random.categorical(key, logits).astype(jnp.int32)
+
+
 @functools.cache
 def _mlp_apply(
     num_vertices: int,
@@ -44,10 +52,7 @@ def _mlp_apply(
 
     def apply(policy: Any, key: jax.Array, obs: jax.Array, state: Any, params: Any) -> jax.Array:
         x = policy["obs_stats"].normalize(obs, obs_clip) if normalize_obs else obs
-        logits = net.apply(policy["params"], x, params.vertex_mask)[0]
-        if greedy:
-            return jnp.argmax(logits).astype(jnp.int32)
-        return jax.random.categorical(key, logits).astype(jnp.int32)
+        return _pick(key, net.apply(policy["params"], x, params.vertex_mask)[0], greedy)
 
     return apply
 
@@ -62,10 +67,7 @@ def _gnn_apply(num_features: int, width: int, layers: int, greedy: bool):
     net = GraphActorCritic(num_features, width, layers)
 
     def apply(policy: Any, key: jax.Array, obs: jax.Array, state: Any, params: Any) -> jax.Array:
-        logits = net.apply(policy["params"], obs, params.vertex_mask)[0]
-        if greedy:
-            return jnp.argmax(logits).astype(jnp.int32)
-        return jax.random.categorical(key, logits).astype(jnp.int32)
+        return _pick(key, net.apply(policy["params"], obs, params.vertex_mask)[0], greedy)
 
     return apply
 
@@ -91,9 +93,7 @@ def _gru_apply(
     def apply(policy: Any, key: jax.Array, obs: jax.Array, state: Any, params: Any, memory):
         x = policy["obs_stats"].normalize(obs, obs_clip) if normalize_obs else obs
         memory, logits, _ = net.apply(policy["params"], memory, x, state.n == 0, params.vertex_mask)
-        if greedy:
-            return jnp.argmax(logits).astype(jnp.int32), memory
-        return jax.random.categorical(key, logits).astype(jnp.int32), memory
+        return _pick(key, logits, greedy), memory
 
     apply.memory_size = memory_size  # type: ignore[attr-defined]
     return apply
