@@ -16,6 +16,7 @@ Generated items use the Delaunay topology; maps use the scaled deadlines unless 
 
 from __future__ import annotations
 
+import functools
 import os
 import re
 
@@ -30,6 +31,13 @@ from patrolrl.instances import (
 from patrolrl.instances.generator import check_deadline_mode
 
 MAX_INSTANCES = 5000
+
+
+@functools.lru_cache(maxsize=MAX_INSTANCES)
+def _generated(k: int, seed: int) -> Instance:
+    # A pure function of (K, seed): a command that reads its set more than once (to check
+    # it, to save its first instance, to train on it) generates each instance once.
+    return generate_instance(k, seed)
 
 
 def _numbers(text: str, what: str, item: str) -> list[int]:
@@ -79,7 +87,7 @@ def parse_instance_set(spec: str, deadlines: DeadlineMode = "scaled") -> list[In
                 if k < 3:
                     raise PatrolError(f"instance set: {item!r}: sizes must be >= 3, got {k}")
                 for s in seeds:
-                    add(generate_instance(k, s))
+                    add(_generated(k, s))
         elif item == "maps":
             for name in example_maps():
                 add(load_instance(name, seed=0, deadlines=deadlines))
