@@ -60,6 +60,12 @@ def table1(
     address: str | None = typer.Option(
         None, "--address", help="With --ray: an existing Ray cluster (default: a local Ray)."
     ),
+    skip: str | None = typer.Option(
+        None,
+        "--skip",
+        help="Parts to leave out, comma-separated: BR (the best-response column) and any row "
+        "but the specialists, MI-P and DR-PPO, e.g. BR,DR-PPO-distilled.",
+    ),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show progress bars."),
     watchdog: float | None = typer.Option(None, "--watchdog", help=WATCHDOG_HELP),
 ) -> None:
@@ -98,6 +104,7 @@ def table1(
             br_steps=br_steps,
             use_ray=use_ray,
             ray_address=address,
+            skip=[p.strip() for p in skip.split(",") if p.strip()] if skip else (),
         )
     except KeyboardInterrupt:
         stderr("interrupted: finished trainings are kept; rerun the same command to continue")

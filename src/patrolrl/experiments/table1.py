@@ -25,13 +25,14 @@ from typing import Any
 import numpy as np
 
 from patrolrl.adversaries.train import AttackerConfig
-from patrolrl.experiments.evaluate import CellResult, evaluate
+from patrolrl.errors import PatrolError
+from patrolrl.experiments.evaluate import CellResult
 from patrolrl.experiments.exploit import best_response_column
 from patrolrl.experiments.plots import plot_curves, plot_dr_per_model, plot_heatmap
 from patrolrl.experiments.stages import (
     Stages,
     base_config,
-    evaluate_run,
+    cached_cells,
     make_budget,
     run_game,
     train_single,
@@ -46,7 +47,6 @@ from patrolrl.experiments.tables import (
 )
 from patrolrl.fileio import atomic_write_text
 from patrolrl.instances import Instance, generate_instance
-from patrolrl.patrollers import max_idleness_patroller
 from patrolrl.provenance import git_commit, machine_info
 from patrolrl.training.config import DR_DEFAULTS, TrainConfig
 from patrolrl.training.group import train_group
@@ -76,6 +76,18 @@ BEYOND_PAPER: dict[str, dict[str, Any]] = {
 RECOMMENDED_DR = "DR-PPO-belief"
 
 
+# What `--skip` may leave out: the BR column and every row but the paper's and ``DR-PPO``.
+SKIPPABLE = ("BR", *(n for n in (*DR_VARIANTS, *BEYOND_PAPER) if n != RECOMMENDED_DR))
+
+
+def check_skip(names: Sequence[str]) -> frozenset[str]:
+    """The parts of Table I to leave out, checked against :data:`SKIPPABLE`."""
+    for name in names:
+        if name not in SKIPPABLE:
+            raise PatrolError(f"--skip: unknown part {name!r}; one of {', '.join(SKIPPABLE)}")
+    return frozenset(names)
+
+
 PAPER_MIP = (17.3, 3.9, 3.1, 5.1, 0.4, 0.9)
 
 
@@ -95,8 +107,11 @@ def reproduce_one(
     seed: int,
     show_progress: bool,
     command: str,
+    skip: frozenset[str] = frozenset(),
 ) -> dict[str, Any]:
-    """Table I/II and figures for one instance into ``out``."""
+    """Table I/II and figures for one instance into ``out``, without the parts in ``skip``
+    (names from :data:`SKIPPABLE`). Each row's cells are kept in ``out/cells/``, so an
+    interrupted evaluation resumes at the row it lost."""
     out.mkdir(parents=True, exist_ok=True)
     runner = Stages(command)
     runs = out / "runs"
@@ -106,13 +121,21 @@ def reproduce_one(
         info_spec = train_group(specialists, instance, runs, show_progress, "specialists")
     with runner.stage("train_dr"):
         dr_cfg = config.replace(total_steps=budget["dr_steps"], attacker="dr")
-        variants = {name: dr_cfg.replace(**over) for name, over in DR_VARIANTS.items()}
-        info_dr = train_group(variants, instance, runs, show_progress, "domain-randomization")
+        variants = {
+            name: dr_cfg.replace(**over) for name, over in DR_VARIANTS.items() if name not in skip
+        }
+        info_dr = (
+            train_group(variants, instance, runs, show_progress, "domain-randomization")
+            if variants
+            else {"skipped": True}
+        )
     with runner.stage("train_dr_beyond_paper"):
         teachers = tuple(str((runs / n).resolve()) for n in specialists)
         beyond: dict[str, TrainConfig] = {}
         info_beyond = {}
         for name, over in BEYOND_PAPER.items():
+            if name in skip:
+                continue
             over = dict(over, teachers=teachers if over.get("teachers") else ())
             beyond[name] = config.replace(
                 total_steps=budget["beyond_paper_steps"], attacker="dr", **over
@@ -125,45 +148,51 @@ def reproduce_one(
     trained = {**specialists, **variants, **beyond}
     with runner.stage("evaluate"):
         cells: dict[str, list[CellResult]] = {}
-        for name, cfg in trained.items():
-            cells[name] = evaluate_run(runs / name, instance, cfg, episodes, seed, show_progress)
-        _, mip_params = run_game(None, instance, config)
-        cells["MI-P"] = evaluate(
-            max_idleness_patroller,
-            mip_params,
-            MODELS,
-            episodes,
-            seed,
-            name="MI-P",
-            show_progress=show_progress,
-        )
+        for name, run_dir in [*((n, runs / n) for n in trained), ("MI-P", None)]:
+            rows = cached_cells(
+                out / "cells" / f"{name}-{episodes}games-seed{seed}.json",
+                run_dir,
+                instance,
+                trained.get(name, config),
+                episodes,
+                seed,
+                show_progress,
+            )
+            cells[name] = [CellResult(**r) for r in rows]
 
-    with runner.stage("best_responses"):
-        games = {n: run_game(runs / n, instance, c) for n, c in trained.items()}
-        games["MI-P"] = (max_idleness_patroller, mip_params)
-        br = best_response_column(
-            games,
-            out / "best_responses",
-            br_config(budget, seed),
-            episodes=episodes,
-            seed=seed,
-            show_progress=show_progress,
-            meta={"instance": instance.name, "command": command},
-        )
+    br: dict[str, dict[str, float]] | None = None
+    if "BR" not in skip:
+        with runner.stage("best_responses"):
+            games = {n: run_game(runs / n, instance, c) for n, c in trained.items()}
+            games["MI-P"] = run_game(None, instance, config)
+            br = best_response_column(
+                games,
+                out / "best_responses",
+                br_config(budget, seed),
+                episodes=episodes,
+                seed=seed,
+                show_progress=show_progress,
+                meta={"instance": instance.name, "command": command},
+            )
 
-    others = [n for n in BEYOND_PAPER if n != RECOMMENDED_DR]
-    order = [f"PPO-{m}" for m in MODELS] + ["MI-P", "DR-PPO"] + list(DR_VARIANTS) + others
+    others = [n for n in BEYOND_PAPER if n != RECOMMENDED_DR and n not in skip]
+    order = [f"PPO-{m}" for m in MODELS] + ["MI-P", "DR-PPO"] + list(variants) + others
     source = {n: n for n in order}
     source["DR-PPO"] = RECOMMENDED_DR
     means = {n: [c.mean_return for c in cells[source[n]]] for n in order}
     errs = {n: [c.stderr for c in cells[source[n]]] for n in order}
     normalized = normalize_by_specialists(means)
-    br_means = {n: br[source[n]]["best_response_return"] for n in order}
-    with_br = {n: [*means[n], br_means[n]] for n in order}
-    errs_br = {n: [*errs[n], br[source[n]]["best_response_stderr"]] for n in order}
-    atomic_write_text(out / "table1.csv", table_csv(with_br, columns=WITH_BR))
-    atomic_write_text(out / "table1_stderr.csv", table_csv(errs_br, columns=WITH_BR))
-    atomic_write_text(out / "table1.md", table_md(with_br, errs_br, columns=WITH_BR))
+    if br is None:
+        br_means = None
+        with_br, errs_br, columns = means, errs, MODELS
+    else:
+        br_means = {n: br[source[n]]["best_response_return"] for n in order}
+        with_br = {n: [*means[n], br_means[n]] for n in order}
+        errs_br = {n: [*errs[n], br[source[n]]["best_response_stderr"]] for n in order}
+        columns = WITH_BR
+    atomic_write_text(out / "table1.csv", table_csv(with_br, columns=columns))
+    atomic_write_text(out / "table1_stderr.csv", table_csv(errs_br, columns=columns))
+    atomic_write_text(out / "table1.md", table_md(with_br, errs_br, columns=columns))
     atomic_write_text(out / "table1_normalized.csv", table_csv(normalized))
     atomic_write_text(out / "table1_normalized.md", table_md(normalized, digits=2))
     t2_csv, t2_md = table2(means, normalized, br_means)
@@ -184,7 +213,7 @@ def reproduce_one(
             logy=True,
             title=f"Learning curves on {instance.name} (each against its training attacker)",
         )
-        dr_names = [*DR_VARIANTS, *BEYOND_PAPER]
+        dr_names = [*variants, *(n for n in BEYOND_PAPER if n not in skip)]
         plot_dr_per_model([runs / n for n in dr_names], dr_names, out / "fig_dr_per_model.png")
         plot_heatmap(
             np.array([means[n] for n in order]),
@@ -200,6 +229,7 @@ def reproduce_one(
         config=config.to_dict(),
         dr_variants=DR_VARIANTS,
         recommended_dr=RECOMMENDED_DR,
+        skipped=sorted(skip),
         seed=seed,
         training={"specialists": info_spec, "dr": info_dr, "dr_beyond_paper": info_beyond},
     )
@@ -221,6 +251,7 @@ def reproduce_table1(
     br_steps: int | None = None,
     use_ray: bool = False,
     ray_address: str | None = None,
+    skip: Sequence[str] = (),
 ) -> dict[str, Any]:
     """Table I, Table II and the figures on one or several generated instances.
 
@@ -228,6 +259,7 @@ def reproduce_table1(
     on a local Ray or the cluster at ``ray_address``.
     """
     out = Path(out)
+    skipped = check_skip(skip)
     budget = make_budget(quick, specialist_steps, dr_steps, episodes)
     if br_steps is not None:
         budget["br_steps"] = br_steps
@@ -239,7 +271,16 @@ def reproduce_table1(
         inst = generate_instance(vertices, s)
         where = out if len(instance_seeds) == 1 else out / f"instance_seed_{s}"
         calls.append(
-            (where.resolve(), inst, budget, cfg, seed, show_progress and not use_ray, command)
+            (
+                where.resolve(),
+                inst,
+                budget,
+                cfg,
+                seed,
+                show_progress and not use_ray,
+                command,
+                skipped,
+            )
         )
     if use_ray:
         from patrolrl.integrations.ray_tasks import map_tasks
@@ -259,6 +300,7 @@ def reproduce_table1(
                     "command": command,
                     "commit": git_commit(),
                     "budget": budget,
+                    "skipped": sorted(skipped),
                     "config": cfg.to_dict(),
                     "machine": machine_info(),
                     **summary,
@@ -274,6 +316,8 @@ def reproduce_table1(
 
 
 def summarize(out: Path, results: dict[int, dict[str, Any]], seeds: Sequence[int]) -> None:
+    """Table I as mean ± sd of each cell across instances (``table1_mean.csv``, ``_sd.csv``),
+    and ``table1_summary.md`` with Table II's columns across instances."""
     names = list(results[seeds[0]]["means"])
     stack = {n: np.array([results[s]["means"][n] for s in seeds]) for n in names}
     mean = {n: stack[n].mean(0).tolist() for n in names}
@@ -283,9 +327,27 @@ def summarize(out: Path, results: dict[int, dict[str, Any]], seeds: Sequence[int
     md = [f"Mean ± sd across instance seeds {', '.join(map(str, seeds))}.", "", table_md(mean, sd)]
     avg = {n: [float(stack[n].mean(1).mean()), float(stack[n].mean(1).std(ddof=1))] for n in names}
     worst = {n: [float(stack[n].min(1).mean()), float(stack[n].min(1).std(ddof=1))] for n in names}
-    md += ["", "| patroller | average | worst case |", "|---|---|---|"]
+    norm = {s: normalize_by_specialists(results[s]["means"]) for s in seeds}
+    min_norm = {n: np.array([min(norm[s][n]) for s in seeds]) for n in names}
     md += [
-        f"| {n} | {avg[n][0]:.1f} ± {avg[n][1]:.1f} | {worst[n][0]:.1f} ± {worst[n][1]:.1f} |"
-        for n in names
+        "",
+        "Average and worst case over the six attackers, and the smallest cell divided by the best"
+        " specialist of its column (min normalized), as mean ± sd across instances; then the"
+        " worst case on each instance.",
+        "",
+        "| patroller | average | worst case | min normalized | worst case per instance ("
+        + ", ".join(f"seed {s}" for s in seeds)
+        + ") |",
+        "|---|---|---|---|---|",
     ]
+    best_worst = {s: max(float(np.min(results[s]["means"][n])) for n in names) for s in seeds}
+    for n in names:
+        per = []
+        for s in seeds:
+            w = float(np.min(results[s]["means"][n]))
+            per.append(f"**{w:.1f}**" if w == best_worst[s] else f"{w:.1f}")
+        md.append(
+            f"| {n} | {avg[n][0]:.1f} ± {avg[n][1]:.1f} | {worst[n][0]:.1f} ± {worst[n][1]:.1f} "
+            f"| {min_norm[n].mean():.2f} ± {min_norm[n].std(ddof=1):.2f} | {' / '.join(per)} |"
+        )
     atomic_write_text(out / "table1_summary.md", "\n".join(md) + "\n")

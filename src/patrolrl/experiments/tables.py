@@ -54,12 +54,16 @@ def table_md(
 
 
 def table2(
-    rows: dict[str, list[float]], normalized: dict[str, list[float]], br: dict[str, float]
+    rows: dict[str, list[float]],
+    normalized: dict[str, list[float]],
+    br: dict[str, float] | None,
 ) -> tuple[str, str]:
-    csv_lines = ["patroller,average,worst_case,worst_attacker,min_normalized,vs_br"]
+    """Table II as (CSV, Markdown); without the ``vs BR`` column where ``br`` is None."""
+    with_br = br is not None
+    csv_lines = ["patroller,average,worst_case,worst_attacker,min_normalized" + ",vs_br" * with_br]
     md = [
-        "| patroller | average | worst case (attacker) | min normalized | vs BR |",
-        "|---|---|---|---|---|",
+        "| patroller | average | worst case (attacker) | min normalized |" + " vs BR |" * with_br,
+        "|---|---|---|---|" + "---|" * with_br,
     ]
     avgs = {n: float(np.mean(v)) for n, v in rows.items()}
     worsts = {n: float(np.min(v)) for n, v in rows.items()}
@@ -67,9 +71,10 @@ def table2(
     best_avg, best_worst, best_min = max(avgs.values()), max(worsts.values()), max(mins.values())
     for n, v in rows.items():
         wa = MODELS[int(np.argmin(v))]
-        csv_lines.append(f"{n},{avgs[n]:.4f},{worsts[n]:.4f},{wa},{mins[n]:.4f},{br[n]:.4f}")
+        vs_br = f",{br[n]:.4f}" if br is not None else ""
+        csv_lines.append(f"{n},{avgs[n]:.4f},{worsts[n]:.4f},{wa},{mins[n]:.4f}{vs_br}")
         a = f"**{avgs[n]:.1f}**" if avgs[n] == best_avg else f"{avgs[n]:.1f}"
         w = f"**{worsts[n]:.1f}**" if worsts[n] == best_worst else f"{worsts[n]:.1f}"
         m = f"**{mins[n]:.2f}**" if mins[n] == best_min else f"{mins[n]:.2f}"
-        md.append(f"| {n} | {a} | {w} ({wa}) | {m} | {br[n]:.2f} |")
+        md.append(f"| {n} | {a} | {w} ({wa}) | {m} |" + (f" {br[n]:.2f} |" if br else ""))
     return "\n".join(csv_lines) + "\n", "\n".join(md) + "\n"
