@@ -103,3 +103,68 @@ def test_group_rejects_runs_of_different_shapes(tmp_path):
     configs = {"a": TrainConfig(num_envs=8), "b": TrainConfig(num_envs=16)}
     with pytest.raises(PatrolError, match="num_envs"):
         train_group(configs, generate_instance(4, 0), tmp_path, show_progress=False)
+
+
+def test_table2_without_best_responses_has_no_br_column():
+    text, md = table2(ROWS, {"A": [0.5] * 6, "B": [0.25] * 6}, None)
+    assert text.splitlines()[0] == "patroller,average,worst_case,worst_attacker,min_normalized"
+    assert text.splitlines()[1] == "A,2.1667,0.0000,SIA,0.5000"
+    assert md.splitlines()[0] == "| patroller | average | worst case (attacker) | min normalized |"
+    assert "| B | 1.5 | **1.0** (AIA) | 0.25 |" in md
+
+
+def test_multi_instance_summary_has_min_normalized_and_each_instance_worst_case(tmp_path):
+    from patrolrl.experiments.table1 import summarize
+
+    def means(spec: float, dr: list[float]) -> dict[str, list[float]]:
+        return {"PPO-MIA": [spec] * 6, "DR-PPO": dr}
+
+    results = {
+        1: {"means": means(10.0, [5.0, 10.0, 10.0, 10.0, 10.0, 10.0])},
+        2: {"means": means(4.0, [8.0, 8.0, 8.0, 8.0, 8.0, 2.0])},
+    }
+    summarize(tmp_path, results, [1, 2])
+    md = (tmp_path / "table1_summary.md").read_text().splitlines()
+    header = "| patroller | average | worst case | min normalized | worst case per instance "
+    assert header + "(seed 1, seed 2) |" in md
+    # DR-PPO: averages 9.17 and 7.0; worst 5 and 2; min normalized 0.5 and 0.5.
+    assert "| DR-PPO | 8.1 ± 1.5 | 3.5 ± 2.1 | 0.50 ± 0.00 | 5.0 / 2.0 |" in md
+    assert "| PPO-MIA | 7.0 ± 4.2 | 7.0 ± 4.2 | 1.00 ± 0.00 | **10.0** / **4.0** |" in md
+    mean_csv = (tmp_path / "table1_mean.csv").read_text().splitlines()
+    assert mean_csv[2] == "DR-PPO,6.5000,9.0000,9.0000,9.0000,9.0000,6.0000"
+
+
+def test_table1_skips_parts_and_resumes_its_evaluation_from_each_rows_cells(tmp_path):
+    from patrolrl.experiments.table1 import SKIPPABLE, reproduce_table1
+
+    skip = [n for n in SKIPPABLE if n != "DR-PPO-uniform"]
+    kwargs = dict(vertices=4, quick=True, episodes=10, show_progress=False, command="t")
+    reproduce_table1(tmp_path, skip=skip, **kwargs)
+    with open(tmp_path / "table1.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    names = [f"PPO-{m}" for m in ("MIA", "AIA", "MISA", "SIA", "MVA", "PA")]
+    assert [r["patroller"] for r in rows] == [*names, "MI-P", "DR-PPO", "DR-PPO-uniform"]
+    assert "BR" not in rows[0] and not (tmp_path / "best_responses").exists()
+    assert not (tmp_path / "runs" / "DR-PPO-distilled").exists()
+    saved = json.loads((tmp_path / "run.json").read_text())
+    assert saved["skipped"] == sorted(skip) and "best_responses" not in saved["stage_seconds"]
+    # The second run trains nothing and reads each row's cells back: a changed cell shows.
+    cells = tmp_path / "cells" / "MI-P-10games-seed0.json"
+    stored = json.loads(cells.read_text())
+    assert len(list((tmp_path / "cells").iterdir())) == 9 and len(stored) == 6
+    stored[0]["mean_return"] = 123.0
+    cells.write_text(json.dumps(stored))
+    again = reproduce_table1(tmp_path, skip=skip, **kwargs)
+    with open(tmp_path / "table1.csv") as fh:
+        assert next(r for r in csv.DictReader(fh) if r["patroller"] == "MI-P")["MIA"] == "123.0000"
+    seconds = again["results"][0]["run"]["stage_seconds"]
+    assert seconds["train_specialists"] < 1.0 and seconds["evaluate"] < 5.0
+
+
+def test_table1_refuses_an_unknown_part_to_skip(tmp_path):
+    from patrolrl.errors import PatrolError
+    from patrolrl.experiments.table1 import reproduce_table1
+
+    with pytest.raises(PatrolError, match="--skip: unknown part 'DR-PPO'"):
+        reproduce_table1(tmp_path, quick=True, skip=["DR-PPO"])
+    assert not any(tmp_path.iterdir())
