@@ -54,8 +54,12 @@ class GraphTrunk(nn.Module):
         keep = real[..., None].astype(x.dtype)
         h = nn.tanh(nn.Dense(self.width, kernel_init=orthogonal(np.sqrt(2)), name="embed")(x))
         h = h * keep
+        c, k = len(KERNEL_SCALES), x.shape[-2]
+        flat = kernels.reshape(kernels.shape[:-3] + (c * k, k))  # (..., C K, K)
         for layer in range(self.layers):
-            agg = jnp.einsum("...cuv,...vh->...uch", kernels, h)  # one batched product
+            # One batched (C K, K) @ (K, H) product per graph: XLA's CPU backend runs this
+            # matmul form faster than the equivalent einsum over (C, K, K).
+            agg = jnp.swapaxes(jnp.matmul(flat, h).reshape(h.shape[:-2] + (c, k, -1)), -3, -2)
             mixed = jnp.concatenate([h, agg.reshape(h.shape[:-1] + (-1,))], axis=-1)
             upd = nn.Dense(self.width, kernel_init=orthogonal(1.0), name=f"update_{layer}")(mixed)
             h = (h + nn.tanh(upd)) * keep
