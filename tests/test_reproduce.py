@@ -151,8 +151,8 @@ def test_table1_skips_parts_and_resumes_its_evaluation_from_each_rows_cells(tmp_
     # The second run trains nothing and reads each row's cells back: a changed cell shows.
     cells = tmp_path / "cells" / "MI-P-10games-seed0.json"
     stored = json.loads(cells.read_text())
-    assert len(list((tmp_path / "cells").iterdir())) == 9 and len(stored) == 6
-    stored[0]["mean_return"] = 123.0
+    assert len(list((tmp_path / "cells").iterdir())) == 9 and len(stored["cells"]) == 6
+    stored["cells"][0]["mean_return"] = 123.0
     cells.write_text(json.dumps(stored))
     again = reproduce_table1(tmp_path, skip=skip, **kwargs)
     with open(tmp_path / "table1.csv") as fh:
@@ -168,3 +168,32 @@ def test_table1_refuses_an_unknown_part_to_skip(tmp_path):
     with pytest.raises(PatrolError, match="--skip: unknown part 'DR-PPO'"):
         reproduce_table1(tmp_path, quick=True, skip=["DR-PPO"])
     assert not any(tmp_path.iterdir())
+
+
+def test_cached_cells_evaluate_again_when_the_policy_changes(tmp_path):
+    import shutil
+
+    from patrolrl.experiments.stages import cached_cells
+    from patrolrl.instances import generate_instance
+    from patrolrl.training.run import train_run
+
+    inst = generate_instance(4, 0)
+    cfg = TrainConfig(attacker="MIA", total_steps=512, num_envs=8, num_steps=16, seed=0)
+    for name, seed in (("run", 0), ("other", 1)):
+        train_run(cfg.replace(seed=seed), inst, tmp_path / name, show_progress=False)
+    path = tmp_path / "cells.json"
+    args = (inst, cfg, 10, 0, False, ("MIA",))
+    cached_cells(path, tmp_path / "run", *args)
+    saved = json.loads(path.read_text())
+    saved["cells"][0]["mean_return"] = -1.0  # a marker: read back while the policy is the same
+    path.write_text(json.dumps(saved))
+    assert cached_cells(path, tmp_path / "run", *args)[0]["mean_return"] == -1.0
+    assert (
+        cached_cells(path, tmp_path / "run", inst, cfg, 10, 1, False, ("MIA",))[0]["mean_return"]
+        >= 0
+    )  # another seed: evaluated again
+    path.write_text(json.dumps(saved))
+    # The run trained again (another policy): evaluated again, the marker is gone.
+    shutil.copy(tmp_path / "other" / "policy.msgpack", tmp_path / "run" / "policy.msgpack")
+    assert cached_cells(path, tmp_path / "run", *args)[0]["mean_return"] >= 0
+    assert json.loads(path.read_text())["policy"] != saved["policy"]

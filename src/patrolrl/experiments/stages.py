@@ -10,6 +10,7 @@ experiment continues where it stopped when the same command runs again.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import sys
 import time
@@ -129,6 +130,15 @@ def evaluate_run(
     )
 
 
+def policy_digest(run_dir: Path | None) -> str:
+    """A digest of a run's saved policy (``"MI-P"`` for None): the key of its cached cells."""
+    if run_dir is None:
+        return "MI-P"
+    from patrolrl.training.policy import POLICY
+
+    return hashlib.sha256((run_dir / POLICY).read_bytes()).hexdigest()[:16]
+
+
 def cached_cells(
     path: Path,
     run_dir: Path | None,
@@ -141,9 +151,25 @@ def cached_cells(
 ) -> list[dict[str, Any]]:
     """The cells of ``run_dir`` (MI-P for None) against ``models`` on ``instance``, as
     dicts, read from ``path`` where an earlier run of the stage left them, else evaluated
-    and written there."""
+    and written there.
+
+    The file holds the digest of the policy it evaluated: a run trained again (its policy
+    changed) is evaluated again. Files of an older format, a bare list of cells, are read
+    as they are.
+    """
+    digest = policy_digest(run_dir)
     if path.exists():
-        return json.loads(path.read_text())
+        saved = json.loads(path.read_text())
+        if isinstance(saved, list):
+            return saved
+        rows = saved.get("cells", [])
+        if (
+            saved.get("policy") == digest
+            and saved.get("seed") == seed
+            and [r["attacker"] for r in rows] == list(models)
+            and all(r["episodes"] == episodes for r in rows)
+        ):
+            return rows
     spec, params = run_game(run_dir, instance, config)
     name = run_dir.name if run_dir is not None else "MI-P"
     cells = evaluate(
@@ -151,7 +177,8 @@ def cached_cells(
     )
     rows = [dataclasses.asdict(c) for c in cells]
     path.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(path, json.dumps(rows, indent=1) + "\n")
+    text = json.dumps({"policy": digest, "seed": seed, "cells": rows}, indent=1)
+    atomic_write_text(path, text + "\n")
     return rows
 
 
