@@ -213,6 +213,7 @@ def test_train_evaluate_plot_from_the_command_line(tmp_path, capsys):
         (["train", "--config", "/nonexistent.json", "--out", "x"], "--config"),
         (["reproduce", "table1", "--instance-seeds", "0,a", "--out", "x"], "--instance-seeds"),
         (["reproduce", "table1", "--skip", "BR,FOO", "--out", "x"], "--skip"),
+        (["reproduce", "table1", "--specialist-obs", "x", "--out", "x"], "--specialist-obs"),
         (["plot", "curves", "/nonexistent", "--out", "x.png"], "/nonexistent"),
     ],
 )

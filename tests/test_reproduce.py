@@ -139,7 +139,7 @@ def test_table1_skips_parts_and_resumes_its_evaluation_from_each_rows_cells(tmp_
 
     skip = [n for n in SKIPPABLE if n != "DR-PPO-uniform"]
     kwargs = dict(vertices=4, quick=True, episodes=10, show_progress=False, command="t")
-    reproduce_table1(tmp_path, skip=skip, **kwargs)
+    reproduce_table1(tmp_path, skip=skip, specialist_obs="dr", **kwargs)
     with open(tmp_path / "table1.csv") as fh:
         rows = list(csv.DictReader(fh))
     names = [f"PPO-{m}" for m in ("MIA", "AIA", "MISA", "SIA", "MVA", "PA")]
@@ -148,13 +148,18 @@ def test_table1_skips_parts_and_resumes_its_evaluation_from_each_rows_cells(tmp_
     assert not (tmp_path / "runs" / "DR-PPO-distilled").exists()
     saved = json.loads((tmp_path / "run.json").read_text())
     assert saved["skipped"] == sorted(skip) and "best_responses" not in saved["stage_seconds"]
+    # The specialists read DR-PPO's blocks; the paper's DR row does not.
+    spec, _ = read_run(tmp_path / "runs" / "PPO-MIA")
+    uniform, _ = read_run(tmp_path / "runs" / "DR-PPO-uniform")
+    assert spec.belief and spec.last_capture and saved["specialist_obs"] == "dr"
+    assert not uniform.belief and not uniform.last_capture
     # The second run trains nothing and reads each row's cells back: a changed cell shows.
     cells = tmp_path / "cells" / "MI-P-10games-seed0.json"
     stored = json.loads(cells.read_text())
     assert len(list((tmp_path / "cells").iterdir())) == 9 and len(stored["cells"]) == 6
     stored["cells"][0]["mean_return"] = 123.0
     cells.write_text(json.dumps(stored))
-    again = reproduce_table1(tmp_path, skip=skip, **kwargs)
+    again = reproduce_table1(tmp_path, skip=skip, specialist_obs="dr", **kwargs)
     with open(tmp_path / "table1.csv") as fh:
         assert next(r for r in csv.DictReader(fh) if r["patroller"] == "MI-P")["MIA"] == "123.0000"
     seconds = again["results"][0]["run"]["stage_seconds"]

@@ -66,6 +66,12 @@ def table1(
         help="Parts to leave out, comma-separated: BR (the best-response column) and any row "
         "but the specialists, MI-P and DR-PPO, e.g. BR,DR-PPO-distilled.",
     ),
+    specialist_obs: str = typer.Option(
+        "paper",
+        "--specialist-obs",
+        help="The specialists' observation: paper (the paper's state) or dr (with DR-PPO's "
+        "last-capture and belief blocks).",
+    ),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show progress bars."),
     watchdog: float | None = typer.Option(None, "--watchdog", help=WATCHDOG_HELP),
 ) -> None:
@@ -105,6 +111,7 @@ def table1(
             use_ray=use_ray,
             ray_address=address,
             skip=[p.strip() for p in skip.split(",") if p.strip()] if skip else (),
+            specialist_obs=specialist_obs,
         )
     except KeyboardInterrupt:
         stderr("interrupted: finished trainings are kept; rerun the same command to continue")

@@ -76,6 +76,15 @@ BEYOND_PAPER: dict[str, dict[str, Any]] = {
 RECOMMENDED_DR = "DR-PPO-belief"
 
 
+# The specialists' observation (`--specialist-obs`): the paper's state, or the optional blocks
+# DR-PPO reads (its last-capture and belief blocks), so that they are compared on one footing.
+OBS_SETTINGS = ("last_capture", "mean_idleness", "belief")
+SPECIALIST_OBS: dict[str, dict[str, Any]] = {
+    "paper": {},
+    "dr": {k: v for k, v in RECOMMENDED_DR_SETTINGS.items() if k in OBS_SETTINGS},
+}
+
+
 # What `--skip` may leave out: the BR column and every row but the paper's and ``DR-PPO``.
 SKIPPABLE = ("BR", *(n for n in (*DR_VARIANTS, *BEYOND_PAPER) if n != RECOMMENDED_DR))
 
@@ -108,6 +117,7 @@ def reproduce_one(
     show_progress: bool,
     command: str,
     skip: frozenset[str] = frozenset(),
+    specialist_obs: str = "paper",
 ) -> dict[str, Any]:
     """Table I/II and figures for one instance into ``out``, without the parts in ``skip``
     (names from :data:`SKIPPABLE`). Each row's cells are kept in ``out/cells/``, so an
@@ -116,7 +126,9 @@ def reproduce_one(
     runner = Stages(command)
     runs = out / "runs"
     with runner.stage("train_specialists"):
-        spec_cfg = config.replace(total_steps=budget["specialist_steps"])
+        spec_cfg = config.replace(
+            total_steps=budget["specialist_steps"], **SPECIALIST_OBS[specialist_obs]
+        )
         specialists = {f"PPO-{m}": spec_cfg.replace(attacker=m) for m in MODELS}
         info_spec = train_group(specialists, instance, runs, show_progress, "specialists")
     with runner.stage("train_dr"):
@@ -230,6 +242,7 @@ def reproduce_one(
         dr_variants=DR_VARIANTS,
         recommended_dr=RECOMMENDED_DR,
         skipped=sorted(skip),
+        specialist_obs=specialist_obs,
         seed=seed,
         training={"specialists": info_spec, "dr": info_dr, "dr_beyond_paper": info_beyond},
     )
@@ -252,6 +265,7 @@ def reproduce_table1(
     use_ray: bool = False,
     ray_address: str | None = None,
     skip: Sequence[str] = (),
+    specialist_obs: str = "paper",
 ) -> dict[str, Any]:
     """Table I, Table II and the figures on one or several generated instances.
 
@@ -260,6 +274,10 @@ def reproduce_table1(
     """
     out = Path(out)
     skipped = check_skip(skip)
+    if specialist_obs not in SPECIALIST_OBS:
+        raise PatrolError(
+            f"--specialist-obs: {specialist_obs!r} is not one of {', '.join(SPECIALIST_OBS)}"
+        )
     budget = make_budget(quick, specialist_steps, dr_steps, episodes)
     if br_steps is not None:
         budget["br_steps"] = br_steps
@@ -280,6 +298,7 @@ def reproduce_table1(
                 show_progress and not use_ray,
                 command,
                 skipped,
+                specialist_obs,
             )
         )
     if use_ray:
@@ -301,6 +320,7 @@ def reproduce_table1(
                     "commit": git_commit(),
                     "budget": budget,
                     "skipped": sorted(skipped),
+                    "specialist_obs": specialist_obs,
                     "config": cfg.to_dict(),
                     "machine": machine_info(),
                     **summary,
