@@ -30,6 +30,8 @@ VARIANTS: dict[str, list[str]] = {
     "last-capture": BASE + ["--last-capture"],
     # RL only, with the belief block
     "belief": BASE + ["--last-capture", "--belief"],
+    # RL only, with the belief block, a GRU policy (memory 64) in place of the MLP
+    "gru-belief": BASE + ["--last-capture", "--belief", "--policy", "gru"],
     # PPO on every step, distillation from the specialists after the first capture
     "belief-distill": BASE + ["--last-capture", "--belief", "--teachers", "{teachers}"],
     # the same, distillation weighted by the belief's posterior of the game's model
