@@ -116,20 +116,6 @@ def run_game(run_dir: Path | None, instance: Instance, config: TrainConfig) -> t
     return spec, params
 
 
-def evaluate_run(
-    run_dir: Path,
-    instance: Instance,
-    config: TrainConfig,
-    episodes: int,
-    seed: int,
-    show_progress: bool,
-) -> list[CellResult]:
-    spec, params = run_game(run_dir, instance, config)
-    return evaluate(
-        spec, params, MODELS, episodes, seed, name=run_dir.name, show_progress=show_progress
-    )
-
-
 def policy_digest(run_dir: Path | None) -> str:
     """A digest of a run's saved policy (``"MI-P"`` for None): the key of its cached cells."""
     if run_dir is None:
