@@ -19,7 +19,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from patrolrl.experiments.evaluate import CellResult, evaluate
+from patrolrl.experiments.evaluate import evaluate
 from patrolrl.experiments.tables import MODELS
 from patrolrl.fileio import atomic_write_text
 from patrolrl.game.env import make_params
