@@ -45,6 +45,15 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "distilled+last-capture": {**_BALANCED, "last_capture": True, "teachers": True},
     "distilled+belief": {**DR_DEFAULTS, "teachers": True},
     "bound: oracle": {**_BALANCED, "last_capture": True, "oracle_model": "always"},
+    # A check of the distillation itself: shown the model from the start, the student can
+    # imitate the game's specialist on every step.
+    "bound: oracle+distilled": {
+        **_BALANCED,
+        "last_capture": True,
+        "oracle_model": "always",
+        "teachers": True,
+        "distill_when": "always",
+    },
     "bound: delayed oracle+distilled": {
         **_BALANCED,
         "last_capture": True,
