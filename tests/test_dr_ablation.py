@@ -48,11 +48,12 @@ def test_dr_ablation_cli(tmp_path, capsys):
     assert [r["variant"] for r in rows] == ["paper", "bound: oracle"]
     cells = out / "instance_seed_0" / "cells"
     reference = {
-        m: json.loads((cells / f"PPO-{m}.json").read_text())[0]["mean_return"] for m in MODELS
+        m: json.loads((cells / f"PPO-{m}.json").read_text())["cells"][0]["mean_return"]
+        for m in MODELS
     }
     paper = {
         c["attacker"]: c["mean_return"]
-        for c in json.loads((cells / "paper-seed0.json").read_text())
+        for c in json.loads((cells / "paper-seed0.json").read_text())["cells"]
     }
     expected = min(paper[m] / max(reference[m], 1e-9) for m in MODELS)
     assert float(rows[0]["min_normalized"]) == pytest.approx(expected, rel=1e-6)
