@@ -220,3 +220,23 @@ def test_a_watching_attacker_wins_every_game_where_it_has_a_sure_win_everywhere(
         jax.random.split(jax.random.key(1), n), carry, target
     )
     assert bool(ended.failed.all()) and float(jnp.abs(reward).sum()) == 0.0
+
+
+def test_best_response_column_reads_a_row_back_and_retrains_a_changed_policy(tmp_path):
+    from patrolrl.experiments.exploit import DIGEST, best_response_column
+
+    game = {"MI-P": (max_idleness_patroller, make_params(generate_instance(4, 0), "dr"))}
+    cfg = AttackerConfig(total_steps=256, num_envs=32, num_steps=8)
+    kwargs = dict(episodes=10, show_progress=False)
+    first = best_response_column(game, tmp_path, cfg, digests={"MI-P": "a"}, **kwargs)
+    assert (tmp_path / "MI-P" / DIGEST).read_text().strip() == "a"
+    done = tmp_path / "MI-P" / "exploit.json"
+    doc = json.loads(done.read_text())
+    doc["best_response_return"] = -1.0  # a marker: read back while the policy is the same
+    done.write_text(json.dumps(doc))
+    again = best_response_column(game, tmp_path, cfg, digests={"MI-P": "a"}, **kwargs)
+    assert again["MI-P"]["best_response_return"] == -1.0
+    # Another policy: the row is trained afresh, and the marker is gone.
+    other = best_response_column(game, tmp_path, cfg, digests={"MI-P": "b"}, **kwargs)
+    assert other["MI-P"] == first["MI-P"]  # the same patroller and seed: the same result
+    assert (tmp_path / "MI-P" / DIGEST).read_text().strip() == "b"

@@ -34,6 +34,7 @@ from patrolrl.experiments.stages import (
     base_config,
     cached_cells,
     make_budget,
+    policy_digest,
     run_game,
     train_single,
 )
@@ -185,6 +186,7 @@ def reproduce_one(
                 seed=seed,
                 show_progress=show_progress,
                 meta={"instance": instance.name, "command": command},
+                digests={n: policy_digest(runs / n) for n in trained} | {"MI-P": "MI-P"},
             )
 
     others = [n for n in BEYOND_PAPER if n != RECOMMENDED_DR and n not in skip]
