@@ -159,9 +159,11 @@ def reproduce_one(
 
     episodes = budget["episodes"]
     trained = {**specialists, **variants, **beyond}
+    # Every evaluated row and its run (None: MI-P, on the base config).
+    row_dirs: dict[str, Path | None] = {**{n: runs / n for n in trained}, "MI-P": None}
     with runner.stage("evaluate"):
         cells: dict[str, list[CellResult]] = {}
-        for name, run_dir in [*((n, runs / n) for n in trained), ("MI-P", None)]:
+        for name, run_dir in row_dirs.items():
             rows = cached_cells(
                 out / "cells" / f"{name}-{episodes}games-seed{seed}.json",
                 run_dir,
@@ -176,8 +178,7 @@ def reproduce_one(
     br: dict[str, dict[str, float]] | None = None
     if "BR" not in skip:
         with runner.stage("best_responses"):
-            games = {n: run_game(runs / n, instance, c) for n, c in trained.items()}
-            games["MI-P"] = run_game(None, instance, config)
+            games = {n: run_game(d, instance, trained.get(n, config)) for n, d in row_dirs.items()}
             br = best_response_column(
                 games,
                 out / "best_responses",
@@ -186,7 +187,7 @@ def reproduce_one(
                 seed=seed,
                 show_progress=show_progress,
                 meta={"instance": instance.name, "command": command},
-                digests={n: policy_digest(runs / n) for n in trained} | {"MI-P": "MI-P"},
+                digests={n: policy_digest(d) for n, d in row_dirs.items()},
             )
 
     others = [n for n in BEYOND_PAPER if n != RECOMMENDED_DR and n not in skip]
@@ -227,7 +228,7 @@ def reproduce_one(
             logy=True,
             title=f"Learning curves on {instance.name} (each against its training attacker)",
         )
-        dr_names = [*variants, *(n for n in BEYOND_PAPER if n not in skip)]
+        dr_names = [*variants, *beyond]
         plot_dr_per_model([runs / n for n in dr_names], dr_names, out / "fig_dr_per_model.png")
         plot_heatmap(
             np.array([means[n] for n in order]),
@@ -348,7 +349,6 @@ def summarize(out: Path, results: dict[int, dict[str, Any]], seeds: Sequence[int
     atomic_write_text(out / "table1_sd.csv", table_csv(sd))
     md = [f"Mean ± sd across instance seeds {', '.join(map(str, seeds))}.", "", table_md(mean, sd)]
     avg = {n: [float(stack[n].mean(1).mean()), float(stack[n].mean(1).std(ddof=1))] for n in names}
-    worst = {n: [float(stack[n].min(1).mean()), float(stack[n].min(1).std(ddof=1))] for n in names}
     norm = {s: normalize_by_specialists(results[s]["means"]) for s in seeds}
     min_norm = {n: np.array([min(norm[s][n]) for s in seeds]) for n in names}
     md += [
@@ -362,14 +362,16 @@ def summarize(out: Path, results: dict[int, dict[str, Any]], seeds: Sequence[int
         + ") |",
         "|---|---|---|---|---|",
     ]
-    best_worst = {s: max(float(np.min(results[s]["means"][n])) for n in names) for s in seeds}
+    worsts = {n: stack[n].min(1) for n in names}  # (instances,): each instance's worst case
+    best_worst = np.max([worsts[n] for n in names], axis=0)
     for n in names:
-        per = []
-        for s in seeds:
-            w = float(np.min(results[s]["means"][n]))
-            per.append(f"**{w:.1f}**" if w == best_worst[s] else f"{w:.1f}")
+        per = [
+            f"**{w:.1f}**" if w == b else f"{w:.1f}"
+            for w, b in zip(worsts[n], best_worst, strict=True)
+        ]
         md.append(
-            f"| {n} | {avg[n][0]:.1f} ± {avg[n][1]:.1f} | {worst[n][0]:.1f} ± {worst[n][1]:.1f} "
+            f"| {n} | {avg[n][0]:.1f} ± {avg[n][1]:.1f} "
+            f"| {worsts[n].mean():.1f} ± {worsts[n].std(ddof=1):.1f} "
             f"| {min_norm[n].mean():.2f} ± {min_norm[n].std(ddof=1):.2f} | {' / '.join(per)} |"
         )
     atomic_write_text(out / "table1_summary.md", "\n".join(md) + "\n")
