@@ -28,6 +28,7 @@ from patrolrl.instances import Instance
 from patrolrl.patrollers import get_patroller, max_idleness_patroller
 from patrolrl.provenance import git_commit, machine_info
 from patrolrl.training.config import TrainConfig
+from patrolrl.training.policy import POLICY
 
 
 class Stages:
@@ -120,8 +121,6 @@ def policy_digest(run_dir: Path | None) -> str:
     """A digest of a run's saved policy (``"MI-P"`` for None): the key of its cached cells."""
     if run_dir is None:
         return "MI-P"
-    from patrolrl.training.policy import POLICY
-
     return hashlib.sha256((run_dir / POLICY).read_bytes()).hexdigest()[:16]
 
 
