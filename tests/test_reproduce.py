@@ -159,11 +159,15 @@ def test_table1_skips_parts_and_resumes_its_evaluation_from_each_rows_cells(tmp_
     assert len(list((tmp_path / "cells").iterdir())) == 9 and len(stored["cells"]) == 6
     stored["cells"][0]["mean_return"] = 123.0
     cells.write_text(json.dumps(stored))
+    stamps = {p: p.stat().st_mtime_ns for p in (tmp_path / "cells").iterdir()}
     again = reproduce_table1(tmp_path, skip=skip, specialist_obs="dr", **kwargs)
     with open(tmp_path / "table1.csv") as fh:
         assert next(r for r in csv.DictReader(fh) if r["patroller"] == "MI-P")["MIA"] == "123.0000"
-    seconds = again["results"][0]["run"]["stage_seconds"]
-    assert seconds["train_specialists"] < 1.0 and seconds["evaluate"] < 5.0
+    # Nothing trained, nothing evaluated again: every cells file is as it was.
+    training = again["results"][0]["run"]["training"]
+    assert training["specialists"] == {"skipped": True} and training["dr"] == {"skipped": True}
+    assert training["dr_beyond_paper"]["DR-PPO-belief"] == {"skipped": True}
+    assert {p: p.stat().st_mtime_ns for p in (tmp_path / "cells").iterdir()} == stamps
 
 
 def test_table1_refuses_an_unknown_part_to_skip(tmp_path):
