@@ -67,10 +67,10 @@ def table1(
         "but the specialists, MI-P and DR-PPO, e.g. BR,DR-PPO-distilled.",
     ),
     specialist_obs: str = typer.Option(
-        "paper",
+        "dr",
         "--specialist-obs",
-        help="The specialists' observation: paper (the paper's state) or dr (with DR-PPO's "
-        "last-capture and belief blocks).",
+        help="The specialists' observation: dr (DR-PPO's, with its last-capture and belief "
+        "blocks, so rows compare on one footing) or paper (the paper's state).",
     ),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show progress bars."),
     watchdog: float | None = typer.Option(None, "--watchdog", help=WATCHDOG_HELP),

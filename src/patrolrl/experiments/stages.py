@@ -28,7 +28,7 @@ from patrolrl.instances import Instance
 from patrolrl.patrollers import get_patroller, max_idleness_patroller
 from patrolrl.provenance import git_commit, machine_info
 from patrolrl.training.config import TrainConfig
-from patrolrl.training.policy import POLICY
+from patrolrl.training.policy import POLICY, check_same_run
 
 
 class Stages:
@@ -173,6 +173,7 @@ def train_single(
     """Train one run (resuming an unfinished one, skipping a finished one); its timings."""
     from patrolrl.training.run import train_run
 
+    check_same_run(run_dir, config)
     status = run_dir / "status.json"
     if status.exists() and json.loads(status.read_text()).get("finished"):
         return {"skipped": True}

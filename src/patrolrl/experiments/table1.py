@@ -118,7 +118,7 @@ def reproduce_one(
     show_progress: bool,
     command: str,
     skip: frozenset[str] = frozenset(),
-    specialist_obs: str = "paper",
+    specialist_obs: str = "dr",
 ) -> dict[str, Any]:
     """Table I/II and figures for one instance into ``out``, without the parts in ``skip``
     (names from :data:`SKIPPABLE`). Each row's cells are kept in ``out/cells/``, so an
@@ -268,7 +268,7 @@ def reproduce_table1(
     use_ray: bool = False,
     ray_address: str | None = None,
     skip: Sequence[str] = (),
-    specialist_obs: str = "paper",
+    specialist_obs: str = "dr",
 ) -> dict[str, Any]:
     """Table I, Table II and the figures on one or several generated instances.
 

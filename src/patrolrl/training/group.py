@@ -30,6 +30,7 @@ from patrolrl.provenance import git_commit
 from patrolrl.training.checkpoint import load_tree, save_tree
 from patrolrl.training.config import TrainConfig
 from patrolrl.training.logger import MetricsLogger, flatten
+from patrolrl.training.policy import check_same_run
 from patrolrl.training.ppo import DRSetting, env_params_for, make_learner, stack_settings
 from patrolrl.training.run import POLICY, policy_tree, program_settings, write_json
 from patrolrl.watchdog import heartbeat
@@ -72,6 +73,8 @@ def train_group(
     already holds a final policy are not trained again.
     """
     out_dir = Path(out_dir)
+    for name, config in configs.items():
+        check_same_run(out_dir / name, config)
     if all((out_dir / n / POLICY).exists() for n in configs):
         return {"skipped": True}
     cfg0 = _check_compatible(configs).validate()

@@ -40,6 +40,32 @@ def read_run(run_dir: str | Path) -> tuple[TrainConfig, Instance]:
     return config, load_instance_json(run_dir / "instance.json")
 
 
+# Settings that do not change what a run learns: a run kept under other values is still it.
+BOOKKEEPING = ("log_every", "checkpoint_every_steps")
+
+
+def check_same_run(run_dir: str | Path, config: TrainConfig) -> None:
+    """Refuse to reuse ``run_dir`` for ``config`` when it holds a run of other settings.
+
+    Experiments skip or resume the runs they find; without this check a folder trained under
+    other settings (another observation, budget or seed) would be read as the run asked for.
+    Teachers are compared by their folders' names, so a copied results folder still matches.
+    """
+    run_dir = Path(run_dir)
+    if not (run_dir / "config.json").exists():
+        return
+    saved, _ = read_run(run_dir)
+    mine, theirs = config.to_dict(), saved.to_dict()
+    for d in (mine, theirs):
+        d["teachers"] = [Path(t).name for t in d["teachers"]]
+    for key in sorted(mine):
+        if key not in BOOKKEEPING and mine[key] != theirs.get(key):
+            raise PatrolError(
+                f"{run_dir}: holds a run with {key}={theirs.get(key)!r}, not {mine[key]!r}; "
+                "move it away or choose another --out"
+            )
+
+
 def policy_tree(learner: Learner) -> dict[str, Any]:
     """The part of a learner that plays: network parameters and observation statistics."""
     return {"params": learner.train_state.params, "obs_stats": learner.obs_stats}
