@@ -574,7 +574,10 @@ def policy_network(config: TrainConfig, num_vertices: int) -> Any:
     graph network (which plays any number of vertices)."""
     if config.policy == "gnn":
         return GraphActorCritic(
-            len(graph_feature_names(obs_config(config))), config.gnn_width, config.gnn_layers
+            len(graph_feature_names(obs_config(config))),
+            config.gnn_width,
+            config.gnn_layers,
+            config.gnn_head,
         )
     if config.policy == "gru":
         return GRUActorCritic(
