@@ -50,22 +50,16 @@ def _relabel(inst, perm):
     )
 
 
-def _net_and_params(obs, head="local"):
-    net = GraphActorCritic(F, width=16, layers=2, head=head)
-    variables = net.init(jax.random.key(1), obs)
-    if head == "goal":  # scores of a trained size, so that the planning term counts
-        variables = jax.tree_util.tree_map_with_path(
-            lambda path, x: x * 300.0 if "goal_out" in jax.tree_util.keystr(path) else x,
-            variables,
-        )
-    return net, variables
+def _net_and_params(obs):
+    net = GraphActorCritic(F, width=16, layers=2)
+    return net, net.init(jax.random.key(1), obs)
 
 
 def test_feature_names_follow_the_blocks():
     assert graph_feature_names(ObsConfig(layout="graph"))[:3] == ("real", "current", "distance")
     assert len(graph_feature_names(ObsConfig(layout="graph"))) == 8
     assert F == 8 + 1 + 3 + 1 + 6 + 6
-    assert ObsConfig(layout="graph").size(10) == 10 * (8 + 2 * 10)
+    assert ObsConfig(layout="graph").size(10) == 10 * (8 + 10)
     with pytest.raises(PatrolError, match="layout"):
         ObsConfig(layout="tree")
 
@@ -78,7 +72,7 @@ def test_targets_are_each_models_pick():
     params = make_params(inst, obs=cfg)
     obs, state = _played(params)
     names = graph_feature_names(cfg)
-    x, _, _ = split_graph_observation(obs, len(names))
+    x, _ = split_graph_observation(obs, len(names))
     idle = np.asarray(state.t - state.last)
     pos = int(state.pos)
     col = {m: x[:, names.index(f"target/{m}")] for m in attacker_names()}
@@ -98,7 +92,7 @@ def test_features_hold_the_state_in_units_of_m():
     inst = generate_instance(8, 3)
     params = make_params(inst, obs=ObsConfig(layout="graph"))
     obs, state = _played(params)
-    x, w, d = split_graph_observation(obs, 8)
+    x, w = split_graph_observation(obs, 8)
     m = inst.mean_distance
     assert np.allclose(x[:, 0], 1.0)
     assert int(np.argmax(x[:, 1])) == int(state.pos) and x[:, 1].sum() == 1
@@ -107,7 +101,6 @@ def test_features_hold_the_state_in_units_of_m():
     assert np.allclose(x[:, 4], inst.values, rtol=1e-6)
     assert np.allclose(x[:, 5], inst.attack_times / m, rtol=1e-5)
     assert np.allclose(w, inst.weights / m, rtol=1e-5)
-    assert np.allclose(d, inst.dist / m, rtol=1e-5)
 
 
 def test_features_do_not_depend_on_the_map_units():
@@ -128,9 +121,9 @@ def test_features_do_not_depend_on_the_map_units():
 
 def _permuted(obs, perm, num_features):
     """A flat graph observation with vertex ``v`` renamed ``perm[v]``."""
-    x, w, d = split_graph_observation(obs, num_features)
+    x, w = split_graph_observation(obs, num_features)
     inv = np.argsort(perm)
-    return jnp.concatenate([x[inv].reshape(-1), w[inv][:, inv].reshape(-1), d[inv][:, inv].ravel()])
+    return jnp.concatenate([x[inv].reshape(-1), w[inv][:, inv].reshape(-1)])
 
 
 def test_observation_is_permutation_equivariant():
@@ -154,23 +147,21 @@ def test_observation_is_permutation_equivariant():
     assert np.allclose(relabelled, _permuted(obs, perm, f), rtol=1e-5, atol=1e-6)
 
 
-@pytest.mark.parametrize("head", ["local", "goal"])
-def test_logits_are_permutation_equivariant(head):
+def test_logits_are_permutation_equivariant():
     obs, _ = _played(make_params(generate_instance(9, 5), obs=OBS))
     perm = np.random.default_rng(1).permutation(9)
-    net, variables = _net_and_params(obs, head)
+    net, variables = _net_and_params(obs)
     logits, value = net.apply(variables, obs)
     logits2, value2 = net.apply(variables, _permuted(obs, perm, F))
     assert np.allclose(np.asarray(logits2)[perm], np.asarray(logits), atol=1e-5)
     assert np.isclose(float(value), float(value2), atol=1e-5)
 
 
-@pytest.mark.parametrize("head", ["local", "goal"])
-def test_padding_changes_nothing(head):
+def test_padding_changes_nothing():
     inst = generate_instance(7, 6)
     obs, _ = _played(make_params(inst, obs=OBS))
     padded, _ = _played(make_params(inst, obs=OBS, pad_to=12))
-    net, variables = _net_and_params(obs, head)
+    net, variables = _net_and_params(obs)
     logits, value = net.apply(variables, obs)
     logits_p, value_p = net.apply(variables, padded)
     assert logits_p.shape == (12,)

@@ -114,12 +114,6 @@ def train(
     memory_size: int | None = typer.Option(
         None, "--memory-size", help="--policy gru: the GRU's units (default 64)."
     ),
-    gnn_head: str | None = typer.Option(
-        None,
-        "--gnn-head",
-        help="--policy gnn: local (each move scored from its vertex and the graph's summary, "
-        "the default) or goal (also heads for the best destination by shortest paths).",
-    ),
     instances: str | None = typer.Option(
         None,
         "--instances",
@@ -211,7 +205,6 @@ def train(
         "oracle_model": oracle_model,
         "policy": policy,
         "memory_size": memory_size,
-        "gnn_head": gnn_head,
         "instances": instances,
         "init": str(Path(init).resolve()) if init and init.lower() != "pretrained" else init,
         "teachers": [str(t.resolve()) for t in teachers] if teachers else None,

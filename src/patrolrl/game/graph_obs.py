@@ -4,7 +4,7 @@
 depend on the number of vertices, their order or the map's units. The observation is one
 flat vector, so that every rollout, evaluator and buffer carries it unchanged::
 
-    [features (K, F) row by row, weights (K, K) row by row, distances (K, K) row by row]
+    [features (K, F) row by row, weights (K, K) row by row]
 
 - ``features[v]`` (:data:`BASE_FEATURES`, then the optional blocks in SPEC section 4's
   order): whether ``v`` is a real vertex (0 on padding), whether it is the current vertex,
@@ -17,8 +17,6 @@ flat vector, so that every rollout, evaluator and buffer carries it unchanged::
   function of the patroller's own knowledge); ``oracle_model`` the model's one-hot (the
   same on every vertex).
 - ``weights[u, v]``: the original graph's edge weight, 0 without an edge.
-- ``distances[u, v]``: the shortest-path distance between real vertices, 0 on padding (a
-  network can plan towards a far vertex without as many rounds of message passing).
 
 Every time and distance is divided by the instance's ``m`` (the mean shortest-path distance
 over pairs of real vertices, SPEC section 1), so a map drawn in other units gives the same
@@ -66,7 +64,7 @@ def graph_feature_names(cfg: ObsConfig) -> tuple[str, ...]:
 
 def graph_observation_size(cfg: ObsConfig, num_vertices: int) -> int:
     """The length of the flat graph observation on ``num_vertices`` (padded) vertices."""
-    return num_vertices * (len(graph_feature_names(cfg)) + 2 * num_vertices)
+    return num_vertices * (len(graph_feature_names(cfg)) + num_vertices)
 
 
 def mean_distance(params: EnvParams) -> jax.Array:
@@ -117,25 +115,17 @@ def graph_observation(state: EnvState, params: EnvParams) -> jax.Array:
         cols += [each(jnp.where(shown, p, 0.0)) for p in model]
     features = jnp.stack(cols, axis=-1)
     weights = params.weights / scale
-    pairs = real[:, None] & real[None, :]
-    distances = jnp.where(pairs, params.dist, 0.0) / scale
-    flat = [features.reshape(-1), weights.reshape(-1), distances.reshape(-1)]
-    return jnp.concatenate(flat).astype(jnp.float32)
+    return jnp.concatenate([features.reshape(-1), weights.reshape(-1)]).astype(jnp.float32)
 
 
-def split_graph_observation(
-    obs: jax.Array, num_features: int
-) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """``(features (..., K, F), weights (..., K, K), distances (..., K, K))`` of flat graph
-    observations ``obs``."""
+def split_graph_observation(obs: jax.Array, num_features: int) -> tuple[jax.Array, jax.Array]:
+    """``(features (..., K, F), weights (..., K, K))`` of flat graph observations ``obs``."""
     length = obs.shape[-1]
-    # length = K F + 2 K^2: K is the positive root.
-    k = int(round((-num_features + (num_features**2 + 8 * length) ** 0.5) / 4))
-    if k * (num_features + 2 * k) != length:
+    # length = K F + K^2: K is the positive root.
+    k = int(round((-num_features + (num_features**2 + 4 * length) ** 0.5) / 2))
+    if k * (num_features + k) != length:
         raise ValueError(f"{length} is not a graph observation with {num_features} features")
     lead = obs.shape[:-1]
-    cut = k * num_features
-    features = obs[..., :cut].reshape(lead + (k, num_features))
-    weights = obs[..., cut : cut + k * k].reshape(lead + (k, k))
-    distances = obs[..., cut + k * k :].reshape(lead + (k, k))
-    return features, weights, distances
+    features = obs[..., : k * num_features].reshape(lead + (k, num_features))
+    weights = obs[..., k * num_features :].reshape(lead + (k, k))
+    return features, weights

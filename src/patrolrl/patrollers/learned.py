@@ -58,13 +58,13 @@ def _mlp_apply(
 
 
 @functools.cache
-def _gnn_apply(num_features: int, width: int, layers: int, head: str, greedy: bool):
+def _gnn_apply(num_features: int, width: int, layers: int, greedy: bool):
     """The :data:`~patrolrl.patrollers.base.Apply` of every graph-network policy of one
     shape, on any instance: its parameters are data, and nothing in it depends on the number
     of vertices."""
     from patrolrl.training.graph_networks import GraphActorCritic
 
-    net = GraphActorCritic(num_features, width, layers, head)
+    net = GraphActorCritic(num_features, width, layers)
 
     def apply(policy: Any, key: jax.Array, obs: jax.Array, state: Any, params: Any) -> jax.Array:
         return _pick(key, net.apply(policy["params"], obs, params.vertex_mask)[0], greedy)
@@ -129,7 +129,7 @@ def load_patroller(run_dir: str | os.PathLike[str], greedy: bool = False):
             from patrolrl.game.graph_obs import graph_feature_names
 
             width = len(graph_feature_names(obs_config(config)))
-            apply = _gnn_apply(width, config.gnn_width, config.gnn_layers, config.gnn_head, greedy)
+            apply = _gnn_apply(width, config.gnn_width, config.gnn_layers, greedy)
         else:
             apply = _mlp_apply(*shape, config.normalize_obs, config.obs_clip, greedy)
 

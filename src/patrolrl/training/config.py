@@ -98,7 +98,6 @@ class TrainConfig:
     memory_size: int = 64  # the GRU's units (see docs/training.md for the speed)
     gnn_width: int = 32  # the graph network's units per vertex
     gnn_layers: int = 2  # its rounds of message passing
-    gnn_head: Literal["local", "goal"] = "local"  # goal: plans by shortest paths
     normalize_obs: bool = True
     normalize_reward: bool = True
     obs_clip: float = 10.0
@@ -165,8 +164,6 @@ class TrainConfig:
             raise PatrolError(f"config: policy must be mlp, gru or gnn, not {self.policy!r}")
         if self.policy == "gnn" and (self.gnn_width < 1 or self.gnn_layers < 0):
             raise PatrolError("config: gnn_width must be >= 1 and gnn_layers >= 0")
-        if self.gnn_head not in ("local", "goal"):
-            raise PatrolError(f"config: gnn_head must be local or goal, got {self.gnn_head!r}")
         if self.targets and self.policy != "gnn":
             raise PatrolError("config: targets is a block of the graph network's observation")
         if self.policy == "gnn" and self.teachers:

@@ -13,11 +13,7 @@ the number of vertices, so one network plays every instance.
   choice up to a few hundred
   vertices (200 vertices: a 160 KB matrix per game), where sparse gathers would not pay.
 - **Per-vertex logits**: the action is a vertex, so the number of actions follows the
-  graph. Each vertex's logit reads its own state and a pooled summary of the graph
-  (``head="local"``). ``head="goal"`` adds a planning term: every vertex ``v`` gets a
-  score ``s_v`` as a destination, and a move to ``u`` gets ``logsumexp_v (s_v - b d_uv)``
-  with ``d_uv`` the shortest-path distance (in units of ``m``) and ``b > 0`` learned: a soft
-  "head for the best destination by the shortest way", whatever its number of hops.
+  graph. Each vertex's logit reads its own state and a pooled summary of the graph.
 - **The value** is a readout of the mean and the max of the vertex states.
 
 The actor and the critic share the message-passing trunk: the trunk is most of the cost,
@@ -80,11 +76,10 @@ class GraphActorCritic(nn.Module):
     num_features: int
     width: int = 32
     layers: int = 2
-    head: str = "local"  # "local", or "goal" (module docstring)
 
     @nn.compact
     def __call__(self, obs: jax.Array, action_mask: jax.Array | None = None):
-        x, w, d = split_graph_observation(obs, self.num_features)
+        x, w = split_graph_observation(obs, self.num_features)
         real = x[..., 0] > 0.5
         h, pooled = GraphTrunk(self.width, self.layers, name="trunk")(x, w, real)
 
@@ -95,12 +90,6 @@ class GraphActorCritic(nn.Module):
         g = jnp.broadcast_to(g[..., None, :], h.shape)
         z = nn.tanh(dense("actor_head", self.width)(jnp.concatenate([h, g], axis=-1)))
         logits = dense("actor_out", 1, 0.01)(z)[..., 0]
-        if self.head == "goal":
-            score = dense("goal_out", 1, 0.01)(z)[..., 0]  # (..., K): each destination
-            scale = nn.softplus(self.param("goal_scale", nn.initializers.constant(0.5), ()))
-            via = score[..., None, :] - scale * d  # (..., K moves, K destinations)
-            via = jnp.where(real[..., None, :], via, -1e9)
-            logits = logits + jax.nn.logsumexp(via, axis=-1)
         allowed = real if action_mask is None else real & action_mask
         logits = jnp.where(allowed, logits, -1e9)
 

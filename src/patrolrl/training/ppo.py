@@ -574,10 +574,7 @@ def policy_network(config: TrainConfig, num_vertices: int) -> Any:
     graph network (which plays any number of vertices)."""
     if config.policy == "gnn":
         return GraphActorCritic(
-            len(graph_feature_names(obs_config(config))),
-            config.gnn_width,
-            config.gnn_layers,
-            config.gnn_head,
+            len(graph_feature_names(obs_config(config))), config.gnn_width, config.gnn_layers
         )
     if config.policy == "gru":
         return GRUActorCritic(
