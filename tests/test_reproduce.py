@@ -135,11 +135,12 @@ def test_multi_instance_summary_has_min_normalized_and_each_instance_worst_case(
 
 
 def test_table1_skips_parts_and_resumes_its_evaluation_from_each_rows_cells(tmp_path):
+    from patrolrl.errors import PatrolError
     from patrolrl.experiments.table1 import SKIPPABLE, reproduce_table1
 
     skip = [n for n in SKIPPABLE if n != "DR-PPO-uniform"]
     kwargs = dict(vertices=4, quick=True, episodes=10, show_progress=False, command="t")
-    reproduce_table1(tmp_path, skip=skip, specialist_obs="dr", **kwargs)
+    reproduce_table1(tmp_path, skip=skip, **kwargs)  # the specialists on DR-PPO's blocks
     with open(tmp_path / "table1.csv") as fh:
         rows = list(csv.DictReader(fh))
     names = [f"PPO-{m}" for m in ("MIA", "AIA", "MISA", "SIA", "MVA", "PA")]
@@ -160,13 +161,17 @@ def test_table1_skips_parts_and_resumes_its_evaluation_from_each_rows_cells(tmp_
     stored["cells"][0]["mean_return"] = 123.0
     cells.write_text(json.dumps(stored))
     stamps = {p: p.stat().st_mtime_ns for p in (tmp_path / "cells").iterdir()}
-    again = reproduce_table1(tmp_path, skip=skip, specialist_obs="dr", **kwargs)
+    again = reproduce_table1(tmp_path, skip=skip, **kwargs)
     with open(tmp_path / "table1.csv") as fh:
         assert next(r for r in csv.DictReader(fh) if r["patroller"] == "MI-P")["MIA"] == "123.0000"
     # Nothing trained, nothing evaluated again: every cells file is as it was.
     training = again["results"][0]["run"]["training"]
     assert training["specialists"] == {"skipped": True} and training["dr"] == {"skipped": True}
     assert training["dr_beyond_paper"]["DR-PPO-belief"] == {"skipped": True}
+    assert {p: p.stat().st_mtime_ns for p in (tmp_path / "cells").iterdir()} == stamps
+    # Specialists of another observation are not read as these: a one-line refusal.
+    with pytest.raises(PatrolError, match=r"PPO-MIA: holds a run with belief=True, not False"):
+        reproduce_table1(tmp_path, skip=skip, specialist_obs="paper", **kwargs)
     assert {p: p.stat().st_mtime_ns for p in (tmp_path / "cells").iterdir()} == stamps
 
 

@@ -298,3 +298,20 @@ def test_regret_reference_is_a_tables_specialist_diagonal(tmp_path):
     table.write_text("\n".join(rows[:3]) + "\n")
     with pytest.raises(PatrolError, match="no positive PPO-MISA entry"):
         reference_from_table(table)
+
+
+def test_a_run_folder_of_other_settings_is_refused_not_reused(tmp_path):
+    from patrolrl.training.policy import check_same_run
+
+    run = tmp_path / "run"
+    run.mkdir()
+    generate_instance(4, 0).save(run / "instance.json")
+    cfg = TrainConfig(teachers=("/old/place/PPO-MIA",), log_every=1)
+    (run / "config.json").write_text(json.dumps({"config": cfg.to_dict()}))
+    check_same_run(tmp_path / "absent", cfg)  # nothing there yet: nothing to refuse
+    # Bookkeeping and the teachers' parent folder (a copied results folder) do not count.
+    check_same_run(run, cfg.replace(log_every=5, teachers=("/new/place/PPO-MIA",)))
+    with pytest.raises(PatrolError, match=r"run: holds a run with seed=0, not 1; move it away"):
+        check_same_run(run, cfg.replace(seed=1))
+    with pytest.raises(PatrolError, match=r"holds a run with teachers=\['PPO-MIA'\], not \[\]"):
+        check_same_run(run, cfg.replace(teachers=()))
