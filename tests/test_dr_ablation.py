@@ -67,3 +67,12 @@ def test_dr_ablation_cli(tmp_path, capsys):
     assert before == {p: p.stat().st_mtime for p in cells.iterdir()}
     assert main(["reproduce", "dr-ablation", "--out", str(out), "--seeds", "0,0"]) == 2
     assert "--seeds: give distinct seeds" in capsys.readouterr().err
+
+
+def test_the_help_names_every_variant():
+    import inspect
+
+    from patrolrl.cli.reproduce_cmd import dr_ablation
+
+    text = " ".join(inspect.getdoc(dr_ablation).split())
+    assert [v for v in VARIANTS if v not in text] == []

@@ -183,8 +183,9 @@ def dr_ablation(
     """The DR ablation: every DR variant at one budget, scored by its worst normalized return.
 
     Variants: paper, balanced, balanced+last-capture, belief (the default), belief+regret,
-    gru+last-capture, gru+belief, distilled+last-capture, distilled+belief, and two bounds that
-    see the model (bound: oracle; bound: delayed oracle+distilled). Writes dr_ablation.csv,
+    gru+last-capture, gru+belief, distilled+last-capture, distilled+belief, and three bounds
+    that see the model (bound: oracle; bound: oracle+distilled; bound: delayed
+    oracle+distilled). Writes dr_ablation.csv,
     dr_ablation.md (mean, worst and min normalized, mean ± sd over runs, best first) and
     per-model learning curves; running it again resumes.
     """

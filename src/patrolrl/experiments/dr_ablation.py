@@ -1,7 +1,7 @@
 """The DR ablation that chooses the default: ``patrolrl reproduce dr-ablation``.
 
 It trains each DR variant of :data:`VARIANTS` (observation blocks, MLP or GRU, RL alone or
-distilled from the specialists, the sampling weights, and two bounds that see the model) at
+distilled from the specialists, the sampling weights, and three bounds that see the model) at
 one budget, on each instance seed and training seed, and scores it against the six
 attackers, normalized by the specialists of its instance (each model's specialist against
 that model). It writes, per variant, the mean, the worst case and the minimum normalized
