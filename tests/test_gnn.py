@@ -170,6 +170,44 @@ def test_padding_changes_nothing():
     assert np.isclose(float(value_p), float(value), atol=1e-5)
 
 
+def test_feature_statistics_are_per_feature_over_real_vertices():
+    from patrolrl.training.normalization import ObsNormalizer
+
+    inst = generate_instance(7, 6)
+    norm = ObsNormalizer("graph", F)
+    games = [
+        _played(make_params(inst, obs=OBS), moves, seed)
+        for seed, moves in [(0, (3, 1, 4)), (1, (2, 6, 0, 5)), (2, (1,))]
+    ]
+    padded = [
+        _played(make_params(inst, obs=OBS, pad_to=12), moves, seed)[0]
+        for seed, moves in [(0, (3, 1, 4)), (1, (2, 6, 0, 5)), (2, (1,))]
+    ]
+    batch = jnp.stack([o for o, _ in games])
+    stats = norm.update(norm.create(batch.shape[-1]), batch)
+    stats_p = norm.update(norm.create(padded[0].shape[-1]), jnp.stack(padded))
+    assert stats.mean.shape == (F,)  # one entry per feature, none per vertex
+    rows = np.concatenate([np.asarray(split_graph_observation(o, F)[0]) for o, _ in games])
+    fresh = norm.create(1)  # the prior (count 1e-4) barely moves the batch's moments
+    expect_mean = (rows.mean(0) * 21 + fresh.mean * 1e-4) / (21 + 1e-4)
+    assert np.allclose(stats.mean, expect_mean, atol=1e-5)
+    assert np.allclose(stats.var[1:], rows.var(0)[1:], rtol=1e-3, atol=1e-5)
+    # Padding is left out of the statistics and stays zero; the edge weights are kept.
+    assert np.allclose(stats_p.mean, stats.mean, atol=1e-5)
+    assert np.allclose(stats_p.var, stats.var, atol=1e-5)
+    z, zp = norm.normalize(stats, batch[0]), norm.normalize(stats, padded[0])
+    x, w = split_graph_observation(z, F)
+    xp, wp = split_graph_observation(zp, F)
+    assert np.allclose(xp[:7], x, atol=1e-5) and np.all(xp[7:] == 0)
+    assert np.allclose(wp[:7, :7], w) and np.allclose(w, split_graph_observation(batch[0], F)[1])
+    assert np.all(x[:, 0] == 1)  # the real flag, which masks padding, is kept as it is
+    # Relabelling the vertices permutes the normalized features alike.
+    perm = np.random.default_rng(2).permutation(7)
+    assert np.allclose(
+        norm.normalize(stats, _permuted(batch[0], perm, F)), _permuted(z, perm, F), atol=1e-6
+    )
+
+
 def test_instance_sets():
     insts = parse_instance_set("6-7:0-1, 5|9:3, grid@2")
     assert [i.name for i in insts] == [

@@ -33,7 +33,9 @@ def generalize(
         help="Train the per-instance MLP only on these test instances (a set, as --test).",
     ),
     targets: bool = typer.Option(
-        False, "--targets/--no-targets", help="The graph network's targets block (see train)."
+        True,
+        "--targets/--no-targets",
+        help="The graph network's targets block (see train; on by default here).",
     ),
     seed: int = typer.Option(0, "--seed", help="Seed of the trainings and the games."),
     quick: bool = typer.Option(False, "--quick", help="A smoke-test network batch."),

@@ -46,7 +46,7 @@ class GeneralizeConfig:
     seed: int = 0
     mlp_max_vertices: int = 50
     mlp_instances: str = ""  # a set: only these test instances get an MLP ("" = by size)
-    targets: bool = False  # the graph network's targets block (ObsConfig.targets)
+    targets: bool = True  # the graph network's targets block (ObsConfig.targets)
     quick: bool = False
 
     def gets_mlp(self, inst: Instance, chosen: set[str] | None) -> bool:

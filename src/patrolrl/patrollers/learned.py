@@ -58,16 +58,19 @@ def _mlp_apply(
 
 
 @functools.cache
-def _gnn_apply(num_features: int, width: int, layers: int, greedy: bool):
+def _gnn_apply(
+    num_features: int, width: int, layers: int, ego: bool, normalizer: Any, greedy: bool
+):
     """The :data:`~patrolrl.patrollers.base.Apply` of every graph-network policy of one
-    shape, on any instance: its parameters are data, and nothing in it depends on the number
-    of vertices."""
+    shape, on any instance: its parameters and feature statistics are data, and nothing in
+    it depends on the number of vertices."""
     from patrolrl.training.graph_networks import GraphActorCritic
 
-    net = GraphActorCritic(num_features, width, layers)
+    net = GraphActorCritic(num_features, width, layers, ego)
 
     def apply(policy: Any, key: jax.Array, obs: jax.Array, state: Any, params: Any) -> jax.Array:
-        return _pick(key, net.apply(policy["params"], obs, params.vertex_mask)[0], greedy)
+        x = normalizer.normalize(policy["obs_stats"], obs)
+        return _pick(key, net.apply(policy["params"], x, params.vertex_mask)[0], greedy)
 
     return apply
 
@@ -109,7 +112,7 @@ def load_patroller(run_dir: str | os.PathLike[str], greedy: bool = False):
     (whose ``apply`` carries a memory: see :func:`memory_size`) or a graph network (which
     plays any instance, so its spec has no observation size)."""
     from patrolrl.patrollers import PatrollerSpec
-    from patrolrl.training.ppo import obs_config
+    from patrolrl.training.ppo import obs_config, obs_normalizer
 
     config, instance, env_params, tree, _ = _load(run_dir)
     shape = (env_params.num_vertices, tuple(config.hidden), config.activation)
@@ -129,7 +132,9 @@ def load_patroller(run_dir: str | os.PathLike[str], greedy: bool = False):
             from patrolrl.game.graph_obs import graph_feature_names
 
             width = len(graph_feature_names(obs_config(config)))
-            apply = _gnn_apply(width, config.gnn_width, config.gnn_layers, greedy)
+            normalizer = obs_normalizer(config)
+            net = (config.gnn_width, config.gnn_layers, config.gnn_ego)
+            apply = _gnn_apply(width, *net, normalizer, greedy)
         else:
             apply = _mlp_apply(*shape, config.normalize_obs, config.obs_clip, greedy)
 

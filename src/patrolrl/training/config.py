@@ -98,6 +98,11 @@ class TrainConfig:
     memory_size: int = 64  # the GRU's units (see docs/training.md for the speed)
     gnn_width: int = 32  # the graph network's units per vertex
     gnn_layers: int = 2  # its rounds of message passing
+    # the graph network normalizes each per-vertex feature by running statistics over real
+    # vertices (with normalize_obs), and its readout reads the current vertex's state; runs
+    # saved before these settings existed did neither
+    graph_norm: bool = True
+    gnn_ego: bool = True
     normalize_obs: bool = True
     normalize_reward: bool = True
     obs_clip: float = 10.0
@@ -110,9 +115,9 @@ class TrainConfig:
     # ------------------------------------------------------------- derived
     @property
     def normalizes_obs(self) -> bool:
-        """Whether the learner normalizes observations: never for a graph network, whose
-        features are already in units of ``m`` and whose input length follows the graph."""
-        return self.normalize_obs and self.policy != "gnn"
+        """Whether the learner normalizes observations: a graph network's feature by feature
+        (``graph_norm``), the others' entry by entry."""
+        return self.normalize_obs and (self.policy != "gnn" or self.graph_norm)
 
     @property
     def batch_size(self) -> int:

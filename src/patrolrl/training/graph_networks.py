@@ -13,8 +13,10 @@ the number of vertices, so one network plays every instance.
   choice up to a few hundred
   vertices (200 vertices: a 160 KB matrix per game), where sparse gathers would not pay.
 - **Per-vertex logits**: the action is a vertex, so the number of actions follows the
-  graph. Each vertex's logit reads its own state and a pooled summary of the graph.
-- **The value** is a readout of the mean and the max of the vertex states.
+  graph. Each vertex's logit reads its own state and a pooled summary of the graph: the
+  mean and the max of the vertex states and (``ego``, the default) the state of the vertex
+  the patroller stands on, as attention-model decoders read their current node.
+- **The value** is a readout of the same summary.
 
 The actor and the critic share the message-passing trunk: the trunk is most of the cost,
 and two of them would halve the training speed.
@@ -38,10 +40,12 @@ KERNEL_SCALES = (0.5, 2.0)  # the edge kernels' length scales, in units of m
 
 class GraphTrunk(nn.Module):
     """Vertex states ``(..., K, H)`` after ``layers`` rounds of message passing, and the
-    pooled graph state ``(..., 2H)``."""
+    pooled graph state: the mean and the max of the vertex states and, with ``ego``, the
+    current vertex's state (``(..., 3H)``, else ``(..., 2H)``)."""
 
     width: int = 32
     layers: int = 2
+    ego: bool = True
 
     @nn.compact
     def __call__(self, x: jax.Array, w: jax.Array, real: jax.Array):
@@ -66,7 +70,13 @@ class GraphTrunk(nn.Module):
         count = jnp.maximum(jnp.sum(keep, axis=-2), 1.0)
         mean = jnp.sum(h, axis=-2) / count
         top = jnp.max(jnp.where(keep > 0, h, -1e9), axis=-2)
-        return h, jnp.concatenate([mean, top], axis=-1)
+        if not self.ego:
+            return h, jnp.concatenate([mean, top], axis=-1)
+        # The current vertex's state: the patroller stands there (the "current" feature,
+        # column 1, is largest there whether or not the features are normalized).
+        here = jax.nn.one_hot(jnp.argmax(jnp.where(real, x[..., 1], -jnp.inf), axis=-1), k)
+        ego = jnp.einsum("...k,...kh->...h", here.astype(h.dtype), h)
+        return h, jnp.concatenate([mean, top, ego], axis=-1)
 
 
 class GraphActorCritic(nn.Module):
@@ -76,12 +86,13 @@ class GraphActorCritic(nn.Module):
     num_features: int
     width: int = 32
     layers: int = 2
+    ego: bool = True
 
     @nn.compact
     def __call__(self, obs: jax.Array, action_mask: jax.Array | None = None):
         x, w = split_graph_observation(obs, self.num_features)
         real = x[..., 0] > 0.5
-        h, pooled = GraphTrunk(self.width, self.layers, name="trunk")(x, w, real)
+        h, pooled = GraphTrunk(self.width, self.layers, self.ego, name="trunk")(x, w, real)
 
         def dense(name: str, width: int, scale: float = np.sqrt(2)) -> nn.Dense:
             return nn.Dense(width, kernel_init=orthogonal(scale), name=name)

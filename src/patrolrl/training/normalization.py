@@ -3,13 +3,23 @@
 ``RunningStats`` merges batch moments into running ones (Chan et al.'s parallel update), as
 SB3's ``VecNormalize`` does. Rewards are scaled by the running standard deviation of the
 discounted return, which keeps the value targets near unit scale without shifting them.
+
+:class:`ObsNormalizer` says how a learner normalizes its observations: not at all, entry by
+entry (a flat observation, ``VecNormalize``'s way), or feature by feature over the real
+vertices of a graph observation (:mod:`patrolrl.game.graph_obs`), whose statistics then have
+one entry per feature and none per vertex, so one policy still plays every graph.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import Literal
+
 import jax
 import jax.numpy as jnp
 from flax import struct
+
+from patrolrl.game.graph_obs import split_graph_observation
 
 
 @struct.dataclass
@@ -22,10 +32,17 @@ class RunningStats:
     def create(shape: tuple[int, ...] = ()) -> RunningStats:
         return RunningStats(jnp.zeros(shape), jnp.ones(shape), jnp.asarray(1e-4))
 
-    def update(self, batch: jax.Array) -> RunningStats:
-        """Fold a batch (leading axes are samples) into the statistics."""
+    def update(self, batch: jax.Array, mask: jax.Array | None = None) -> RunningStats:
+        """Fold a batch (leading axes are samples) into the statistics; ``mask`` (the
+        batch's leading shape) keeps only some of its samples."""
         x = batch.reshape((-1,) + self.mean.shape)
-        b_mean, b_var, b_count = x.mean(0), x.var(0), x.shape[0]
+        if mask is None:
+            b_mean, b_var, b_count = x.mean(0), x.var(0), x.shape[0]
+        else:
+            wt = mask.reshape((-1,) + (1,) * len(self.mean.shape)).astype(x.dtype)
+            b_count = jnp.sum(mask.astype(x.dtype))
+            b_mean = jnp.sum(wt * x, axis=0) / jnp.maximum(b_count, 1.0)
+            b_var = jnp.sum(wt * (x - b_mean) ** 2, axis=0) / jnp.maximum(b_count, 1.0)
         delta = b_mean - self.mean
         total = self.count + b_count
         mean = self.mean + delta * b_count / total
@@ -60,3 +77,43 @@ class RewardScaler:
 
         returns, seen = jax.lax.scan(body, self.returns, (rewards, dones.astype(rewards.dtype)))
         return RewardScaler(self.stats.update(seen), returns)
+
+
+@dataclass(frozen=True)
+class ObsNormalizer:
+    """How observations are normalized: ``mode`` is ``"none"``, ``"flat"`` (each entry by
+    its own statistics) or ``"graph"`` (each of ``num_features`` per-vertex features by
+    statistics over the real vertices of every game; the ``real`` feature, which masks the
+    padding, and the edge weights, already in units of ``m``, are left as they are; padding
+    stays 0). Values are clipped to ``[-clip, clip]``."""
+
+    mode: Literal["none", "flat", "graph"] = "none"
+    num_features: int = 0
+    clip: float = 10.0
+
+    def create(self, obs_dim: int) -> RunningStats:
+        """Fresh statistics for observations of length ``obs_dim`` (of size 1, unused,
+        without normalization)."""
+        size = {"none": 1, "flat": obs_dim, "graph": self.num_features}[self.mode]
+        return RunningStats.create((size,))
+
+    def normalize(self, stats: RunningStats, obs: jax.Array) -> jax.Array:
+        if self.mode == "none":
+            return obs
+        if self.mode == "flat":
+            return stats.normalize(obs, self.clip)
+        x, w = split_graph_observation(obs, self.num_features)
+        real = x[..., :1]
+        z = jnp.where(real > 0.5, stats.normalize(x, self.clip), 0.0)
+        z = jnp.concatenate([real, z[..., 1:]], axis=-1)
+        lead = obs.shape[:-1]
+        return jnp.concatenate([z.reshape(lead + (-1,)), w.reshape(lead + (-1,))], axis=-1)
+
+    def update(self, stats: RunningStats, batch: jax.Array) -> RunningStats:
+        """Fold a batch of observations (leading axes are samples) into ``stats``."""
+        if self.mode == "none":
+            return stats
+        if self.mode == "flat":
+            return stats.update(batch)
+        x, _ = split_graph_observation(batch, self.num_features)
+        return stats.update(x, x[..., 0] > 0.5)

@@ -36,7 +36,13 @@ def read_run(run_dir: str | Path) -> tuple[TrainConfig, Instance]:
         data = json.loads(cfg_path.read_text())
     except json.JSONDecodeError as exc:
         raise PatrolError(f"{cfg_path}: not valid JSON ({exc.msg})") from None
-    config = TrainConfig.from_dict(data.get("config", {}), source=str(cfg_path))
+    settings = dict(data.get("config", {}))
+    if settings.get("policy") == "gnn":
+        # Graph networks saved before these settings existed played raw features through
+        # a readout without the current vertex.
+        settings.setdefault("graph_norm", False)
+        settings.setdefault("gnn_ego", False)
+    config = TrainConfig.from_dict(settings, source=str(cfg_path))
     return config, load_instance_json(run_dir / "instance.json")
 
 

@@ -43,7 +43,7 @@ from patrolrl.training.gae import compute_gae
 from patrolrl.training.games import Games
 from patrolrl.training.graph_networks import GraphActorCritic
 from patrolrl.training.networks import ActorCritic, GRUActorCritic, unroll
-from patrolrl.training.normalization import RewardScaler, RunningStats
+from patrolrl.training.normalization import ObsNormalizer, RewardScaler, RunningStats
 
 DR_MODES = {"uniform": 0, "balanced": 1, "adaptive": 2, "regret": 3}
 EMA = 0.1
@@ -322,8 +322,8 @@ def make_learner(
     )
     action_mask = games.action_mask
 
-    def normalize(stats: RunningStats, obs: jax.Array) -> jax.Array:
-        return stats.normalize(obs, config.obs_clip) if config.normalizes_obs else obs
+    normalizer = obs_normalizer(config)
+    normalize = normalizer.normalize
 
     def init(rng: jax.Array, dr: DRSetting) -> Learner:
         rng, k_net, k_env = jax.random.split(rng, 3)
@@ -340,9 +340,9 @@ def make_learner(
         zeros = jnp.zeros(num_models)
         return Learner(
             train_state=ts,
-            # Unused without normalization, and then of no size: a graph network's policy
-            # then has no array whose shape depends on the instance.
-            obs_stats=RunningStats.create((obs_dim if config.normalizes_obs else 1,)),
+            # A graph network's statistics have one entry per feature (or, unused, one in
+            # all): its policy has no array whose shape depends on the instance.
+            obs_stats=normalizer.create(obs_dim),
             reward_scaler=RewardScaler.create(n_envs),
             env_state=env_state,
             obs=obs,
@@ -520,7 +520,7 @@ def make_learner(
             best=jnp.where(got, jnp.maximum(old.best, returns), old.best),
         )
         n_done = jnp.sum(traj["done"])
-        new_obs_stats = obs_stats.update(traj["obs"]) if config.normalizes_obs else obs_stats
+        new_obs_stats = normalizer.update(obs_stats, traj["obs"])
         new = Learner(
             train_state=ts,
             obs_stats=new_obs_stats,
@@ -569,12 +569,25 @@ def make_train(
     return train
 
 
+def obs_normalizer(config: TrainConfig) -> ObsNormalizer:
+    """How the config's learner normalizes its observations (and how its policy plays)."""
+    if not config.normalizes_obs:
+        return ObsNormalizer("none", clip=config.obs_clip)
+    if config.policy == "gnn":
+        width = len(graph_feature_names(obs_config(config)))
+        return ObsNormalizer("graph", width, config.obs_clip)
+    return ObsNormalizer("flat", clip=config.obs_clip)
+
+
 def policy_network(config: TrainConfig, num_vertices: int) -> Any:
     """The config's network (``config.policy``): the MLP actor-critic, the GRU one, or the
     graph network (which plays any number of vertices)."""
     if config.policy == "gnn":
         return GraphActorCritic(
-            len(graph_feature_names(obs_config(config))), config.gnn_width, config.gnn_layers
+            len(graph_feature_names(obs_config(config))),
+            config.gnn_width,
+            config.gnn_layers,
+            config.gnn_ego,
         )
     if config.policy == "gru":
         return GRUActorCritic(
@@ -587,9 +600,10 @@ def policy_logits(config: TrainConfig, env_params: EnvParams):
     """``logits(net_params, obs_stats, obs)`` of a trained MLP or graph network, for playing
     (a recurrent one plays through :func:`recurrent_logits`)."""
     net = policy_network(config, env_params.num_vertices)
+    normalize = obs_normalizer(config).normalize
 
     def logits(net_params: Any, obs_stats: RunningStats, obs: jax.Array) -> jax.Array:
-        x = obs_stats.normalize(obs, config.obs_clip) if config.normalizes_obs else obs
+        x = normalize(obs_stats, obs)
         return net.apply(net_params, x, env_params.vertex_mask)[0]
 
     return logits
@@ -599,9 +613,10 @@ def recurrent_logits(config: TrainConfig, env_params: EnvParams):
     """``logits(net_params, obs_stats, memory, obs, start) -> (memory, logits)`` of a trained
     GRU network, one step: the memory is reset where ``start``."""
     net = policy_network(config, env_params.num_vertices)
+    normalize = obs_normalizer(config).normalize
 
     def logits(net_params: Any, obs_stats: RunningStats, memory, obs, start):
-        x = obs_stats.normalize(obs, config.obs_clip) if config.normalizes_obs else obs
+        x = normalize(obs_stats, obs)
         memory, out, _ = net.apply(net_params, memory, x, start, env_params.vertex_mask)
         return memory, out
 

@@ -84,7 +84,7 @@ def start_from(learner: Learner, config: TrainConfig) -> Learner:
     shape: tuple[str, ...] = ("policy", "last_capture", "mean_idleness", "belief", "targets")
     shape += ("oracle_model",)
     if config.policy == "gnn":
-        shape += ("gnn_width", "gnn_layers")
+        shape += ("gnn_width", "gnn_layers", "gnn_ego", "graph_norm", "normalize_obs", "obs_clip")
     else:
         shape += ("hidden", "activation", "normalize_obs", "obs_clip", "include_time")
         shape += ("include_history", "include_idleness", "one_hot_history")
