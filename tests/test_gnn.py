@@ -290,6 +290,50 @@ def test_training_across_sizes_needs_the_graph_network(tmp_path):
         train_run(mlp, generate_instance(6, 0), tmp_path / "bad", show_progress=False)
 
 
+def test_the_actor_head_is_a_dense_layer_over_the_vertex_and_the_graph_state():
+    from flax import linen as nn
+
+    from patrolrl.training.graph_networks import VertexGraphDense
+
+    h = jax.random.normal(jax.random.key(0), (3, 7, 4))
+    g = jax.random.normal(jax.random.key(1), (3, 5))
+    head = VertexGraphDense(6)
+    variables = head.init(jax.random.key(2), h, g)
+    both = jnp.concatenate([h, jnp.broadcast_to(g[:, None, :], (3, 7, 5))], axis=-1)
+    expected = nn.Dense(6).apply(variables, both)  # the same parameters, as a plain Dense
+    assert np.allclose(head.apply(variables, h, g), expected, atol=1e-5)
+
+
+def test_graph_networks_saved_before_normalization_play_as_they_were(tmp_path):
+    small = dict(num_envs=16, num_steps=8, num_minibatches=2, update_epochs=1, total_steps=256)
+    old = TrainConfig(policy="gnn", graph_norm=False, gnn_ego=False, **small, **DR_DEFAULTS)
+    train_run(old, generate_instance(6, 0), tmp_path / "old", show_progress=False)
+    path = tmp_path / "old" / "config.json"
+    saved = json.loads(path.read_text())
+    for key in ("graph_norm", "gnn_ego"):  # a run written before these settings existed
+        del saved["config"][key]
+    path.write_text(json.dumps(saved))
+    from patrolrl.experiments.evaluate import evaluate
+    from patrolrl.patrollers import get_patroller
+    from patrolrl.training.policy import load_trained, read_run
+
+    config, _ = read_run(tmp_path / "old")
+    assert not config.graph_norm and not config.gnn_ego and not config.normalizes_obs
+    assert load_trained(tmp_path / "old").tree["obs_stats"].mean.shape == (1,)
+    spec = get_patroller(tmp_path / "old")
+    cells = evaluate(spec, make_params(generate_instance(9, 2), obs=spec.obs), ["MVA"], 4, 0)
+    assert cells[0].episodes == 4
+    # A new graph network keeps statistics per feature, and an old one cannot start it.
+    new = old.replace(graph_norm=True, gnn_ego=True)
+    train_run(new, generate_instance(6, 0), tmp_path / "new", show_progress=False)
+    stats = load_trained(tmp_path / "new").tree["obs_stats"]
+    blocks = ObsConfig(layout="graph", last_capture=True, belief=True)
+    assert stats.mean.shape == (len(graph_feature_names(blocks)),)
+    with pytest.raises(PatrolError, match="--init"):
+        bad = new.replace(init=str(tmp_path / "old"))
+        train_run(bad, generate_instance(6, 0), tmp_path / "bad", show_progress=False)
+
+
 def test_generalize_cli(tmp_path, capsys):
     out = tmp_path / "gen"
     args = [

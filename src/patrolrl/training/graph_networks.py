@@ -27,6 +27,8 @@ actions, so padding changes nothing; relabelling the vertices permutes the logit
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
@@ -79,6 +81,24 @@ class GraphTrunk(nn.Module):
         return h, jnp.concatenate([mean, top, ego], axis=-1)
 
 
+class VertexGraphDense(nn.Module):
+    """``Dense([h_v, g])`` for every vertex ``v`` of vertex states ``h (..., K, A)`` and one
+    graph state ``g (..., B)``, without broadcasting ``g`` to every vertex: its share, ``g``
+    times the lower block of the kernel, is computed once per graph. The parameters are
+    ``nn.Dense``'s over the concatenation (``kernel (A + B, features)``, ``bias``)."""
+
+    features: int
+    kernel_init: Callable[..., jax.Array] = nn.initializers.lecun_normal()
+
+    @nn.compact
+    def __call__(self, h: jax.Array, g: jax.Array) -> jax.Array:
+        a = h.shape[-1]
+        kernel = self.param("kernel", self.kernel_init, (a + g.shape[-1], self.features))
+        bias = self.param("bias", nn.initializers.zeros, (self.features,))
+        shared = g @ kernel[a:] + bias
+        return h @ kernel[:a] + shared[..., None, :]
+
+
 class GraphActorCritic(nn.Module):
     """``(logits (..., K), value (...))`` of flat graph observations of ``num_features``
     features per vertex; ``action_mask`` (optional) is applied on top of the padding mask."""
@@ -98,8 +118,8 @@ class GraphActorCritic(nn.Module):
             return nn.Dense(width, kernel_init=orthogonal(scale), name=name)
 
         g = nn.tanh(dense("actor_pool", self.width)(pooled))
-        g = jnp.broadcast_to(g[..., None, :], h.shape)
-        z = nn.tanh(dense("actor_head", self.width)(jnp.concatenate([h, g], axis=-1)))
+        head = VertexGraphDense(self.width, orthogonal(np.sqrt(2)), name="actor_head")
+        z = nn.tanh(head(h, g))
         logits = dense("actor_out", 1, 0.01)(z)[..., 0]
         allowed = real if action_mask is None else real & action_mask
         logits = jnp.where(allowed, logits, -1e9)
