@@ -369,12 +369,15 @@ def test_the_pretrained_patroller_plays_any_map_and_fine_tunes(tmp_path, capsys)
     config = tmp_path / "small.json"
     config.write_text(json.dumps({"num_envs": 16, "num_steps": 8, "num_minibatches": 2}))
     run = tmp_path / "tuned"
-    tune = ["train", "--policy", "gnn", "--init", "pretrained", "--instance", "grid"]
+    tune = ["train", "--policy", "gnn", "--targets", "--init", "pretrained", "--instance", "grid"]
     assert main([*tune, "--config", str(config), "--steps", "128", "--out", str(run)]) == 0
     assert json.loads((run / "config.json").read_text())["config"]["init"] == "pretrained"
     bad = ["train", "--init", "pretrained", "--vertices", "6", "--steps", "128"]
     assert main([*bad, "--out", str(tmp_path / "bad")]) == 2
     assert "--init" in capsys.readouterr().err
+    no_targets = [*tune[:3], *tune[4:], "--steps", "128", "--out", str(tmp_path / "plain")]
+    assert main(no_targets) == 2  # the shipped patroller reads the targets block
+    assert "targets=True" in capsys.readouterr().err
 
 
 def test_sets_pad_the_deadlines_and_refuse_clashes(tmp_path):

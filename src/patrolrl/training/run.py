@@ -91,7 +91,8 @@ def start_from(learner: Learner, config: TrainConfig) -> Learner:
         shape += ("memory_size",) if config.policy == "gru" else ()
     differs = [k for k in shape if getattr(other, k) != getattr(config, k)]
     if differs:
-        raise PatrolError(f"--init: {source} has other network or observation settings: {differs}")
+        theirs = ", ".join(f"{k}={getattr(other, k)!r}" for k in differs)
+        raise PatrolError(f"--init: {source} was trained with other settings: {theirs}")
     tree = load_trained(source).tree
     ts = learner.train_state
     try:
