@@ -290,6 +290,48 @@ def test_training_across_sizes_needs_the_graph_network(tmp_path):
         train_run(mlp, generate_instance(6, 0), tmp_path / "bad", show_progress=False)
 
 
+@pytest.mark.parametrize("policy", ["gnn", "mlp"])
+def test_a_jitted_update_compiles_once(policy):
+    """The learner an update returns has the types of the one it took (a weakly typed count
+    of the feature statistics once made every graph-network run compile its update twice)."""
+    from patrolrl.training.ppo import DRSetting, make_learner
+
+    small = dict(num_envs=8, num_steps=4, num_minibatches=2, update_epochs=1)
+    cfg = TrainConfig(policy=policy, **small, **DR_DEFAULTS)
+    init, update = make_learner(cfg, env_params_for(cfg, generate_instance(6, 0)))
+    dr = DRSetting.from_config(cfg)
+    learner = jax.jit(init)(jax.random.key(0), dr)
+    fn = jax.jit(update)
+    for _ in range(3):
+        learner, _ = fn(learner, dr)
+    assert fn._cache_size() == 1
+
+
+def test_message_passing_follows_its_formula():
+    """The trunk's vertex states against the module docstring's formula in plain numpy:
+    ``h_v += tanh(W [h_v, mean_u k_1(w_uv) h_u, ..., mean_u k_C(w_uv) h_u] + b)``."""
+    from patrolrl.training.graph_networks import KERNEL_SCALES, GraphTrunk
+
+    inst = generate_instance(7, 3)
+    obs, _ = _played(make_params(inst, obs=OBS, pad_to=9))
+    x, w = split_graph_observation(obs, F)
+    real = x[:, 0] > 0.5
+    trunk = GraphTrunk(width=8, layers=2)
+    variables = trunk.init(jax.random.key(4), x, w, real)
+    h_out, _ = trunk.apply(variables, x, w, real)
+    p = jax.tree.map(np.asarray, variables["params"])
+    xn, wn, keep = np.asarray(x), np.asarray(w), np.asarray(real, float)[:, None]
+    edge = (wn > 0) & real[:, None] & real[None, :]
+    deg = np.maximum(edge.sum(1, keepdims=True), 1)
+    h = np.tanh(xn @ p["embed"]["kernel"] + p["embed"]["bias"]) * keep
+    for layer in range(2):
+        msgs = [(np.where(edge, np.exp(-wn / s), 0.0) / deg) @ h for s in KERNEL_SCALES]
+        q = p[f"update_{layer}"]
+        h = (h + np.tanh(np.concatenate([h, *msgs], axis=1) @ q["kernel"] + q["bias"])) * keep
+    assert np.allclose(np.asarray(h_out), h, atol=1e-5)
+    assert np.all(h[~real] == 0)
+
+
 def test_the_actor_head_is_a_dense_layer_over_the_vertex_and_the_graph_state():
     from flax import linen as nn
 

@@ -40,6 +40,26 @@ from patrolrl.training.networks import orthogonal
 KERNEL_SCALES = (0.5, 2.0)  # the edge kernels' length scales, in units of m
 
 
+class MessageUpdate(nn.Module):
+    """``Dense([h_v, agg_1v, ..., agg_Cv])`` of vertex states ``h (..., K, H)`` and their
+    ``C`` aggregated messages ``agg (..., C, K, H)``, without building the concatenation:
+    ``h`` meets the kernel's first block, and the messages its other ``C`` blocks in one
+    contraction over ``(C, H)``. The parameters are ``nn.Dense``'s over the concatenation
+    (``kernel ((C + 1) H, features)``, ``bias``). On XLA's CPU backend a layer's gradient
+    takes about 0.6 of the time of the concatenating form."""
+
+    features: int
+    kernel_init: Callable[..., jax.Array] = nn.initializers.lecun_normal()
+
+    @nn.compact
+    def __call__(self, h: jax.Array, agg: jax.Array) -> jax.Array:
+        c, hw = agg.shape[-3], h.shape[-1]
+        kernel = self.param("kernel", self.kernel_init, ((c + 1) * hw, self.features))
+        bias = self.param("bias", nn.initializers.zeros, (self.features,))
+        blocks = kernel[hw:].reshape(c, hw, self.features)
+        return h @ kernel[:hw] + jnp.einsum("...ckh,chg->...kg", agg, blocks) + bias
+
+
 class GraphTrunk(nn.Module):
     """Vertex states ``(..., K, H)`` after ``layers`` rounds of message passing, and the
     pooled graph state: the mean and the max of the vertex states and, with ``ego``, the
@@ -65,9 +85,8 @@ class GraphTrunk(nn.Module):
         for layer in range(self.layers):
             # One batched (C K, K) @ (K, H) product per graph: XLA's CPU backend runs this
             # matmul form faster than the equivalent einsum over (C, K, K).
-            agg = jnp.swapaxes(jnp.matmul(flat, h).reshape(h.shape[:-2] + (c, k, -1)), -3, -2)
-            mixed = jnp.concatenate([h, agg.reshape(h.shape[:-1] + (-1,))], axis=-1)
-            upd = nn.Dense(self.width, kernel_init=orthogonal(1.0), name=f"update_{layer}")(mixed)
+            agg = jnp.matmul(flat, h).reshape(h.shape[:-2] + (c, k, -1))  # (..., C, K, H)
+            upd = MessageUpdate(self.width, orthogonal(1.0), name=f"update_{layer}")(h, agg)
             h = (h + nn.tanh(upd)) * keep
         count = jnp.maximum(jnp.sum(keep, axis=-2), 1.0)
         mean = jnp.sum(h, axis=-2) / count

@@ -30,7 +30,9 @@ class RunningStats:
 
     @staticmethod
     def create(shape: tuple[int, ...] = ()) -> RunningStats:
-        return RunningStats(jnp.zeros(shape), jnp.ones(shape), jnp.asarray(1e-4))
+        # A float32 count, not a weakly typed one: an update (a masked one sums to a
+        # float32) then gives the learner the same types, and a jitted update never retraces.
+        return RunningStats(jnp.zeros(shape), jnp.ones(shape), jnp.asarray(1e-4, jnp.float32))
 
     def update(self, batch: jax.Array, mask: jax.Array | None = None) -> RunningStats:
         """Fold a batch (leading axes are samples) into the statistics; ``mask`` (the
