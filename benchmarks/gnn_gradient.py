@@ -22,11 +22,13 @@ from patrolrl.provenance import git_commit, machine_info
 from patrolrl.training.config import DR_DEFAULTS, TrainConfig
 from patrolrl.training.ppo import env_params_for, obs_normalizer, policy_network
 
+VERTICES = 10
+
 
 def observations(config: TrainConfig, batch: int) -> jax.Array:
-    """``batch`` observations of fresh games on a 10-vertex instance, as the learner feeds
+    """``batch`` observations of fresh games on a generated instance, as the learner feeds
     them to its network (normalized)."""
-    params = env_params_for(config, generate_instance(10, 0))
+    params = env_params_for(config, generate_instance(VERTICES, 0))
     keys = jax.random.split(jax.random.key(0), batch)
     states = jax.vmap(lambda k: reset(k, params)[1])(keys)
     obs = jax.vmap(observation, in_axes=(0, None))(states, params)
@@ -35,7 +37,7 @@ def observations(config: TrainConfig, batch: int) -> jax.Array:
 
 
 def gradient_fn(config: TrainConfig, obs: jax.Array):
-    net = policy_network(config, 10)
+    net = policy_network(config, VERTICES)
     variables = net.init(jax.random.key(1), obs[0])
 
     def loss(p: object, x: jax.Array) -> jax.Array:
@@ -66,7 +68,7 @@ def main() -> None:
     result = {
         "benchmark": "gnn_gradient",
         "batch": args.batch,
-        "vertices": 10,
+        "vertices": VERTICES,
         "median_ms": {k: 1000 * float(np.median(v)) for k, v in times.items()},
     }
     ms = result["median_ms"]

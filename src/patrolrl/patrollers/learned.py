@@ -37,12 +37,7 @@ def _pick(key: jax.Array, logits: jax.Array, greedy: bool) -> jax.Array:
 
 @functools.cache
 def _mlp_apply(
-    num_vertices: int,
-    hidden: tuple[int, ...],
-    activation: str,
-    normalize_obs: bool,
-    obs_clip: float,
-    greedy: bool,
+    num_vertices: int, hidden: tuple[int, ...], activation: str, normalizer: Any, greedy: bool
 ):
     """The :data:`~patrolrl.patrollers.base.Apply` shared by every MLP policy of one shape;
     the network parameters and observation statistics are its data."""
@@ -51,7 +46,7 @@ def _mlp_apply(
     net = ActorCritic(num_vertices, hidden, activation)
 
     def apply(policy: Any, key: jax.Array, obs: jax.Array, state: Any, params: Any) -> jax.Array:
-        x = policy["obs_stats"].normalize(obs, obs_clip) if normalize_obs else obs
+        x = normalizer.normalize(policy["obs_stats"], obs)
         return _pick(key, net.apply(policy["params"], x, params.vertex_mask)[0], greedy)
 
     return apply
@@ -81,8 +76,7 @@ def _gru_apply(
     hidden: tuple[int, ...],
     activation: str,
     memory_size: int,
-    normalize_obs: bool,
-    obs_clip: float,
+    normalizer: Any,
     greedy: bool,
 ):
     """The recurrent :data:`~patrolrl.patrollers.base.Apply` of every GRU policy of one shape:
@@ -94,7 +88,7 @@ def _gru_apply(
     net = GRUActorCritic(num_vertices, hidden, activation, memory_size)
 
     def apply(policy: Any, key: jax.Array, obs: jax.Array, state: Any, params: Any, memory):
-        x = policy["obs_stats"].normalize(obs, obs_clip) if normalize_obs else obs
+        x = normalizer.normalize(policy["obs_stats"], obs)
         memory, logits, _ = net.apply(policy["params"], memory, x, state.n == 0, params.vertex_mask)
         return _pick(key, logits, greedy), memory
 
@@ -116,10 +110,9 @@ def load_patroller(run_dir: str | os.PathLike[str], greedy: bool = False):
 
     config, instance, env_params, tree, _ = _load(run_dir)
     shape = (env_params.num_vertices, tuple(config.hidden), config.activation)
+    normalizer = obs_normalizer(config)
     if config.policy == "gru":
-        apply = _gru_apply(
-            *shape, config.memory_size, config.normalize_obs, config.obs_clip, greedy
-        )
+        apply = _gru_apply(*shape, config.memory_size, normalizer, greedy)
 
         def act(key: jax.Array, obs: jax.Array, state: Any, params: Any) -> jax.Array:
             raise PatrolError(
@@ -132,11 +125,10 @@ def load_patroller(run_dir: str | os.PathLike[str], greedy: bool = False):
             from patrolrl.game.graph_obs import graph_feature_names
 
             width = len(graph_feature_names(obs_config(config)))
-            normalizer = obs_normalizer(config)
             net = (config.gnn_width, config.gnn_layers, config.gnn_ego)
             apply = _gnn_apply(width, *net, normalizer, greedy)
         else:
-            apply = _mlp_apply(*shape, config.normalize_obs, config.obs_clip, greedy)
+            apply = _mlp_apply(*shape, normalizer, greedy)
 
         def act(key: jax.Array, obs: jax.Array, state: Any, params: Any) -> jax.Array:
             return apply(tree, key, obs, state, params)

@@ -45,8 +45,8 @@ class MessageUpdate(nn.Module):
     ``C`` aggregated messages ``agg (..., C, K, H)``, without building the concatenation:
     ``h`` meets the kernel's first block, and the messages its other ``C`` blocks in one
     contraction over ``(C, H)``. The parameters are ``nn.Dense``'s over the concatenation
-    (``kernel ((C + 1) H, features)``, ``bias``). On XLA's CPU backend a layer's gradient
-    takes about 0.6 of the time of the concatenating form."""
+    (``kernel ((C + 1) H, features)``, ``bias``), so it loads their checkpoints; it spares
+    the concatenation's copies and their gradient's."""
 
     features: int
     kernel_init: Callable[..., jax.Array] = nn.initializers.lecun_normal()

@@ -82,11 +82,11 @@ def start_from(learner: Learner, config: TrainConfig) -> Learner:
     source = resolve_run(config.init)
     other, _ = read_run(source)
     shape: tuple[str, ...] = ("policy", "last_capture", "mean_idleness", "belief", "targets")
-    shape += ("oracle_model",)
+    shape += ("oracle_model", "normalize_obs", "obs_clip")
     if config.policy == "gnn":
-        shape += ("gnn_width", "gnn_layers", "gnn_ego", "graph_norm", "normalize_obs", "obs_clip")
+        shape += ("gnn_width", "gnn_layers", "gnn_ego", "graph_norm")
     else:
-        shape += ("hidden", "activation", "normalize_obs", "obs_clip", "include_time")
+        shape += ("hidden", "activation", "include_time")
         shape += ("include_history", "include_idleness", "one_hot_history")
         shape += ("memory_size",) if config.policy == "gru" else ()
     differs = [k for k in shape if getattr(other, k) != getattr(config, k)]
