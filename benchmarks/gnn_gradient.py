@@ -1,7 +1,10 @@
 """Where a graph network's update spends its time: milliseconds per gradient of a PPO-sized
 minibatch (4,096 observations of a 10-vertex game at the DR defaults) for the graph network
 with 0, 1 and 2 rounds of message passing, against the MLP, interleaved in one run on one
-machine. The difference between rows is the cost of one message-passing layer. Prints JSON.
+machine. The difference between rows is the cost of one message-passing layer. Each is one
+pass over the minibatch; ``gnn_2_layers_accumulated`` is the default graph network's gradient
+as the trainer computes it, accumulated over parts of the minibatch
+(:func:`patrolrl.training.ppo.gradient_chunks`). Prints JSON.
 
     python benchmarks/gnn_gradient.py [--batch 4096] [--repeats 10] [--json]
 """
@@ -20,7 +23,13 @@ from patrolrl.game.env import observation, reset
 from patrolrl.instances import generate_instance
 from patrolrl.provenance import git_commit, machine_info
 from patrolrl.training.config import DR_DEFAULTS, TrainConfig
-from patrolrl.training.ppo import env_params_for, obs_normalizer, policy_network
+from patrolrl.training.ppo import (
+    accumulated,
+    env_params_for,
+    gradient_chunks,
+    obs_normalizer,
+    policy_network,
+)
 
 VERTICES = 10
 
@@ -36,15 +45,15 @@ def observations(config: TrainConfig, batch: int) -> jax.Array:
     return normalizer.normalize(normalizer.update(normalizer.create(obs.shape[-1]), obs), obs)
 
 
-def gradient_fn(config: TrainConfig, obs: jax.Array):
+def gradient_fn(config: TrainConfig, obs: jax.Array, chunks: int = 1):
     net = policy_network(config, VERTICES)
     variables = net.init(jax.random.key(1), obs[0])
 
     def loss(p: object, x: jax.Array) -> jax.Array:
         logits, value = net.apply(p, x)
-        return jnp.sum(jax.nn.log_softmax(logits)[:, 0]) + jnp.sum(value**2)
+        return jnp.mean(jax.nn.log_softmax(logits)[:, 0]) + jnp.mean(value**2)
 
-    fn = jax.jit(jax.value_and_grad(loss))
+    fn = jax.jit(accumulated(jax.value_and_grad(loss), chunks))
     jax.block_until_ready(fn(variables, obs))
     return lambda: jax.block_until_ready(fn(variables, obs))
 
@@ -59,6 +68,11 @@ def main() -> None:
     configs = {"mlp": base}
     configs.update({f"gnn_{n}_layers": base.replace(policy="gnn", gnn_layers=n) for n in range(3)})
     runs = {name: gradient_fn(c, observations(c, args.batch)) for name, c in configs.items()}
+    gnn = configs["gnn_2_layers"]
+    chunks = gradient_chunks(
+        gnn.replace(num_envs=args.batch, num_steps=1, num_minibatches=1), VERTICES
+    )
+    runs["gnn_2_layers_accumulated"] = gradient_fn(gnn, observations(gnn, args.batch), chunks)
     times: dict[str, list[float]] = {name: [] for name in runs}
     for _ in range(args.repeats):
         for name, run in runs.items():
@@ -72,7 +86,9 @@ def main() -> None:
         "median_ms": {k: 1000 * float(np.median(v)) for k, v in times.items()},
     }
     ms = result["median_ms"]
+    result["accumulated_parts"] = chunks
     result["gnn_over_mlp"] = ms["gnn_2_layers"] / ms["mlp"]
+    result["accumulated_gnn_over_mlp"] = ms["gnn_2_layers_accumulated"] / ms["mlp"]
     result.update(commit=git_commit(), machine=machine_info())
     print(json.dumps(result, indent=1 if args.json else None))
 

@@ -332,6 +332,55 @@ def test_message_passing_follows_its_formula():
     assert np.all(h[~real] == 0)
 
 
+def test_the_messages_gradient_is_the_transposed_product():
+    """The messages' hand-written gradient (the transposed kernel times the cotangent) is
+    autodiff's of the plain product, on a directed graph with padding too."""
+    from patrolrl.training.graph_networks import aggregate, edge_kernels
+
+    w = jax.random.uniform(jax.random.key(0), (3, 6, 6)) * (jax.random.uniform(
+        jax.random.key(1), (3, 6, 6)) > 0.4)  # fmt: skip
+    real = jnp.arange(6)[None, :] < jnp.array([[6], [5], [4]])
+    kernels, kernels_t = edge_kernels(w, real)
+    assert np.allclose(kernels_t, jnp.swapaxes(kernels, -1, -2))
+    h = jax.random.normal(jax.random.key(2), (3, 6, 5))
+    mine = jax.grad(lambda h: jnp.sum(jnp.sin(aggregate(kernels, kernels_t, h))))(h)
+    plain = jax.grad(lambda h: jnp.sum(jnp.sin(kernels @ h)))(h)
+    assert np.allclose(mine, plain, atol=1e-6)
+    assert np.allclose(aggregate(kernels, kernels_t, h), kernels @ h)
+
+
+def test_accumulated_gradients_train_as_one_pass():
+    """A minibatch's gradient accumulated over parts (``grad_chunk``) trains as one pass
+    over it does, up to rounding."""
+    from patrolrl.training.ppo import DRSetting, gradient_chunks, make_learner
+
+    small = dict(num_envs=8, num_steps=4, num_minibatches=2, update_epochs=2, lr=1e-3)
+    params = {}
+    for chunk in (16, 4):
+        cfg = TrainConfig(policy="gnn", grad_chunk=chunk, **small, **DR_DEFAULTS)
+        assert gradient_chunks(cfg, 6) == 16 // chunk
+        init, update = make_learner(cfg, env_params_for(cfg, generate_instance(6, 0)))
+        dr = DRSetting.from_config(cfg)
+        learner, metrics = jax.jit(update)(jax.jit(init)(jax.random.key(0), dr), dr)
+        params[chunk] = (learner.train_state.params, metrics["loss"])
+    (one, loss_one), (parts, loss_parts) = params[16], params[4]
+    assert np.isclose(loss_one, loss_parts, rtol=1e-4)
+    close = jax.tree.map(lambda a, b: np.allclose(a, b, atol=1e-5), one, parts)
+    assert all(jax.tree.leaves(close))
+
+
+def test_gradient_chunks_are_picked_for_the_graph_network_on_a_cpu():
+    from patrolrl.training.ppo import gradient_chunks
+
+    gnn = TrainConfig(policy="gnn")  # minibatches of 4,096 samples
+    assert gradient_chunks(gnn, 10) == 16  # 256 samples: about 800 / sqrt(10)
+    assert gradient_chunks(gnn, 200) == 64  # 64 samples
+    assert gradient_chunks(TrainConfig(), 10) == 1
+    assert gradient_chunks(gnn.replace(grad_chunk=1024), 10) == 4
+    with pytest.raises(PatrolError, match="grad_chunk"):
+        gnn.replace(grad_chunk=3).validate()
+
+
 def test_the_actor_head_is_a_dense_layer_over_the_vertex_and_the_graph_state():
     from flax import linen as nn
 
@@ -398,6 +447,27 @@ def test_generalize_cli(tmp_path, capsys):
     assert "sizes must be >= 3" in capsys.readouterr().err
 
 
+def test_generalize_takes_the_graph_networks_settings(tmp_path, capsys):
+    from patrolrl.training.config import load_config_file
+
+    settings = tmp_path / "wide.json"
+    settings.write_text(json.dumps({"gnn_width": 8, "gnn_layers": 1, "seed": 5}))
+    out = tmp_path / "gen"
+    args = [
+        "generalize", "--train", "6:0", "--test", "6:5", "--mlp-max-vertices", "0",
+        "--steps", "256", "--episodes", "4", "--quick", "--out", str(out), "--no-progress",
+    ]  # fmt: skip
+    assert main([*args, "--config", str(settings)]) == 0
+    run = out / "runs" / "gnn" / "config.json"
+    trained = json.loads(run.read_text())["config"]
+    # The file's network settings; the command's own seed.
+    assert (trained["gnn_width"], trained["gnn_layers"], trained["seed"]) == (8, 1, 0)
+    assert load_config_file(run) == trained  # a run's config.json is a settings file
+    settings.write_text(json.dumps({"gnn_widht": 8}))
+    assert main([*args, "--config", str(settings)]) == 2
+    assert "--config: unknown setting 'gnn_widht'" in capsys.readouterr().err
+
+
 def test_the_pretrained_patroller_plays_any_map_and_fine_tunes(tmp_path, capsys):
     from patrolrl.patrollers.pretrained import pretrained_dir
 
@@ -411,14 +481,16 @@ def test_the_pretrained_patroller_plays_any_map_and_fine_tunes(tmp_path, capsys)
     config = tmp_path / "small.json"
     config.write_text(json.dumps({"num_envs": 16, "num_steps": 8, "num_minibatches": 2}))
     run = tmp_path / "tuned"
-    tune = ["train", "--policy", "gnn", "--targets", "--init", "pretrained", "--instance", "grid"]
-    assert main([*tune, "--config", str(config), "--steps", "128", "--out", str(run)]) == 0
-    assert json.loads((run / "config.json").read_text())["config"]["init"] == "pretrained"
-    bad = ["train", "--init", "pretrained", "--vertices", "6", "--steps", "128"]
+    tune = ["train", "--init", "pretrained", "--instance", "grid", "--config", str(config)]
+    assert main([*tune, "--steps", "128", "--out", str(run)]) == 0
+    tuned = json.loads((run / "config.json").read_text())["config"]
+    # The run adopted the shipped patroller's network and observation settings.
+    assert (tuned["init"], tuned["policy"], tuned["targets"]) == ("pretrained", "gnn", True)
+    bad = ["train", "--init", str(tmp_path / "nowhere"), "--vertices", "6", "--steps", "128"]
     assert main([*bad, "--out", str(tmp_path / "bad")]) == 2
     assert "--init" in capsys.readouterr().err
-    no_targets = [*tune[:3], *tune[4:], "--steps", "128", "--out", str(tmp_path / "plain")]
-    assert main(no_targets) == 2  # the shipped patroller reads the targets block
+    no_targets = [*tune, "--no-targets", "--steps", "128", "--out", str(tmp_path / "plain")]
+    assert main(no_targets) == 2  # a flag that contradicts the shipped patroller's settings
     assert "targets=True" in capsys.readouterr().err
 
 

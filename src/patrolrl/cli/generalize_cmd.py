@@ -37,6 +37,13 @@ def generalize(
         "--targets/--no-targets",
         help="The graph network's targets block (see train; on by default here).",
     ),
+    config: Path | None = typer.Option(
+        None,
+        "--config",
+        help="JSON file of the graph network's settings over the DR defaults, e.g. "
+        '{"gnn_width": 64} (a run\'s config.json works; its policy, instances, steps, '
+        "seed and targets are this command's).",
+    ),
     seed: int = typer.Option(0, "--seed", help="Seed of the trainings and the games."),
     quick: bool = typer.Option(False, "--quick", help="A smoke-test network batch."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
@@ -51,6 +58,7 @@ def generalize(
     """
     from patrolrl.experiments.generalize import GeneralizeConfig, run_generalize
     from patrolrl.instances.sets import parse_instance_set
+    from patrolrl.training.config import load_config_file
 
     check_positive(steps, "--steps")
     check_positive(episodes, "--episodes")
@@ -58,6 +66,9 @@ def generalize(
     parse_instance_set(test)
     if mlp_instances:
         parse_instance_set(mlp_instances)
+    settings = load_config_file(config) if config is not None else {}
+    for key in ("policy", "instances", "total_steps", "seed", "init", "targets"):
+        settings.pop(key, None)  # the command's own options
     watch(watchdog)  # the same command again resumes
     cfg = GeneralizeConfig(
         train=train,
@@ -69,7 +80,9 @@ def generalize(
         mlp_instances=mlp_instances or "",
         targets=targets,
         quick=quick,
+        gnn_settings=settings,
     )
+    cfg.network_config("gnn", train)  # bad settings fail here, before any work
     summary = run_generalize(cfg, out, show_progress=progress)
     if as_json:
         print_json(summary)

@@ -125,7 +125,8 @@ def train(
         None,
         "--init",
         help="Start from a run's policy (a run directory, or pretrained: the shipped graph "
-        "network), to fine-tune it.",
+        "network), to fine-tune it; its network and observation settings are adopted "
+        "unless a flag or --config says otherwise.",
     ),
     oracle_model: str | None = typer.Option(
         None,
@@ -211,6 +212,11 @@ def train(
         "distill_coef": distill_coef,
         "distill_when": distill_when,
     }
+    if init:
+        from patrolrl.training.run import init_settings
+
+        # The source's network and observation, unless the config file or a flag says else.
+        settings = {**init_settings(init), **settings}
     effective = spec if spec is not None else str(settings.get("attacker", "dr"))
     if preset == "default" and effective.lower() in ("dr", "all"):
         # The recommended DR variant (docs/dr.md), unless the config file or a flag says else.

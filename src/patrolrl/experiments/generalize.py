@@ -17,7 +17,7 @@ MI-P) and ``generalize.png`` (mean return against graph size).
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -48,6 +48,8 @@ class GeneralizeConfig:
     mlp_instances: str = ""  # a set: only these test instances get an MLP ("" = by size)
     targets: bool = True  # the graph network's targets block (ObsConfig.targets)
     quick: bool = False
+    # the graph network's other settings (a --config file), over the DR defaults
+    gnn_settings: dict[str, Any] = field(default_factory=dict)
 
     def gets_mlp(self, inst: Instance, chosen: set[str] | None) -> bool:
         if chosen is not None:
@@ -62,6 +64,8 @@ class GeneralizeConfig:
             seed=self.seed,
             targets=self.targets and policy == "gnn",
         )
+        if policy == "gnn" and self.gnn_settings:
+            cfg = TrainConfig.from_dict({**cfg.to_dict(), **self.gnn_settings}, "--config")
         return cfg.replace(**QUICK_CONFIG) if self.quick else cfg
 
 

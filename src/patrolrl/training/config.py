@@ -92,6 +92,9 @@ class TrainConfig:
     ent_coef: float = 0.01
     vf_coef: float = 0.5
     max_grad_norm: float = 0.5
+    # samples per gradient pass: a minibatch's gradient is accumulated over passes of this
+    # many samples (the same gradient, up to rounding); 0 picks it (ppo.gradient_chunks)
+    grad_chunk: int = 0
     hidden: tuple[int, ...] = (200, 100)
     activation: Literal["tanh", "relu"] = "tanh"
     policy: Literal["mlp", "gru", "gnn"] = "mlp"  # gru: a GRU core; gnn: a graph network
@@ -177,6 +180,13 @@ class TrainConfig:
             raise PatrolError(
                 f"config: a GRU's minibatches are whole games' sequences: num_envs "
                 f"({self.num_envs}) must divide into num_minibatches ({self.num_minibatches})"
+            )
+        samples = self.num_envs // self.num_minibatches if self.policy == "gru" else None
+        samples = self.minibatch_size if samples is None else samples
+        if self.grad_chunk < 0 or (self.grad_chunk and samples % self.grad_chunk):
+            raise PatrolError(
+                f"config: grad_chunk ({self.grad_chunk}) must be 0 (automatic) or divide a "
+                f"minibatch's {samples} samples"
             )
         if self.policy == "gru" and self.memory_size < 1:
             raise PatrolError("config: memory_size must be >= 1")
@@ -286,6 +296,8 @@ def load_config_file(path: str | Path) -> dict[str, Any]:
         ) from None
     if not isinstance(data, dict):
         raise PatrolError(f"--config: {path}: expected a JSON object of settings")
+    if isinstance(data.get("config"), dict):  # a run's config.json: its settings
+        data = dict(data["config"])
     data.pop("instance", None)
     return data
 

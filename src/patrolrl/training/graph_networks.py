@@ -8,7 +8,7 @@ the number of vertices, so one network plays every instance.
   vertex's state with its neighbours', through ``C`` edge kernels ``exp(-w_uv / s_c)`` of
   the edge weight ``w_uv`` (in units of ``m``) at length scales ``s_c`` (the edge weight as
   a feature), averaged over the neighbours: ``h_v += act(W [h_v, mean_u k_1(w_uv) h_u, ...,
-  mean_u k_C(w_uv) h_u])``. Written as ``(K, K) @ (K, H)`` products, a layer costs
+  mean_u k_C(w_uv) h_u])``. Written as ``(C K, K) @ (K, H)`` products, a layer costs
   ``O(C K^2 H)`` and never builds a ``(K, K, H)`` tensor; a dense adjacency is the simple
   choice up to a few hundred
   vertices (200 vertices: a 160 KB matrix per game), where sparse gathers would not pay.
@@ -23,6 +23,12 @@ and two of them would halve the training speed.
 
 Padding vertices (feature ``real`` = 0) are masked out of the messages, the pooling and the
 actions, so padding changes nothing; relabelling the vertices permutes the logits alike.
+
+Written for the speed of XLA's CPU backend, where the network is bound by memory traffic
+(``benchmarks/gnn_gradient.py``): every per-vertex dense layer runs on a two-dimensional
+``(..., K, H) -> (N, H)`` view, whose weight gradient XLA computes without the transposing
+copy that a three-dimensional input costs, and the messages' gradient multiplies by a
+transposed kernel built alongside the kernel rather than by XLA's transpose of the product.
 """
 
 from __future__ import annotations
@@ -40,11 +46,51 @@ from patrolrl.training.networks import orthogonal
 KERNEL_SCALES = (0.5, 2.0)  # the edge kernels' length scales, in units of m
 
 
+def rows(x: jax.Array) -> jax.Array:
+    """``x (..., H)`` as a matrix ``(N, H)`` of its rows."""
+    return x.reshape(-1, x.shape[-1])
+
+
+class VertexDense(nn.Module):
+    """``nn.Dense`` applied to every row of ``x (..., H)`` through its 2-D view
+    (:func:`rows`); the same parameters as ``nn.Dense``."""
+
+    features: int
+    kernel_init: Callable[..., jax.Array] = nn.initializers.lecun_normal()
+
+    @nn.compact
+    def __call__(self, x: jax.Array) -> jax.Array:
+        kernel = self.param("kernel", self.kernel_init, (x.shape[-1], self.features))
+        bias = self.param("bias", nn.initializers.zeros, (self.features,))
+        return (rows(x) @ kernel + bias).reshape(x.shape[:-1] + (self.features,))
+
+
+@jax.custom_vjp
+def aggregate(kernels: jax.Array, kernels_t: jax.Array, h: jax.Array) -> jax.Array:
+    """``kernels @ h``: messages ``(..., R, H)`` from the kernel rows ``(..., R, K)`` and the
+    vertex states ``h (..., K, H)``. ``kernels_t (..., K, R)`` is the transposed kernel,
+    which the gradient ``kernels_t @ g`` multiplies by; the kernels are functions of the
+    observation, so no gradient flows into them."""
+    return jnp.matmul(kernels, h)
+
+
+def _aggregate_fwd(kernels, kernels_t, h):
+    return jnp.matmul(kernels, h), (kernels, kernels_t)
+
+
+def _aggregate_bwd(res, g):
+    kernels, kernels_t = res
+    return jnp.zeros_like(kernels), jnp.zeros_like(kernels_t), jnp.matmul(kernels_t, g)
+
+
+aggregate.defvjp(_aggregate_fwd, _aggregate_bwd)
+
+
 class MessageUpdate(nn.Module):
     """``Dense([h_v, agg_1v, ..., agg_Cv])`` of vertex states ``h (..., K, H)`` and their
-    ``C`` aggregated messages ``agg (..., C, K, H)``, without building the concatenation:
-    ``h`` meets the kernel's first block, and the messages its other ``C`` blocks in one
-    contraction over ``(C, H)``. The parameters are ``nn.Dense``'s over the concatenation
+    ``C`` aggregated messages ``agg (..., K, C H)`` (kernel by kernel), without building the
+    concatenation: ``h`` meets the kernel's first block, and the messages its other ``C``
+    blocks in one product. The parameters are ``nn.Dense``'s over the concatenation
     (``kernel ((C + 1) H, features)``, ``bias``), so it loads their checkpoints; it spares
     the concatenation's copies and their gradient's."""
 
@@ -53,11 +99,33 @@ class MessageUpdate(nn.Module):
 
     @nn.compact
     def __call__(self, h: jax.Array, agg: jax.Array) -> jax.Array:
-        c, hw = agg.shape[-3], h.shape[-1]
-        kernel = self.param("kernel", self.kernel_init, ((c + 1) * hw, self.features))
+        hw = h.shape[-1]
+        kernel = self.param("kernel", self.kernel_init, (agg.shape[-1] + hw, self.features))
         bias = self.param("bias", nn.initializers.zeros, (self.features,))
-        blocks = kernel[hw:].reshape(c, hw, self.features)
-        return h @ kernel[:hw] + jnp.einsum("...ckh,chg->...kg", agg, blocks) + bias
+        out = rows(h) @ kernel[:hw] + rows(agg) @ kernel[hw:] + bias
+        return out.reshape(h.shape[:-1] + (self.features,))
+
+
+def edge_kernels(w: jax.Array, real: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """The message kernels of weights ``w (..., K, K)`` between real vertices: rows
+    ``(..., K C, K)``, row ``(v, c)`` holding ``exp(-w_vu / s_c) / deg(v)`` over the
+    neighbours ``u`` of ``v``, and their transpose ``(..., K, K C)``, built from the
+    transposed weights (so a directed graph's kernels are right too) rather than copied."""
+
+    def stacked(weights: jax.Array, edge: jax.Array, deg: jax.Array) -> jax.Array:
+        return jnp.stack(
+            [jnp.where(edge, jnp.exp(-weights / s), 0.0) / deg for s in KERNEL_SCALES], axis=-2
+        )
+
+    edge = (w > 0) & real[..., :, None] & real[..., None, :]
+    deg = jnp.maximum(jnp.sum(edge, axis=-1, keepdims=True), 1).astype(w.dtype)
+    c, k = len(KERNEL_SCALES), w.shape[-1]
+    lead = w.shape[:-2]
+    kernels = stacked(w, edge, deg).reshape(lead + (k * c, k))  # [(v, c), u]
+    # [u, c, v] = exp(-w_vu / s_c) / deg(v), then [u, (v, c)].
+    t = stacked(jnp.swapaxes(w, -1, -2), jnp.swapaxes(edge, -1, -2), jnp.swapaxes(deg, -1, -2))
+    kernels_t = jnp.swapaxes(t, -1, -2).reshape(lead + (k, k * c))
+    return kernels, kernels_t
 
 
 class GraphTrunk(nn.Module):
@@ -71,21 +139,16 @@ class GraphTrunk(nn.Module):
 
     @nn.compact
     def __call__(self, x: jax.Array, w: jax.Array, real: jax.Array):
-        edge = (w > 0) & real[..., :, None] & real[..., None, :]
-        deg = jnp.maximum(jnp.sum(edge, axis=-1, keepdims=True), 1).astype(x.dtype)
-        # (..., C, K, K): fixed functions of the weights, so no gradient flows through them.
-        kernels = jnp.stack(
-            [jnp.where(edge, jnp.exp(-w / s), 0.0) / deg for s in KERNEL_SCALES], axis=-3
-        )
-        keep = real[..., None].astype(x.dtype)
-        h = nn.tanh(nn.Dense(self.width, kernel_init=orthogonal(np.sqrt(2)), name="embed")(x))
-        h = h * keep
         c, k = len(KERNEL_SCALES), x.shape[-2]
-        flat = kernels.reshape(kernels.shape[:-3] + (c * k, k))  # (..., C K, K)
+        lead = x.shape[:-2]
+        kernels, kernels_t = edge_kernels(w, real)
+        keep = real[..., None].astype(x.dtype)
+        embed = VertexDense(self.width, orthogonal(np.sqrt(2)), name="embed")
+        h = nn.tanh(embed(x)) * keep
         for layer in range(self.layers):
-            # One batched (C K, K) @ (K, H) product per graph: XLA's CPU backend runs this
-            # matmul form faster than the equivalent einsum over (C, K, K).
-            agg = jnp.matmul(flat, h).reshape(h.shape[:-2] + (c, k, -1))  # (..., C, K, H)
+            # One batched (K C, K) @ (K, H) product per graph, whose rows (vertex, kernel)
+            # make the messages (..., K, C H) without a transposing copy.
+            agg = aggregate(kernels, kernels_t, h).reshape(lead + (k, c * self.width))
             upd = MessageUpdate(self.width, orthogonal(1.0), name=f"update_{layer}")(h, agg)
             h = (h + nn.tanh(upd)) * keep
         count = jnp.maximum(jnp.sum(keep, axis=-2), 1.0)
@@ -115,7 +178,8 @@ class VertexGraphDense(nn.Module):
         kernel = self.param("kernel", self.kernel_init, (a + g.shape[-1], self.features))
         bias = self.param("bias", nn.initializers.zeros, (self.features,))
         shared = g @ kernel[a:] + bias
-        return h @ kernel[:a] + shared[..., None, :]
+        own = (rows(h) @ kernel[:a]).reshape(h.shape[:-1] + (self.features,))
+        return own + shared[..., None, :]
 
 
 class GraphActorCritic(nn.Module):
@@ -139,7 +203,7 @@ class GraphActorCritic(nn.Module):
         g = nn.tanh(dense("actor_pool", self.width)(pooled))
         head = VertexGraphDense(self.width, orthogonal(np.sqrt(2)), name="actor_head")
         z = nn.tanh(head(h, g))
-        logits = dense("actor_out", 1, 0.01)(z)[..., 0]
+        logits = VertexDense(1, orthogonal(0.01), name="actor_out")(z)[..., 0]
         allowed = real if action_mask is None else real & action_mask
         logits = jnp.where(allowed, logits, -1e9)
 

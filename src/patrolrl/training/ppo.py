@@ -17,6 +17,7 @@ towards the model with the lowest normalized return, return / a per-model refere
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Any
 
@@ -253,6 +254,52 @@ def ppo_objective(
     )
 
 
+def gradient_chunks(config: TrainConfig, num_vertices: int) -> int:
+    """How many passes a minibatch's gradient is accumulated over (``config.grad_chunk``
+    samples each). Automatic (``grad_chunk`` 0): one, except for the graph network on a CPU,
+    whose passes of about ``800 / sqrt(K)`` samples keep its ``(samples, K, H)`` tensors in
+    cache, about twice as fast at 10 vertices as one pass over 4,096 samples
+    (``benchmarks/gnn_gradient.py`` measures both)."""
+    samples = config.num_envs // config.num_minibatches if config.policy == "gru" else None
+    samples = config.minibatch_size if samples is None else samples
+    if config.grad_chunk:
+        return samples // config.grad_chunk
+    if config.policy != "gnn" or jax.default_backend() != "cpu":
+        return 1
+    target = 800 / math.sqrt(num_vertices)
+    sizes = [d for d in range(1, samples + 1) if samples % d == 0]
+    best = min(sizes, key=lambda d: abs(math.log(d / target)))
+    return samples // best
+
+
+def chunked(x: jax.Array, n: int, axis: int = 0) -> jax.Array:
+    """``x`` split along ``axis`` into ``n`` equal parts, stacked along a new axis 0."""
+    x = x.reshape(x.shape[:axis] + (n, -1) + x.shape[axis + 1 :])
+    return jnp.moveaxis(x, axis, 0)
+
+
+def accumulated(grad_fn: Callable, chunks: int, axis: int = 0) -> Callable:
+    """``grad_fn(params, mb) -> ((loss, aux), grads)`` of a mean loss, computed over ``chunks``
+    equal parts of ``mb`` in turn and averaged: the same result, up to rounding, with the
+    working set of one part (gradient accumulation)."""
+    if chunks == 1:
+        return grad_fn
+
+    def fn(params: Any, mb: dict[str, jax.Array]):
+        parts = jax.tree.map(lambda x: chunked(x, chunks, axis), mb)
+        first = jax.tree.map(lambda x: x[0], parts)
+        shapes = jax.eval_shape(grad_fn, params, first)
+        zeros = jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), shapes)
+
+        def part(total, piece):
+            return jax.tree.map(jnp.add, total, grad_fn(params, piece)), None
+
+        total, _ = jax.lax.scan(part, zeros, parts)
+        return jax.tree.map(lambda x: x / chunks, total)
+
+    return fn
+
+
 def run_epochs(
     ts: TrainState,
     batch: dict[str, jax.Array],
@@ -260,18 +307,18 @@ def run_epochs(
     rng: jax.Array,
     config: Any,
     axis: int = 0,
+    chunks: int = 1,
 ) -> tuple[TrainState, jax.Array, dict[str, jax.Array]]:
     """``config.update_epochs`` passes over ``batch`` in ``config.num_minibatches`` shuffled
     minibatches: ``(train state, rng, losses)``. The samples lie along ``axis`` of every
     leaf: 0 for flat samples, 1 for a recurrent policy's ``(T, envs, ...)`` sequences, whose
-    minibatches are whole sequences of some of the envs."""
-    grad_fn = jax.value_and_grad(loss_fn, has_aux=True)
+    minibatches are whole sequences of some of the envs. Each minibatch's gradient is
+    accumulated over ``chunks`` parts (:func:`accumulated`)."""
+    grad_fn = accumulated(jax.value_and_grad(loss_fn, has_aux=True), chunks, axis)
     size = jax.tree.leaves(batch)[0].shape[axis]
 
     def split(x: jax.Array, perm: jax.Array) -> jax.Array:
-        x = jnp.take(x, perm, axis=axis)
-        x = x.reshape(x.shape[:axis] + (config.num_minibatches, -1) + x.shape[axis + 1 :])
-        return jnp.moveaxis(x, axis, 0)
+        return chunked(jnp.take(x, perm, axis=axis), config.num_minibatches, axis)
 
     def epoch(carry, _):
         ts, rng = carry
@@ -309,6 +356,7 @@ def make_learner(
     """
     config.validate()
     n_envs, n_steps = config.num_envs, config.num_steps
+    chunks = gradient_chunks(config, env_params.num_vertices)
     games = Games(env_params)
     if games.multi and teachers is not None:
         raise PatrolError("distillation trains on one instance, not a set of instances")
@@ -501,7 +549,7 @@ def make_learner(
             aux.update(loss=total, distill_loss=distill, distill_share=jnp.mean(mb["distill_w"]))
             return total, aux
 
-        ts, rng, losses = run_epochs(ts, batch, loss_fn, rng, config, axis=1 if recurrent else 0)
+        ts, rng, losses = run_epochs(ts, batch, loss_fn, rng, config, 1 if recurrent else 0, chunks)
 
         # ---------------------------------------------------------- statistics
         finished = traj["done"][None] & model_masks

@@ -74,6 +74,30 @@ def training_params(config: TrainConfig, instance: Instance) -> EnvParams:
     )
 
 
+def network_settings(policy: str) -> tuple[str, ...]:
+    """The settings that shape a ``policy`` network and what it observes: a run that starts
+    from another's policy (``--init``) must share them."""
+    shape: tuple[str, ...] = ("policy", "last_capture", "mean_idleness", "belief", "targets")
+    shape += ("oracle_model", "normalize_obs", "obs_clip")
+    if policy == "gnn":
+        return shape + ("gnn_width", "gnn_layers", "gnn_ego", "graph_norm")
+    shape += ("hidden", "activation", "include_time")
+    shape += ("include_history", "include_idleness", "one_hot_history")
+    return shape + (("memory_size",) if policy == "gru" else ())
+
+
+def init_settings(init: str) -> dict[str, Any]:
+    """The network settings (:func:`network_settings`) of ``init``'s policy (a run directory
+    or ``pretrained``), which a run that starts from it adopts unless told otherwise."""
+    from patrolrl.patrollers.pretrained import resolve_run
+
+    try:
+        source, _ = read_run(resolve_run(init))
+    except PatrolError as exc:
+        raise PatrolError(f"--init: {exc}") from None
+    return {k: getattr(source, k) for k in network_settings(source.policy)}
+
+
 def start_from(learner: Learner, config: TrainConfig) -> Learner:
     """``learner`` with the networks (and observation statistics) of ``config.init``'s
     policy: a run directory or ``pretrained``. The optimizer starts afresh."""
@@ -81,14 +105,7 @@ def start_from(learner: Learner, config: TrainConfig) -> Learner:
 
     source = resolve_run(config.init)
     other, _ = read_run(source)
-    shape: tuple[str, ...] = ("policy", "last_capture", "mean_idleness", "belief", "targets")
-    shape += ("oracle_model", "normalize_obs", "obs_clip")
-    if config.policy == "gnn":
-        shape += ("gnn_width", "gnn_layers", "gnn_ego", "graph_norm")
-    else:
-        shape += ("hidden", "activation", "include_time")
-        shape += ("include_history", "include_idleness", "one_hot_history")
-        shape += ("memory_size",) if config.policy == "gru" else ()
+    shape = network_settings(config.policy)
     differs = [k for k in shape if getattr(other, k) != getattr(config, k)]
     if differs:
         theirs = ", ".join(f"{k}={getattr(other, k)!r}" for k in differs)
