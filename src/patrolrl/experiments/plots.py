@@ -214,9 +214,12 @@ def plot_generalize(per_instance: Sequence[dict[str, Any]], out: str | Path) -> 
     ax.legend()
     ratio = np.array([e["gnn_over_mlp"] for e in per_instance], dtype=float)
     keep = ~np.isnan(ratio)
-    bx.scatter(sizes[keep], ratio[keep], color="tab:blue")
+    if keep.any():
+        bx.scatter(sizes[keep], ratio[keep], color="tab:blue")
+        bx.set_xscale("log")
+    else:  # a log axis without data cannot place its ticks
+        bx.text(0.5, 0.5, "no per-instance MLP", ha="center", transform=bx.transAxes)
     bx.axhline(1.0, color="grey", lw=0.8, ls="--")
-    bx.set_xscale("log")
     bx.set_xlabel("vertices")
     bx.set_ylabel("GNN / per-instance MLP (mean return)")
     fig.suptitle("Zero-shot generalization across graphs")

@@ -8,7 +8,7 @@ the number of vertices, so one network plays every instance.
   vertex's state with its neighbours', through ``C`` edge kernels ``exp(-w_uv / s_c)`` of
   the edge weight ``w_uv`` (in units of ``m``) at length scales ``s_c`` (the edge weight as
   a feature), averaged over the neighbours: ``h_v += act(W [h_v, mean_u k_1(w_uv) h_u, ...,
-  mean_u k_C(w_uv) h_u])``. Written as ``(C K, K) @ (K, H)`` products, a layer costs
+  mean_u k_C(w_uv) h_u])``. Written as ``(K C, K) @ (K, H)`` products, a layer costs
   ``O(C K^2 H)`` and never builds a ``(K, K, H)`` tensor; a dense adjacency is the simple
   choice up to a few hundred
   vertices (200 vertices: a 160 KB matrix per game), where sparse gathers would not pay.
