@@ -1,9 +1,9 @@
 """Where a graph network's update spends its time: milliseconds per gradient of a PPO-sized
 minibatch (4,096 observations of a 10-vertex game at the DR defaults) for the graph network
-with 0, 1 and 2 rounds of message passing, against the MLP, interleaved in one run on one
+with 0 to 3 rounds of message passing, against the MLP, interleaved in one run on one
 machine. The difference between rows is the cost of one message-passing layer. Each is one
-pass over the minibatch; ``gnn_2_layers_accumulated`` is the default graph network's gradient
-as the trainer computes it, accumulated over parts of the minibatch
+pass over the minibatch; ``gnn_accumulated`` is the default graph network's gradient as the
+trainer computes it, accumulated over parts of the minibatch
 (:func:`patrolrl.training.ppo.gradient_chunks`). Prints JSON.
 
     python benchmarks/gnn_gradient.py [--batch 4096] [--repeats 10] [--json]
@@ -66,13 +66,13 @@ def main() -> None:
     args = ap.parse_args()
     base = TrainConfig().replace(**DR_DEFAULTS)
     configs = {"mlp": base}
-    configs.update({f"gnn_{n}_layers": base.replace(policy="gnn", gnn_layers=n) for n in range(3)})
+    configs.update({f"gnn_{n}_layers": base.replace(policy="gnn", gnn_layers=n) for n in range(4)})
     runs = {name: gradient_fn(c, observations(c, args.batch)) for name, c in configs.items()}
-    gnn = configs["gnn_2_layers"]
+    gnn = base.replace(policy="gnn")  # the default graph network, accumulated as it trains
     chunks = gradient_chunks(
         gnn.replace(num_envs=args.batch, num_steps=1, num_minibatches=1), VERTICES
     )
-    runs["gnn_2_layers_accumulated"] = gradient_fn(gnn, observations(gnn, args.batch), chunks)
+    runs["gnn_accumulated"] = gradient_fn(gnn, observations(gnn, args.batch), chunks)
     times: dict[str, list[float]] = {name: [] for name in runs}
     for _ in range(args.repeats):
         for name, run in runs.items():
@@ -86,9 +86,10 @@ def main() -> None:
         "median_ms": {k: 1000 * float(np.median(v)) for k, v in times.items()},
     }
     ms = result["median_ms"]
+    result["default_layers"] = gnn.gnn_layers
     result["accumulated_parts"] = chunks
-    result["gnn_over_mlp"] = ms["gnn_2_layers"] / ms["mlp"]
-    result["accumulated_gnn_over_mlp"] = ms["gnn_2_layers_accumulated"] / ms["mlp"]
+    result["gnn_over_mlp"] = ms[f"gnn_{gnn.gnn_layers}_layers"] / ms["mlp"]
+    result["accumulated_gnn_over_mlp"] = ms["gnn_accumulated"] / ms["mlp"]
     result.update(commit=git_commit(), machine=machine_info())
     print(json.dumps(result, indent=1 if args.json else None))
 

@@ -3,7 +3,8 @@
     python scripts/train_pretrained.py [--out results/generalize] [--steps 8000000]
         [--episodes 500]
 
-Runs ``patrolrl generalize`` (which resumes whatever is already on disk): one GNN trained
+Runs ``patrolrl generalize`` (which resumes whatever is already on disk): one GNN, with the
+settings of ``scripts/pretrained_gnn.json`` (64 units per vertex) over the DR defaults, trained
 across 1,000 generated instances of 8 to 12 vertices, tested zero-shot on unseen generated
 instances of 10, 20, 50, 60, 100 and 200 vertices and on every bundled map, beside MI-P and,
 on three of them, an MLP trained on that instance alone with the same budget. Then copies
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -29,6 +31,7 @@ TRAIN = "8-12:0-199"
 TEST = "10:1000-1001,20|50|60|100|200:1000,maps"
 MLP_ON = "10:1000-1001,60:1000"
 PACKAGE = Path(__file__).resolve().parents[1] / "src/patrolrl/patrollers/pretrained_gnn"
+SETTINGS = Path(__file__).resolve().with_name("pretrained_gnn.json")
 
 
 def main() -> None:
@@ -41,7 +44,7 @@ def main() -> None:
     cmd = [
         "patrolrl", "generalize", "--train", TRAIN, "--test", TEST, "--mlp-instances", MLP_ON,
         "--steps", str(args.steps), "--episodes", str(args.episodes), "--out", str(args.out),
-        "--no-progress",
+        "--config", os.path.relpath(SETTINGS), "--no-progress",
     ]  # fmt: skip
     print("$", " ".join(cmd), file=sys.stderr, flush=True)
     subprocess.run(cmd, check=True)
