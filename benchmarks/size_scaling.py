@@ -5,7 +5,8 @@ network at the DR defaults (belief and last-capture blocks). Training uses a sma
 than the trainer's default (``--envs`` x ``--steps``, default 64 x 32), so that a 200-vertex
 graph network's rollout (a 200 x 200 weight block per observation) fits in memory. Also
 reports the GNN's training speed over the MLP's at 10 vertices with the trainer's defaults
-(256 x 64). Prints JSON.
+(256 x 64), and that of the pretrained patroller's settings (``scripts/pretrained_gnn.json``
+with the targets block). Prints JSON.
 
     python benchmarks/size_scaling.py [--sizes 10,50,100,200] [--updates 5] [--json]
 """
@@ -15,14 +16,17 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from pathlib import Path
 
 import jax
 
 from patrolrl.game.env import make_params, reset, step
 from patrolrl.instances import generate_instance
 from patrolrl.provenance import git_commit, machine_info
-from patrolrl.training.config import DR_DEFAULTS, TrainConfig
+from patrolrl.training.config import DR_DEFAULTS, TrainConfig, load_config_file
 from patrolrl.training.ppo import DRSetting, env_params_for, make_learner, obs_config
+
+PRETRAINED_SETTINGS = Path(__file__).resolve().parents[1] / "scripts" / "pretrained_gnn.json"
 
 
 def game_steps_per_second(config: TrainConfig, k: int, games: int = 256, length: int = 64):
@@ -86,6 +90,8 @@ def main() -> None:
     default = {
         p: train_steps_per_second(base.replace(policy=p), 10, args.updates) for p in ("mlp", "gnn")
     }
+    shipped = base.replace(policy="gnn", targets=True, **load_config_file(PRETRAINED_SETTINGS))
+    default["shipped"] = train_steps_per_second(shipped, 10, args.updates)
     result = {
         "benchmark": "size_scaling",
         "train_batch": [args.envs, args.steps],
@@ -95,6 +101,8 @@ def main() -> None:
             "mlp_sps": default["mlp"],
             "gnn_sps": default["gnn"],
             "gnn_over_mlp": default["gnn"] / default["mlp"],
+            "shipped_gnn_sps": default["shipped"],
+            "shipped_gnn_over_mlp": default["shipped"] / default["mlp"],
         },
         "commit": git_commit(),
         "machine": machine_info(),
