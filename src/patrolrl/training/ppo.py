@@ -258,8 +258,8 @@ def gradient_chunks(config: TrainConfig, num_vertices: int) -> int:
     """How many passes a minibatch's gradient is accumulated over (``config.grad_chunk``
     samples each). Automatic (``grad_chunk`` 0): one, except for the graph network on a CPU,
     whose passes of about ``800 / sqrt(K)`` samples keep its ``(samples, K, H)`` tensors in
-    cache, about twice as fast at 10 vertices as one pass over 4,096 samples
-    (``benchmarks/gnn_gradient.py`` measures both)."""
+    cache: at 10 vertices, 16 passes of 256 samples take about 0.6 of the time of one pass
+    over 4,096 (``benchmarks/gnn_gradient.py`` measures both)."""
     samples = config.num_envs // config.num_minibatches if config.policy == "gru" else None
     samples = config.minibatch_size if samples is None else samples
     if config.grad_chunk:
