@@ -106,7 +106,7 @@ def load_patroller(run_dir: str | os.PathLike[str], greedy: bool = False):
     (whose ``apply`` carries a memory: see :func:`memory_size`) or a graph network (which
     plays any instance, so its spec has no observation size)."""
     from patrolrl.patrollers import PatrollerSpec
-    from patrolrl.training.ppo import obs_config, obs_normalizer
+    from patrolrl.training.ppo import graph_features, obs_config, obs_normalizer
 
     config, instance, env_params, tree, _ = _load(run_dir)
     shape = (env_params.num_vertices, tuple(config.hidden), config.activation)
@@ -122,11 +122,8 @@ def load_patroller(run_dir: str | os.PathLike[str], greedy: bool = False):
 
     else:
         if config.policy == "gnn":
-            from patrolrl.game.graph_obs import graph_feature_names
-
-            width = len(graph_feature_names(obs_config(config)))
             net = (config.gnn_width, config.gnn_layers, config.gnn_ego)
-            apply = _gnn_apply(width, *net, normalizer, greedy)
+            apply = _gnn_apply(graph_features(config), *net, normalizer, greedy)
         else:
             apply = _mlp_apply(*shape, normalizer, greedy)
 

@@ -617,13 +617,17 @@ def make_train(
     return train
 
 
+def graph_features(config: TrainConfig) -> int:
+    """The graph network's features per vertex under the config's observation blocks."""
+    return len(graph_feature_names(obs_config(config)))
+
+
 def obs_normalizer(config: TrainConfig) -> ObsNormalizer:
     """How the config's learner normalizes its observations (and how its policy plays)."""
     if not config.normalizes_obs:
         return ObsNormalizer("none", clip=config.obs_clip)
     if config.policy == "gnn":
-        width = len(graph_feature_names(obs_config(config)))
-        return ObsNormalizer("graph", width, config.obs_clip)
+        return ObsNormalizer("graph", graph_features(config), config.obs_clip)
     return ObsNormalizer("flat", clip=config.obs_clip)
 
 
@@ -632,7 +636,7 @@ def policy_network(config: TrainConfig, num_vertices: int) -> Any:
     graph network (which plays any number of vertices)."""
     if config.policy == "gnn":
         return GraphActorCritic(
-            len(graph_feature_names(obs_config(config))),
+            graph_features(config),
             config.gnn_width,
             config.gnn_layers,
             config.gnn_ego,
