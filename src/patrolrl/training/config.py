@@ -131,6 +131,13 @@ class TrainConfig:
         return self.batch_size // self.num_minibatches
 
     @property
+    def minibatch_samples(self) -> int:
+        """A minibatch's samples: observations, or for a GRU whole games' sequences."""
+        if self.policy == "gru":
+            return self.num_envs // self.num_minibatches
+        return self.minibatch_size
+
+    @property
     def num_updates(self) -> int:
         return max(1, self.total_steps // self.batch_size)
 
@@ -181,8 +188,7 @@ class TrainConfig:
                 f"config: a GRU's minibatches are whole games' sequences: num_envs "
                 f"({self.num_envs}) must divide into num_minibatches ({self.num_minibatches})"
             )
-        samples = self.num_envs // self.num_minibatches if self.policy == "gru" else None
-        samples = self.minibatch_size if samples is None else samples
+        samples = self.minibatch_samples
         if self.grad_chunk < 0 or (self.grad_chunk and samples % self.grad_chunk):
             raise PatrolError(
                 f"config: grad_chunk ({self.grad_chunk}) must be 0 (automatic) or divide a "

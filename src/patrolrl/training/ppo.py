@@ -260,8 +260,7 @@ def gradient_chunks(config: TrainConfig, num_vertices: int) -> int:
     whose passes of about ``800 / sqrt(K)`` samples keep its ``(samples, K, H)`` tensors in
     cache: at 10 vertices, 16 passes of 256 samples take about 0.6 of the time of one pass
     over 4,096 (``benchmarks/gnn_gradient.py`` measures both)."""
-    samples = config.num_envs // config.num_minibatches if config.policy == "gru" else None
-    samples = config.minibatch_size if samples is None else samples
+    samples = config.minibatch_samples
     if config.grad_chunk:
         return samples // config.grad_chunk
     if config.policy != "gnn" or jax.default_backend() != "cpu":
