@@ -4,7 +4,8 @@
         [--episodes 500]
 
 Runs ``patrolrl generalize`` (which resumes whatever is already on disk): one GNN, with the
-settings of ``scripts/pretrained_gnn.json`` (64 units per vertex) over the DR defaults, trained
+settings of ``scripts/pretrained_gnn.json`` (64 units per vertex, three message-passing layers
+and a learning rate of 1e-3) over the DR defaults, trained
 across 1,000 generated instances of 8 to 12 vertices, tested zero-shot on unseen generated
 instances of 10, 20, 50, 60, 100 and 200 vertices and on every bundled map, beside MI-P and,
 on three of them, an MLP trained on that instance alone with the same budget. Then copies
