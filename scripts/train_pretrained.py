@@ -8,7 +8,7 @@ settings of ``scripts/pretrained_gnn.json`` (64 units per vertex, three message-
 and a learning rate of 1e-3) over the DR defaults, trained
 across 1,000 generated instances of 8 to 12 vertices, tested zero-shot on unseen generated
 instances of 10, 20, 50, 60, 100 and 200 vertices and on every bundled map, beside MI-P and,
-on three of them, an MLP trained on that instance alone with the same budget. Then copies
+on five of them, an MLP trained on that instance alone with the same budget. Then copies
 the GNN's run (``config.json``, ``instance.json``, ``policy.msgpack``) into
 ``src/patrolrl/patrollers/pretrained_gnn/`` with ``PROVENANCE.md`` (the commands, the commit,
 the wall times and the zero-shot results) and ``provenance.json``.
@@ -29,8 +29,8 @@ from patrolrl.fileio import atomic_write_text
 from patrolrl.provenance import script_record
 
 TRAIN = "8-12:0-199"
-TEST = "10:1000-1001,20|50|60|100|200:1000,maps"
-MLP_ON = "10:1000-1001,60:1000"
+TEST = "10:1000-1003,20|50|60|100|200:1000,maps"
+MLP_ON = "10:1000-1003,60:1000"
 PACKAGE = Path(__file__).resolve().parents[1] / "src/patrolrl/patrollers/pretrained_gnn"
 SETTINGS = Path(__file__).resolve().with_name("pretrained_gnn.json")
 
