@@ -86,3 +86,44 @@ def test_sb3_adapter_conventions_and_ppo():
     model = PPO("MlpPolicy", make_vec_env(32), n_steps=16, batch_size=128, n_epochs=1)
     model.learn(1024)
     assert model.num_timesteps >= 1024
+
+
+def test_sb3_adapter_logs_episode_statistics():
+    """SB3's ``rollout/ep_rew_mean``: the adapter's ``VecMonitor`` adds ``info["episode"]``."""
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.logger import KVWriter, Logger
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from patrolrl.integrations.sb3 import PatrolVecEnv, make_vec_env
+
+    class Capture(KVWriter):
+        def __init__(self) -> None:
+            self.dumps: list[dict] = []
+
+        def write(self, key_values, key_excluded, step=0) -> None:
+            self.dumps.append(dict(key_values))
+
+    venv = make_vec_env(8, attacker="MIA", horizon=16)
+    assert isinstance(venv, VecMonitor) and isinstance(venv.venv, PatrolVecEnv)
+    assert venv.batch.obs_size == venv.observation_space.shape[0]  # reaches the batch
+    assert isinstance(make_vec_env(2, monitor=False), PatrolVecEnv)
+    venv.seed(0)
+    venv.reset()
+    episodes = []
+    for _ in range(20):
+        venv.step_async(np.zeros(8, dtype=np.int64))
+        _, rewards, dones, infos = venv.step_wait()
+        for i in np.flatnonzero(dones):
+            assert "terminal_observation" in infos[i]
+            episodes.append(infos[i]["episode"])
+    assert episodes and all(set(e) == {"r", "l", "t"} for e in episodes)
+    assert all(0 < e["l"] <= 16 for e in episodes)
+
+    capture = Capture()
+    model = PPO("MlpPolicy", venv, n_steps=16, batch_size=64, n_epochs=1, seed=0, device="cpu")
+    model.set_logger(Logger(folder=None, output_formats=[capture]))
+    model.learn(256)
+    logged = [d for d in capture.dumps if "rollout/ep_rew_mean" in d]
+    assert logged and "rollout/ep_len_mean" in logged[-1]
+    assert np.isfinite(logged[-1]["rollout/ep_rew_mean"])

@@ -6,7 +6,14 @@ conventions: an ended game is reset in the same step, the returned observation i
 game's, and ``infos[i]["terminal_observation"]`` holds the last one (with
 ``"TimeLimit.truncated"`` for games cut by the horizon, and the ended game's ``captures``,
 ``length``, ``attacker``, ``captured`` and ``attack_succeeded``); other steps' infos are
-empty, which keeps the per-step Python work small. Needs ``pip install "patrolrl[bench]"``.
+empty, which keeps the per-step Python work small.
+
+:func:`make_vec_env` wraps it in SB3's own ``VecMonitor`` (``monitor=False`` leaves it bare),
+as SB3's ``make_vec_env`` wraps each env in a ``Monitor``: an ended game's info then also
+holds ``info["episode"] = {"r", "l", "t"}`` (return, length, seconds since the start), so
+``model.learn`` logs ``rollout/ep_rew_mean`` and ``rollout/ep_len_mean`` and
+``evaluate_policy`` counts whole games. Attributes of the batch (``venv.batch``) reach
+through the wrapper. Needs ``pip install "patrolrl[bench]"``.
 """
 
 from __future__ import annotations
@@ -16,7 +23,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from stable_baselines3.common.vec_env import VecEnv
+from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 
 from patrolrl.vector_env import INFO_KEYS, GameBatch
 
@@ -82,6 +89,12 @@ class PatrolVecEnv(VecEnv):
         return [indices] if isinstance(indices, int) else list(indices)
 
 
-def make_vec_env(num_envs: int = 32, **kwargs: Any) -> PatrolVecEnv:
-    """An SB3 ``VecEnv`` of ``num_envs`` games (keywords as for ``patrolrl/Patrol-v0``)."""
-    return PatrolVecEnv(num_envs, **kwargs)
+def make_vec_env(num_envs: int = 32, *, monitor: bool = True, **kwargs: Any) -> VecEnv:
+    """An SB3 ``VecEnv`` of ``num_envs`` games (keywords as for ``patrolrl/Patrol-v0``).
+
+    With ``monitor`` (the default) the :class:`PatrolVecEnv` is wrapped in SB3's
+    ``VecMonitor``, which adds ``info["episode"]`` where a game ends, so that SB3 logs
+    ``rollout/ep_rew_mean``; ``monitor=False`` returns the bare :class:`PatrolVecEnv`.
+    """
+    venv = PatrolVecEnv(num_envs, **kwargs)
+    return VecMonitor(venv) if monitor else venv
