@@ -22,11 +22,67 @@ import numpy as np  # noqa: E402
 from patrolrl.errors import PatrolError  # noqa: E402
 from patrolrl.training.logger import read_metrics  # noqa: E402
 
+# Returns below this stay on a linear axis: a log part above the linear range [0, 1] would
+# span less than a decade and hold one tick or none.
+SYMLOG_FROM = 10.0
 
-def _symlog(ax: Any) -> None:
-    """A y axis linear below 1 and logarithmic above, labelled with plain numbers."""
-    ax.set_yscale("symlog", linthresh=1.0)
-    ax.yaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(lambda v, _: f"{v:g}"))
+
+def plain_number(value: float, digits: int = 3) -> str:
+    """``value`` rounded to ``digits`` significant digits, without an exponent: ``0.801``,
+    ``20``, ``5000``."""
+    if value == 0 or not np.isfinite(value):
+        return "0" if value == 0 else str(value)
+    return np.format_float_positional(value, precision=digits, fractional=False, trim="-")
+
+
+def _return_axis(*axes: Any) -> None:
+    """The y axes of mean returns, on one scale: linear when every value stays below
+    :data:`SYMLOG_FROM`, else linear below 1 and logarithmic above (symlog), with ticks at
+    1, 2 and 5 times the powers of ten. Ticks are plain numbers, rounded."""
+    highs = [np.nanmax(np.abs(ax.dataLim.intervaly)) for ax in axes if ax.has_data()]
+    highs = [h for h in highs if np.isfinite(h)]
+    formatter = matplotlib.ticker.FuncFormatter(lambda v, _: plain_number(v))
+    for ax in axes:
+        if highs and max(highs) >= SYMLOG_FROM:
+            ax.set_yscale("symlog", linthresh=1.0)
+            ax.yaxis.set_major_locator(
+                matplotlib.ticker.SymmetricalLogLocator(
+                    linthresh=1.0, base=10.0, subs=(1.0, 2.0, 5.0)
+                )
+            )
+            ax.yaxis.set_minor_locator(matplotlib.ticker.NullLocator())
+        else:
+            ax.set_yscale("linear")
+            ax.yaxis.set_major_locator(matplotlib.ticker.MaxNLocator(nbins=6))
+        ax.yaxis.set_major_formatter(formatter)
+        # Limits may have been fixed on the old scale (a twin axis settles them): redo them.
+        ax.autoscale_view(scalex=False)
+
+
+def _steps_axis(ax: Any) -> None:
+    """An x axis of environment steps with short labels: ``2k``, ``4k``, ``1.5M``."""
+    ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(nbins=5))
+    ax.xaxis.set_major_formatter(matplotlib.ticker.EngFormatter(sep="", places=None))
+
+
+def _vertices_axis(ax: Any) -> None:
+    """A logarithmic x axis of graph sizes, labelled with plain numbers (``20``, not
+    ``2 x 10^1``, on an axis that spans less than a decade)."""
+    ax.set_xscale("log")
+
+    def minor(value: float, _: Any) -> str:  # label 2 and 5 times a power of ten only
+        mantissa = value / 10 ** np.floor(np.log10(value)) if value > 0 else 0.0
+        return plain_number(value) if np.isclose(mantissa, (2.0, 5.0)).any() else ""
+
+    ax.xaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(lambda v, _: plain_number(v)))
+    ax.xaxis.set_minor_formatter(matplotlib.ticker.FuncFormatter(minor))
+
+
+def grid_shape(count: int) -> tuple[int, int]:
+    """``(rows, columns)`` of a grid of ``count`` panels, as square as it goes and never
+    taller than wide: 6 panels are 2 x 3, 4 are 2 x 2, 3 are 2 x 2."""
+    cols = max(1, int(np.ceil(np.sqrt(count))))
+    return max(1, int(np.ceil(count / cols))), cols
 
 
 def _save(fig: Any, out: str | Path) -> Path:
@@ -71,7 +127,20 @@ def plot_curves(
     logy: bool = False,
 ) -> Path:
     """Return against env steps (left) and wall time (right); one line per run, plus dashed
-    per-model lines for runs against several models."""
+    per-model lines for runs against several models. ``logy`` lets :func:`_return_axis`
+    choose a symlog axis for returns that span decades. Written to ``out`` (PNG)."""
+    return _save(curves_figure(run_dirs, labels, per_model, smoothing, title, logy), out)
+
+
+def curves_figure(
+    run_dirs: Sequence[str | Path],
+    labels: Sequence[str] | None = None,
+    per_model: bool = True,
+    smoothing: float = 0.9,
+    title: str | None = None,
+    logy: bool = False,
+) -> Any:
+    """The matplotlib figure of :func:`plot_curves`, not saved."""
     fig, axes = plt.subplots(1, 2, figsize=(13, 4.8), sharey=True)
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for n, rd in enumerate(run_dirs):
@@ -101,23 +170,39 @@ def plot_curves(
     axes[0].set_xlabel("environment steps")
     axes[1].set_xlabel("wall time (s)")
     axes[0].set_ylabel("mean return of finished games (smoothed)")
+    _steps_axis(axes[0])
     for ax in axes:
         ax.grid(alpha=0.3)
-        if logy:
-            _symlog(ax)
+    if logy:
+        _return_axis(*axes)
     axes[1].legend(fontsize=7, loc="upper left", ncol=2)
     fig.suptitle(title or "Learning curves")
-    return _save(fig, out)
+    return fig
 
 
 def plot_dr_per_model(
     run_dirs: Sequence[str | Path], names: Sequence[str], out: str | Path, smoothing: float = 0.9
 ) -> Path:
-    """One panel per DR run: return against each model (solid) and each model's share of
-    the training steps (dashed, right axis), to show where the training went."""
-    fig, axes = plt.subplots(1, len(run_dirs), figsize=(4.6 * len(run_dirs), 4.2), squeeze=False)
+    """One panel per DR run, in a grid (:func:`grid_shape`): return against each model
+    (solid) and each model's share of the training steps (dashed, right axis), to show where
+    the training went. Written to ``out`` (PNG)."""
+    return _save(dr_per_model_figure(run_dirs, names, smoothing), out)
+
+
+def dr_per_model_figure(
+    run_dirs: Sequence[str | Path], names: Sequence[str], smoothing: float = 0.9
+) -> Any:
+    """The matplotlib figure of :func:`plot_dr_per_model`, not saved."""
+    if len(run_dirs) != len(names) or not run_dirs:
+        raise PatrolError("plot_dr_per_model: one name per run, and at least one run")
+    rows, cols = grid_shape(len(run_dirs))
+    fig, grid = plt.subplots(rows, cols, figsize=(4.8 * cols, 3.9 * rows), squeeze=False)
+    panels = list(grid.flat)
+    for ax in panels[len(run_dirs) :]:
+        ax.remove()
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    for ax, rd, name in zip(axes[0], run_dirs, names, strict=True):
+    used = panels[: len(run_dirs)]
+    for n, (ax, rd, name) in enumerate(zip(used, run_dirs, names, strict=True)):
         m = read_metrics(Path(rd) / "metrics.csv")
         models = [k.split("/", 1)[1] for k in m if k.startswith("return/")]
         twin = ax.twinx()
@@ -125,15 +210,20 @@ def plot_dr_per_model(
             c = colors[i % len(colors)]
             ax.plot(m["env_steps"], smooth(m[f"return/{model}"], smoothing), color=c, label=model)
             twin.plot(m["env_steps"], m[f"step_share/{model}"], color=c, ls="--", lw=0.8, alpha=0.6)
-        _symlog(ax)
         twin.set_ylim(0, 1)
-        twin.set_ylabel("share of training steps (dashed)", fontsize=8)
+        twin.yaxis.set_major_locator(matplotlib.ticker.MultipleLocator(0.25))
+        if n % cols == cols - 1 or n == len(used) - 1:
+            twin.set_ylabel("share of training steps (dashed)", fontsize=8)
+        if n % cols == 0:
+            ax.set_ylabel("mean return per attacker\n(smoothed)", fontsize=9)
         ax.set_title(name, fontsize=10)
-        ax.set_xlabel("environment steps")
+        if n + cols >= len(used):  # the lowest panel of its column
+            ax.set_xlabel("environment steps")
+        _steps_axis(ax)
         ax.grid(alpha=0.3)
-    axes[0][0].set_ylabel("mean return per attacker (smoothed)")
-    axes[0][0].legend(fontsize=7, loc="upper left")
-    return _save(fig, out)
+    _return_axis(*used)
+    used[0].legend(fontsize=7, loc="upper left", ncol=2)
+    return fig
 
 
 def plot_heatmap(
@@ -207,8 +297,8 @@ def plot_generalize(per_instance: Sequence[dict[str, Any]], out: str | Path) -> 
         keep = ~np.isnan(y)
         if keep.any():
             ax.scatter(sizes[keep], y[keep], marker=marker, label=label, alpha=0.8)
-    ax.set_xscale("log")
-    _symlog(ax)
+    _vertices_axis(ax)
+    _return_axis(ax)
     ax.set_xlabel("vertices")
     ax.set_ylabel("mean return over the six attackers")
     ax.legend()
@@ -216,7 +306,7 @@ def plot_generalize(per_instance: Sequence[dict[str, Any]], out: str | Path) -> 
     keep = ~np.isnan(ratio)
     if keep.any():
         bx.scatter(sizes[keep], ratio[keep], color="tab:blue")
-        bx.set_xscale("log")
+        _vertices_axis(bx)
     else:  # a log axis without data cannot place its ticks
         bx.text(0.5, 0.5, "no per-instance MLP", ha="center", transform=bx.transAxes)
     bx.axhline(1.0, color="grey", lw=0.8, ls="--")
