@@ -59,7 +59,7 @@ def test_feature_names_follow_the_blocks():
     assert graph_feature_names(ObsConfig(layout="graph"))[:3] == ("real", "current", "distance")
     assert len(graph_feature_names(ObsConfig(layout="graph"))) == 8
     assert F == 8 + 1 + 3 + 1 + 6 + 6
-    assert ObsConfig(layout="graph").size(10) == 10 * (8 + 10)
+    assert ObsConfig(layout="graph").size(10, 6) == 10 * (8 + 10)
     with pytest.raises(PatrolError, match="layout"):
         ObsConfig(layout="tree")
 

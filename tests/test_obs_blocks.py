@@ -122,7 +122,7 @@ def test_oracle_model_block_by_hand(mode):
     cfg = ObsConfig(include_history=False, include_idleness=False, oracle_model=mode)
     g = Game(line(attack_times=(10.0, 10.0)), "MIA", obs=cfg)
     a = len(MODELS)
-    assert cfg.size(2) == 1 + a
+    assert cfg.size(2, a) == 1 + a
     mia = [1.0] + [0.0] * (a - 1)
     before = np.asarray(observation(g.state, g.params))[1:].tolist()
     assert before == (mia if mode == "always" else [0.0] * a)

@@ -21,7 +21,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from patrolrl.errors import PatrolError
-from patrolrl.game.attackers import attacker_names
 from patrolrl.game.env import AttackerSpec, make_params, observation, reset, step
 from patrolrl.game.numpy_engine import NumpyGame
 from patrolrl.game.types import ObsConfig
@@ -144,7 +143,7 @@ class PatrolEnv(gym.Env):
         self.action_space = gym.spaces.Discrete(k)
         self._key: jax.Array | None = None
         self._state = None
-        self._names = attacker_names()
+        self._names = list(self.params.models.names)
         if backend == "auto":
             backend = "jax" if obs_cfg.belief else "numpy"
         self.backend = backend

@@ -20,7 +20,6 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from patrolrl.game.attackers import attacker_names
 from patrolrl.game.env import (
     AttackerSpec,
     make_params,
@@ -123,7 +122,7 @@ class GameBatch:
         self.instance = env_instance(instance, instance_seed, deadlines)
         self.params = make_params(self.instance, attacker, obs=env_obs_config(obs), **game_options)
         self.obs_size = self.params.observation_size
-        self.names = attacker_names()
+        self.names = list(self.params.models.names)
         self.rng = np.random.default_rng()
         self.state = None
         self._needs_reset: jax.Array | None = None

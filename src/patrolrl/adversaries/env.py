@@ -21,7 +21,6 @@ import jax.numpy as jnp
 from flax import struct
 
 from patrolrl.game.attackers import (
-    attacker_names,
     attacker_observation,
     attacker_observation_size,
     view_of_state,
@@ -90,7 +89,7 @@ class AttackerGame:
     @property
     def slot(self) -> int:
         """The learned slot the games face (without a policy: this driver decides)."""
-        return len(attacker_names())
+        return self.params.num_models
 
     @property
     def num_vertices(self) -> int:

@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from patrolrl.errors import PatrolError
-from patrolrl.game.attackers import AttackerPolicy, attacker_names, attacker_observation_size
+from patrolrl.game.attackers import AttackerPolicy, attacker_observation_size
 from patrolrl.game.types import EnvParams
 
 ATTACKER = "attacker.msgpack"
@@ -137,16 +137,16 @@ def load_attacker(path: str | os.PathLike[str], greedy: bool = False) -> Learned
     return LearnedAttacker(name, policy, tree, k, meta)
 
 
-def learned_slot(index: int) -> int:
-    """The model index of the ``index``-th learned attacker in a game's params."""
-    return len(attacker_names()) + index
+def learned_slot(params: EnvParams, index: int) -> int:
+    """The model index of the ``index``-th learned attacker in the game ``params``."""
+    return params.num_models + index
 
 
 def with_learned_attackers(
     params: EnvParams, attackers: list[LearnedAttacker], weights: Any = None
 ) -> EnvParams:
     """``params`` with ``attackers`` in the learned slots (they must share one network
-    shape). ``weights`` (``A + L`` numbers) sets the draw at reset over the registered
+    shape). ``weights`` (``A + L`` numbers) sets the draw at reset over the game's
     models and the learned attackers; by default the models keep their weights and the
     learned slots get none (evaluation sets each game's slot itself)."""
     if not attackers:
@@ -165,7 +165,7 @@ def with_learned_attackers(
         w = np.concatenate([np.asarray(params.attacker_weights), np.zeros(len(attackers))])
     else:
         w = np.asarray(weights, np.float64)
-        if w.shape != (len(attacker_names()) + len(attackers),) or w.min() < 0 or w.sum() <= 0:
+        if w.shape != (params.num_models + len(attackers),) or w.min() < 0 or w.sum() <= 0:
             raise PatrolError("learned attackers: weights must cover the models and attackers")
         w = w / w.sum()
     return params.replace(

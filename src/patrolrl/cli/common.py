@@ -68,16 +68,14 @@ def resolve_game(
     else:
         inst = resolve_instance(instance, vertices, instance_seed, deadlines=deadlines)
     obs_cfg = spec.obs if spec.obs is not None else ObsConfig()
-    if (
-        spec.observation_size is not None
-        and obs_cfg.size(inst.num_vertices) != spec.observation_size
-    ):
+    params = make_params(inst, attacker, obs=obs_cfg, **game_options)
+    if spec.observation_size is not None and params.observation_size != spec.observation_size:
         raise PatrolError(
             f"--patroller: {patroller} was trained on observations of length "
             f"{spec.observation_size}; this {inst.num_vertices}-vertex instance gives "
-            f"{obs_cfg.size(inst.num_vertices)}"
+            f"{params.observation_size}"
         )
-    return spec, inst, make_params(inst, attacker, obs=obs_cfg, **game_options)
+    return spec, inst, params
 
 
 def refuse_oracle(obs: Any, where: str) -> None:

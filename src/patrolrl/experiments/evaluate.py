@@ -18,7 +18,6 @@ import numpy as np
 
 from patrolrl.adversaries.learned import LearnedAttacker, learned_slot, with_learned_attackers
 from patrolrl.experiments.rollout import make_episode_runner
-from patrolrl.game.attackers import attacker_index
 from patrolrl.game.types import EnvParams
 from patrolrl.patrollers.base import Patroller, as_apply
 from patrolrl.progress import progress_bar
@@ -73,10 +72,11 @@ def evaluate(
     with progress_bar(show_progress) as bar:
         for attacker in attackers:
             if isinstance(attacker, LearnedAttacker):
-                name_a, idx = attacker.name, learned_slot(0)
+                name_a, idx = attacker.name, learned_slot(params, 0)
                 cell_params = with_learned_attackers(params, [attacker])
             else:
-                name_a, idx, cell_params = attacker.upper(), attacker_index(attacker), params
+                name_a, idx = attacker.upper(), params.models.index(attacker)
+                cell_params = params
             task = bar.add_task(f"{name} vs {name_a}", total=episodes)
             carry = init(jax.random.fold_in(jax.random.key(seed), idx), idx, cell_params)
             for _ in range(0, horizon + chunk, chunk):

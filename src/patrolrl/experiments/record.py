@@ -17,7 +17,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from patrolrl.game.attackers import attacker_names
 from patrolrl.game.env import reset, step
 from patrolrl.game.types import EnvParams
 from patrolrl.game.viewer import layout
@@ -93,7 +92,7 @@ def record_games(
     first, steps, models = jax.device_get(
         _play(patroller, games, horizon)(jax.random.key(seed), params)
     )
-    names = attacker_names()
+    names = params.models.names
     pos_xy = layout(instance)
     recorded = []
     for g in range(games):

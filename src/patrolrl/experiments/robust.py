@@ -38,7 +38,6 @@ from patrolrl.experiments.evaluate import evaluate
 from patrolrl.experiments.exploit import attacker_game
 from patrolrl.experiments.metagame import solve_zero_sum
 from patrolrl.fileio import atomic_write_text
-from patrolrl.game.attackers import attacker_names
 from patrolrl.instances import Instance
 from patrolrl.patrollers import get_patroller
 from patrolrl.patrollers.mixture import load_mixture, write_mixture
@@ -76,7 +75,7 @@ class Robust:
         self.show = show_progress
         self.command = command
         self.params = env_params_for(self.pcfg, instance)
-        self.models = attacker_names()
+        self.models = list(self.params.models.names)
         self.state_path = self.out / "robust.json"
         self.t0 = time.perf_counter()
         self.state: dict[str, Any] = {

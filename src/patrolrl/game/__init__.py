@@ -1,10 +1,12 @@
 """The patrolling game: pure JAX dynamics, the attacker models, a reference step and a viewer."""
 
 from patrolrl.game.attackers import (
+    AttackerSet,
     AttackerView,
     argmax_allowed,
     attacker_index,
     attacker_names,
+    attacker_set,
     register_attacker,
 )
 from patrolrl.game.env import (
@@ -22,6 +24,7 @@ from patrolrl.game.env import (
 from patrolrl.game.types import EnvParams, EnvState, ObsConfig, ResetDraws, StepDraws
 
 __all__ = [
+    "AttackerSet",
     "AttackerView",
     "EnvParams",
     "EnvState",
@@ -31,6 +34,7 @@ __all__ = [
     "argmax_allowed",
     "attacker_index",
     "attacker_names",
+    "attacker_set",
     "attacker_weights",
     "make_params",
     "observation",

@@ -16,7 +16,13 @@ occupied vertex is never picked. The game dispatches on the model index of each 
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import functools
+import hashlib
+import inspect
+import marshal
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, NamedTuple
 
 import jax
@@ -47,6 +53,9 @@ class AttackerView(NamedTuple):
 AttackerFn = Callable[[AttackerView], tuple[jax.Array, jax.Array]]
 DistributionFn = Callable[[AttackerView], jax.Array]
 
+# The six models of SPEC section 3, registered below in this order.
+SPEC_MODELS = ("MIA", "AIA", "MISA", "SIA", "MVA", "PA")
+
 _REGISTRY: dict[str, AttackerFn] = {}
 _DESCRIPTIONS: dict[str, str] = {}
 _DISTRIBUTIONS: dict[str, DistributionFn] = {}
@@ -74,7 +83,7 @@ def register_attacker(
 
 
 def attacker_names() -> list[str]:
-    """Registered model names, in index order."""
+    """Registered model names, in index order: the default set of a new game or run."""
     return list(_REGISTRY)
 
 
@@ -83,11 +92,96 @@ def attacker_fns() -> list[AttackerFn]:
 
 
 def attacker_index(name: str) -> int:
-    names = attacker_names()
-    key = name.upper()
-    if key not in names:
-        raise PatrolError(f"unknown attacker {name!r} (choose from {', '.join(names)})")
-    return names.index(key)
+    """The index of registered model ``name`` (case-insensitive)."""
+    return attacker_set().index(name)
+
+
+def code_digest(fns: Sequence[Callable[..., Any] | None]) -> str:
+    """A hash of the code behind ``fns``: each function's name and the whole source file it
+    is defined in (so a helper it calls in that file counts too), or its compiled code where
+    it has no file. Two processes whose functions differ in any line get different digests."""
+    h = hashlib.sha256()
+    for fn in fns:
+        if fn is None:
+            h.update(b"-")
+            continue
+        fn = inspect.unwrap(fn)
+        h.update(f"{getattr(fn, '__module__', '')}.{getattr(fn, '__qualname__', fn)}".encode())
+        try:
+            h.update(Path(inspect.getsourcefile(fn) or "").read_bytes())
+        except (OSError, TypeError):
+            code = getattr(fn, "__code__", None)
+            h.update(marshal.dumps(code) if code is not None else repr(fn).encode())
+    return h.hexdigest()[:16]
+
+
+@dataclass(frozen=True)
+class AttackerSet:
+    """A set of attacker models, in index order: the models a game draws from, or the
+    hypotheses a belief filter weighs. Static data of the game (``EnvParams.models``), so
+    a game plays the models it was made with, whatever is registered later.
+
+    Two sets are equal when they hold the same functions; the ``repr`` names the models and
+    a digest of their code (:func:`code_digest`), which is what a cached program's key reads.
+    """
+
+    names: tuple[str, ...]
+    fns: tuple[AttackerFn, ...]
+    distributions: tuple[DistributionFn | None, ...]
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+    @functools.cached_property
+    def digest(self) -> str:
+        return code_digest([*self.fns, *self.distributions])
+
+    def __repr__(self) -> str:
+        return f"AttackerSet({','.join(self.names)}; code {self.digest})"
+
+    def index(self, name: str) -> int:
+        """The index of model ``name`` (case-insensitive) in this set."""
+        key = name.strip().upper()
+        if key not in self.names:
+            raise PatrolError(f"unknown attacker {name!r} (choose from {', '.join(self.names)})")
+        return self.names.index(key)
+
+    def pick(self, model: jax.Array, view: AttackerView) -> tuple[jax.Array, jax.Array]:
+        """Dispatch to the model with index ``model``."""
+        branches = [lambda v, f=f: tuple(jnp.asarray(x) for x in f(v)) for f in self.fns]
+        target, ok = jax.lax.switch(model, branches, view)
+        return target.astype(jnp.int32), ok.astype(bool)
+
+    def target_distributions(self, view: AttackerView) -> jax.Array:
+        """``(A, K)``: each model's probability of attacking each vertex now."""
+        rows = []
+        k = view.vertex_mask.shape[-1]
+        for fn, dist in zip(self.fns, self.distributions, strict=True):
+            if dist is not None:
+                rows.append(dist(view).astype(view.idle.dtype))
+            else:
+                target, ok = fn(view)
+                rows.append(jax.nn.one_hot(target, k, dtype=view.idle.dtype) * ok)
+        return jnp.stack(rows)
+
+
+def attacker_set(names: Sequence[str] | AttackerSet | None = None) -> AttackerSet:
+    """The registered models ``names`` (all of them, in index order, by default)."""
+    if isinstance(names, AttackerSet):
+        return names
+    if names is None:
+        names = list(_REGISTRY)
+    keys = tuple(str(n).strip().upper() for n in names)
+    unknown = [n for n in keys if n not in _REGISTRY]
+    if unknown:
+        raise PatrolError(
+            f"unknown attacker {unknown[0]!r} (choose from {', '.join(_REGISTRY)})"
+        )
+    if len(set(keys)) != len(keys) or not keys:
+        raise PatrolError(f"attacker models must be distinct and at least one: {list(keys)}")
+    return AttackerSet(
+        keys, tuple(_REGISTRY[k] for k in keys), tuple(_DISTRIBUTIONS.get(k) for k in keys)
+    )
 
 
 def describe(name: str) -> str:
@@ -157,22 +251,12 @@ def view_of_state(state: Any, params: Any) -> AttackerView:
 
 def target_distributions(view: AttackerView) -> jax.Array:
     """``(A, K)``: each registered model's probability of attacking each vertex now."""
-    rows = []
-    k = view.vertex_mask.shape[-1]
-    for name, fn in _REGISTRY.items():
-        if name in _DISTRIBUTIONS:
-            rows.append(_DISTRIBUTIONS[name](view).astype(view.idle.dtype))
-        else:
-            target, ok = fn(view)
-            rows.append(jax.nn.one_hot(target, k, dtype=view.idle.dtype) * ok)
-    return jnp.stack(rows)
+    return attacker_set().target_distributions(view)
 
 
 def pick_target(model: jax.Array, view: AttackerView) -> tuple[jax.Array, jax.Array]:
-    """Dispatch to the model with index ``model``."""
-    branches = [lambda v, f=f: tuple(jnp.asarray(x) for x in f(v)) for f in attacker_fns()]
-    target, ok = jax.lax.switch(model, branches, view)
-    return target.astype(jnp.int32), ok.astype(bool)
+    """Dispatch to the registered model with index ``model``."""
+    return attacker_set().pick(model, view)
 
 
 # ---------------------------------------------------------------- learned attackers

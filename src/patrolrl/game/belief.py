@@ -3,8 +3,9 @@
 The filter reads only what the patroller knows: its own moves and their times (so the
 idleness and the mean idleness of every vertex), whether a capture just happened, and the
 instance's static arrays. It is *model-aware*: it assumes the attacker is one of the
-registered models, with a uniform prior over them, and knows each model's odds of attacking
-each vertex (:func:`~patrolrl.game.attackers.target_distributions`).
+known models (``EnvParams.known``, a set fixed with the observation's layout, not the
+registry), with a uniform prior over them, and knows each model's odds of attacking each
+vertex (:meth:`~patrolrl.game.attackers.AttackerSet.target_distributions`).
 
 For each model X and each deadline d of the set D it tracks what the attacker would be doing
 now if it were X and had drawn d at its last (re)spawn: waiting (a probability mass), or
@@ -34,7 +35,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from patrolrl.game.attackers import AttackerView, target_distributions
+from patrolrl.game.attackers import AttackerView
 
 SLOTS = 4
 _TINY = 1e-30
@@ -57,9 +58,7 @@ def _deadline_mask(deadlines: jax.Array, num_deadlines: jax.Array) -> jax.Array:
 
 def init_belief(params) -> BeliefState:
     """The filter at reset: every (model, deadline) hypothesis waits since time 0."""
-    from patrolrl.game.attackers import attacker_names
-
-    a, k = len(attacker_names()), params.num_vertices
+    a, k = len(params.known), params.num_vertices
     fdt = params.dist.dtype
     dmask = _deadline_mask(params.deadlines, params.num_deadlines).astype(fdt)
     shape = (a, params.deadlines.shape[-1], k, SLOTS)
@@ -97,7 +96,7 @@ def update_belief(
 
     # 2. Start attacks where the deadline has passed.
     eligible = (t >= spawn + params.deadlines) & dmask  # (D,)
-    probs = target_distributions(view)  # (A, K)
+    probs = params.known.target_distributions(view)  # (A, K)
     moving = jnp.where(eligible[None, :], wait, 0.0)  # (A, D)
     wait = wait - moving * jnp.sum(probs, axis=-1)[:, None]
     new = moving[:, :, None] * probs[:, None, :]  # (A, D, K)

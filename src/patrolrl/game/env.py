@@ -23,12 +23,11 @@ from scipy.sparse.csgraph import shortest_path
 
 from patrolrl.errors import PatrolError
 from patrolrl.game.attackers import (
+    AttackerSet,
     AttackerView,
-    attacker_index,
-    attacker_names,
     attacker_observation,
+    attacker_set,
     learned_pick,
-    pick_target,
 )
 from patrolrl.game.belief import belief_posterior, init_belief, update_belief
 from patrolrl.game.graph_obs import graph_observation
@@ -44,12 +43,14 @@ from patrolrl.game.types import (
 from patrolrl.instances import Instance
 
 AttackerSpec = str | Sequence[str] | Mapping[str, float] | np.ndarray
+ModelsSpec = Sequence[str] | AttackerSet | None
 
 
-def attacker_weights(spec: AttackerSpec) -> np.ndarray:
-    """Weights over the registered models for a model name, ``"dr"`` (all, uniform), a list
-    of names (uniform over them) or a ``{name: weight}`` mapping."""
-    names = attacker_names()
+def attacker_weights(spec: AttackerSpec, models: ModelsSpec = None) -> np.ndarray:
+    """Weights over ``models`` (by default the registered ones) for a model name, ``"dr"``
+    (all, uniform), a list of names (uniform over them) or a ``{name: weight}`` mapping."""
+    models = attacker_set(models)
+    names = models.names
     w = np.zeros(len(names))
     if isinstance(spec, np.ndarray):
         if spec.shape != w.shape or np.any(spec < 0) or spec.sum() <= 0:
@@ -68,7 +69,7 @@ def attacker_weights(spec: AttackerSpec) -> np.ndarray:
     for name, weight in items:
         if not weight >= 0:
             raise PatrolError(f"attacker weight for {name} must be >= 0, got {weight}")
-        w[attacker_index(name.strip())] += float(weight)
+        w[models.index(name)] += float(weight)
     if w.sum() <= 0:
         raise PatrolError("no attacker model given")
     return w / w.sum()
@@ -100,12 +101,17 @@ def make_params(
     pass_through: bool = False,
     pad_to: int | None = None,
     pad_deadlines_to: int | None = None,
+    models: ModelsSpec = None,
 ) -> EnvParams:
     """Game parameters for ``instance``.
 
-    ``attacker`` is a model name, ``"dr"`` (domain randomization over all models), a list or
-    a ``{name: weight}`` mapping. ``pad_to`` pads the vertex arrays to a larger size so that
-    instances of different sizes batch together; padding vertices are masked out everywhere.
+    ``models`` are the attacker models games draw from (names, or an
+    :class:`~patrolrl.game.attackers.AttackerSet`; by default every registered model), and
+    ``attacker`` weights them: a model name, ``"dr"`` (domain randomization over all of
+    them), a list or a ``{name: weight}`` mapping. The observation's model-aware blocks weigh
+    ``obs.known`` (by default ``models``). ``pad_to`` pads the vertex arrays to a larger size
+    so that instances of different sizes batch together; padding vertices are masked out
+    everywhere.
     """
     k = instance.num_vertices
     size = pad_to or k
@@ -126,6 +132,8 @@ def make_params(
     if pass_through:
         offsets = pad(offsets, -1.0)
     fdt = jnp.zeros(()).dtype
+    models = attacker_set(models)
+    known = attacker_set(obs.known) if obs.known is not None else models
     return EnvParams(
         dist=jnp.asarray(pad(instance.dist), fdt),
         weights=jnp.asarray(pad(instance.weights), fdt),
@@ -136,7 +144,7 @@ def make_params(
         vertex_mask=jnp.asarray(pad(np.ones(k, dtype=bool))),
         deadlines=jnp.asarray(np.pad(instance.deadlines, (0, dsize - nd)), fdt),
         num_deadlines=jnp.asarray(nd, jnp.int32),
-        attacker_weights=jnp.asarray(attacker_weights(attacker), fdt),
+        attacker_weights=jnp.asarray(attacker_weights(attacker, models), fdt),
         pass_offsets=jnp.asarray(offsets, fdt),
         capture_reward=jnp.asarray(capture_reward, fdt),
         failure_penalty=jnp.asarray(failure_penalty, fdt),
@@ -144,6 +152,8 @@ def make_params(
         horizon=jnp.asarray(horizon, jnp.int32),
         obs=obs,
         pass_through=pass_through,
+        models=models,
+        known=known,
     )
 
 
@@ -153,10 +163,9 @@ def stack_params(params: Sequence[EnvParams]) -> EnvParams:
 
 
 def with_attacker(params: EnvParams, attacker: AttackerSpec) -> EnvParams:
-    """The same params facing another attacker setting."""
-    return params.replace(
-        attacker_weights=jnp.asarray(attacker_weights(attacker), params.attacker_weights.dtype)
-    )
+    """The same params facing another attacker setting (over the same models)."""
+    weights = attacker_weights(attacker, params.models)
+    return params.replace(attacker_weights=jnp.asarray(weights, params.attacker_weights.dtype))
 
 
 # ---------------------------------------------------------------- observation
@@ -186,7 +195,7 @@ def observation(state: EnvState, params: EnvParams) -> jax.Array:
         parts.extend(belief_posterior(state.belief, params))
     if cfg.oracle_model != "none":  # an ablation's upper bound (ObsConfig): the model itself
         shown = jnp.asarray(True) if cfg.oracle_model == "always" else state.captures > 0
-        model = jax.nn.one_hot(state.attacker, len(attacker_names()), dtype=state.t.dtype)
+        model = jax.nn.one_hot(state.attacker, params.num_models, dtype=state.t.dtype)
         parts.append(jnp.where(shown, model, 0.0))
     return jnp.concatenate(parts).astype(jnp.float32)
 
@@ -273,8 +282,8 @@ def transition(
         vertex_mask=params.vertex_mask,
         draw=draws.target,
     )
-    picked, can_pick = pick_target(state.attacker, view)
-    num_models = len(attacker_names())
+    picked, can_pick = params.models.pick(state.attacker, view)
+    num_models = params.num_models
     learned = state.attacker >= num_models
     if params.attacker_policy is not None:
         slot = jnp.clip(state.attacker - num_models, 0)

@@ -12,7 +12,7 @@ flat vector, so that every rollout, evaluator and buffer carries it unchanged::
   and PA's preference; ``mean_idleness`` adds ``avg[v]``; ``last_capture`` adds whether ``v``
   is the last capture's vertex, ``t - t_cap`` and the capped number of captures (the same
   on every vertex); ``belief`` adds the posterior that an attack is under way at ``v`` and
-  the posterior over the models (the same on every vertex); ``targets`` adds each registered
+  the posterior over the known models (the same on every vertex); ``targets`` adds each known
   model's odds of attacking ``v`` if an attack started now (model-aware, like the belief: a
   function of the patroller's own knowledge); ``oracle_model`` the model's one-hot (the
   same on every vertex).
@@ -26,45 +26,35 @@ history says about each vertex, and ``t`` grows without bound.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import jax
 import jax.numpy as jnp
 
-from patrolrl.game.attackers import attacker_names, target_distributions, view_of_state
+from patrolrl.game.attackers import attacker_names, view_of_state
 from patrolrl.game.belief import belief_posterior
-from patrolrl.game.types import EnvParams, EnvState, ObsConfig
+from patrolrl.game.types import BASE_FEATURES, EnvParams, EnvState, ObsConfig
+from patrolrl.game.types import graph_feature_names as feature_names
 
-BASE_FEATURES = (
-    "real",
-    "current",
-    "distance",
-    "idleness",
-    "value",
-    "attack_time",
-    "subset",
-    "preference",
-)
+__all__ = [
+    "BASE_FEATURES",
+    "graph_feature_names",
+    "graph_observation",
+    "graph_observation_size",
+    "mean_distance",
+    "split_graph_observation",
+]
 
-
-def graph_feature_names(cfg: ObsConfig) -> tuple[str, ...]:
-    """The names of the per-vertex features, in order."""
-    names = list(BASE_FEATURES)
-    if cfg.mean_idleness:
-        names.append("mean_idleness")
-    if cfg.last_capture:
-        names += ["last_capture", "since_capture", "captures"]
-    models = attacker_names()
-    if cfg.belief:
-        names += ["threat"] + [f"posterior/{m}" for m in models]
-    if cfg.targets:
-        names += [f"target/{m}" for m in models]
-    if cfg.oracle_model != "none":
-        names += [f"model/{m}" for m in models]
-    return tuple(names)
+def graph_feature_names(cfg: ObsConfig, models: Sequence[str] | None = None) -> tuple[str, ...]:
+    """The names of the per-vertex features, in order, in a game of ``models`` (by default
+    the registered ones; the model-aware blocks name the layout's ``known`` models)."""
+    return feature_names(cfg, attacker_names() if models is None else models)
 
 
-def graph_observation_size(cfg: ObsConfig, num_vertices: int) -> int:
-    """The length of the flat graph observation on ``num_vertices`` (padded) vertices."""
-    return num_vertices * (len(graph_feature_names(cfg)) + num_vertices)
+def graph_observation_size(cfg: ObsConfig, num_vertices: int, num_models: int) -> int:
+    """The length of the flat graph observation on ``num_vertices`` (padded) vertices, in a
+    game of ``num_models`` models."""
+    return cfg.size(num_vertices, num_models)
 
 
 def mean_distance(params: EnvParams) -> jax.Array:
@@ -108,10 +98,10 @@ def graph_observation(state: EnvState, params: EnvParams) -> jax.Array:
         cols.append(threat)
         cols += [each(p) for p in posterior]
     if cfg.targets:
-        cols += list(target_distributions(view_of_state(state, params)))
+        cols += list(params.known.target_distributions(view_of_state(state, params)))
     if cfg.oracle_model != "none":
         shown = jnp.asarray(True) if cfg.oracle_model == "always" else state.captures > 0
-        model = jax.nn.one_hot(state.attacker, len(attacker_names()), dtype=fdt)
+        model = jax.nn.one_hot(state.attacker, params.num_models, dtype=fdt)
         cols += [each(jnp.where(shown, p, 0.0)) for p in model]
     features = jnp.stack(cols, axis=-1)
     weights = params.weights / scale

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from patrolrl.errors import PatrolError
-from patrolrl.game.attackers import AttackerView, attacker_fns, attacker_names
+from patrolrl.game.attackers import AttackerView
 from patrolrl.game.types import EnvParams
 
 
@@ -104,10 +104,10 @@ class NumpyGame:
         self.pref_cdf = np.cumsum(pref)
         self.pref_last = int(np.flatnonzero(pref > 0)[-1])
         self.set_attacker_weights(p["attacker_weights"])
-        names = attacker_names()
-        fns = attacker_fns()
+        models = params.models
         self.pickers = [
-            PICKERS.get(n) or self._jax_picker(f) for n, f in zip(names, fns, strict=True)
+            PICKERS.get(n) or self._jax_picker(f)
+            for n, f in zip(models.names, models.fns, strict=True)
         ]
         self.preference = pref
         self._not_pos = [self.vertex_mask & (np.arange(self.k) != i) for i in range(self.k)]

@@ -8,6 +8,7 @@ static field, since it fixes shapes. ``EnvState`` is one game's state (SPEC sect
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -31,10 +32,15 @@ class ObsConfig:
     - ``last_capture`` (SPEC section 4, length ``K + 2``): ``t - t_cap``, the number of
       captures so far capped at ``capture_cap``, and the one-hot of the last capture's vertex;
     - ``mean_idleness`` (SPEC section 4, length ``K``): ``avg``;
-    - ``belief`` (beyond the SPEC, length ``A + K``): the posterior over the ``A`` registered
+    - ``belief`` (beyond the SPEC, length ``A + K``): the posterior over the ``A`` known
       attacker models given everything the patroller has seen, and the posterior probability
       that an attack is under way at each vertex (:mod:`patrolrl.game.belief`). It is
       *model-aware*: it assumes the attacker is one of the known models.
+
+    ``known`` names the models the model-aware blocks (``belief``, ``targets``) weigh, in
+    order; None means the models the game draws from (``EnvParams.models``). A trained
+    policy's layout names them, so its observation keeps its length and meaning whatever
+    the game plays or the registry holds later.
 
     ``layout="graph"`` (beyond the SPEC, for graph networks) replaces the vector by per-vertex
     features and the graph's weights (:mod:`patrolrl.game.graph_obs`); the blocks above then
@@ -62,8 +68,11 @@ class ObsConfig:
     oracle_model: str = "none"  # none, always, after-first-capture
     layout: str = "flat"  # flat (SPEC section 4's vector) or graph (graph_obs)
     targets: bool = False  # graph layout: each known model's odds of attacking each vertex now
+    known: tuple[str, ...] | None = None  # the model-aware blocks' models; None: the game's
 
     def __post_init__(self) -> None:
+        if self.known is not None:
+            object.__setattr__(self, "known", tuple(str(m).upper() for m in self.known))
         if self.layout not in LAYOUTS:
             from patrolrl.errors import PatrolError
 
@@ -79,17 +88,17 @@ class ObsConfig:
                 f"oracle_model: {self.oracle_model!r} is not one of {', '.join(ORACLE_MODES)}"
             )
 
-    def size(self, num_vertices: int) -> int:
+    def size(self, num_vertices: int, num_models: int) -> int:
+        """The observation's length on ``num_vertices`` (padded) vertices, in a game of
+        ``num_models`` attacker models."""
         if self.layout == "graph":
-            from patrolrl.game.graph_obs import graph_observation_size
-
-            return graph_observation_size(self, num_vertices)
+            features = graph_feature_names(self, [str(i) for i in range(num_models)])
+            return num_vertices * (len(features) + num_vertices)
         m = self.history_length or num_vertices
         hist = m * (num_vertices if self.one_hot_history else 1)
-        from patrolrl.game.attackers import attacker_names
-
-        belief = len(attacker_names()) + num_vertices if self.belief else 0
-        oracle = len(attacker_names()) if self.oracle_model != "none" else 0
+        known = len(self.known) if self.known is not None else num_models
+        belief = known + num_vertices if self.belief else 0
+        oracle = num_models if self.oracle_model != "none" else 0
         return (
             int(self.include_time)
             + (hist if self.include_history else 0)
@@ -99,6 +108,37 @@ class ObsConfig:
             + belief
             + oracle
         )
+
+
+# The graph layout's features (patrolrl.game.graph_obs) that every observation has.
+BASE_FEATURES = (
+    "real",
+    "current",
+    "distance",
+    "idleness",
+    "value",
+    "attack_time",
+    "subset",
+    "preference",
+)
+
+
+def graph_feature_names(cfg: ObsConfig, models: Sequence[str]) -> tuple[str, ...]:
+    """The names of the graph layout's per-vertex features, in order, in a game of
+    ``models``; the model-aware blocks name the layout's ``known`` models."""
+    known = list(cfg.known) if cfg.known is not None else list(models)
+    names = list(BASE_FEATURES)
+    if cfg.mean_idleness:
+        names.append("mean_idleness")
+    if cfg.last_capture:
+        names += ["last_capture", "since_capture", "captures"]
+    if cfg.belief:
+        names += ["threat"] + [f"posterior/{m}" for m in known]
+    if cfg.targets:
+        names += [f"target/{m}" for m in known]
+    if cfg.oracle_model != "none":
+        names += [f"model/{m}" for m in models]
+    return tuple(names)
 
 
 @struct.dataclass
@@ -112,7 +152,12 @@ class EnvParams:
         subset_mask: ``(K,)`` True on MISA's vertices.
         vertex_mask: ``(K,)`` True on real vertices; padding vertices come last.
         deadlines: ``(D,)`` the deadline set, padded; ``num_deadlines`` real entries.
-        attacker_weights: ``(A,)`` probabilities of each registered attacker model at reset.
+        attacker_weights: ``(A,)`` probabilities of each of the ``A`` models at reset.
+        models: the attacker models games draw from, in index order (static, an
+            :class:`~patrolrl.game.attackers.AttackerSet`): data of the game, not the
+            registry's, so a game plays the models it was made with.
+        known: the models the observation's model-aware blocks weigh (static; the
+            layout's ``known``, else ``models``).
         pass_offsets: ``(K, K, K)`` time at which a move i->j passes vertex v, or -1
             (used only when ``pass_through`` is set).
         capture_reward, failure_penalty: reward per capture, cost of a successful attack.
@@ -124,7 +169,7 @@ class EnvParams:
             stacked along a leading axis, one per learned slot; None without any.
         attacker_policy: the learned attackers' shared ``logits(policy, obs, allowed)``
             (static; see :mod:`patrolrl.game.attackers`), or None. A game whose model index
-            is ``A + l`` (past the ``A`` registered models) faces learned attacker ``l``;
+            is ``A + l`` (past the ``A`` models) faces learned attacker ``l``;
             without a policy such a game never starts an attack by itself, and a driver
             starts them (:func:`patrolrl.game.env.start_attack`).
     """
@@ -148,6 +193,13 @@ class EnvParams:
     obs: ObsConfig = struct.field(pytree_node=False, default=ObsConfig())
     pass_through: bool = struct.field(pytree_node=False, default=False)
     attacker_policy: Any = struct.field(pytree_node=False, default=None)
+    models: Any = struct.field(pytree_node=False, default=None)
+    known: Any = struct.field(pytree_node=False, default=None)
+
+    @property
+    def num_models(self) -> int:
+        """A, the number of models games draw from (static)."""
+        return len(self.models)
 
     @property
     def num_vertices(self) -> int:
@@ -160,7 +212,7 @@ class EnvParams:
 
     @property
     def observation_size(self) -> int:
-        return self.obs.size(self.num_vertices)
+        return self.obs.size(self.num_vertices, self.num_models)
 
 
 @struct.dataclass

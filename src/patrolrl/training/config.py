@@ -23,8 +23,11 @@ Schedule = Literal["linear", "exponential", "constant"]
 class TrainConfig:
     """Settings of a PPO training run.
 
-    Game: ``attacker`` is a model name, ``dr`` (all six) or a comma list; ``attacker_weights``
-    optionally weights them. ``dr_mode`` chooses how games draw their model:
+    Game: ``models`` are the attacker models the game holds (by default every registered
+    model, named in ``config.json`` when the run starts: see :meth:`with_models`); the belief
+    weighs them too. ``attacker`` is a model name, ``dr`` (all of ``models``) or a comma
+    list; ``attacker_weights`` optionally weights them. ``dr_mode`` chooses how games draw
+    their model:
 
     - ``uniform``: per game, with the given weights (the paper's domain randomization);
     - ``balanced``: per game, with weights adjusted so every model gets an equal share of
@@ -51,6 +54,9 @@ class TrainConfig:
     """
 
     # instance and game
+    # the attacker models of the game, in index order: () is every registered model, named
+    # in the run's config.json when it starts (with_models), so it plays them ever after
+    models: tuple[str, ...] = ()
     attacker: str = "dr"
     attacker_weights: tuple[float, ...] | None = None
     dr_mode: DRMode = "uniform"
@@ -165,9 +171,7 @@ class TrainConfig:
                 f"not {self.dr_mode!r}"
             )
         if self.dr_reference is not None:
-            from patrolrl.game.attackers import attacker_names
-
-            n = len(attacker_names())
+            n = len(self.model_names)
             if len(self.dr_reference) != n or any(not r > 0 for r in self.dr_reference):
                 raise PatrolError(f"config: dr_reference must be {n} numbers > 0, one per model")
         if self.distill_when not in ("after-first-capture", "belief", "always"):
@@ -213,6 +217,18 @@ class TrainConfig:
             raise PatrolError("config: lr and clip_eps must be > 0")
         return self
 
+    @property
+    def model_names(self) -> list[str]:
+        """The game's attacker models: ``models``, or every registered one."""
+        from patrolrl.game.attackers import attacker_names
+
+        return list(self.models) if self.models else attacker_names()
+
+    def with_models(self) -> TrainConfig:
+        """This config with its models named (``models=()`` becomes the registered ones), as
+        a run records it: a model registered later changes nothing for the run."""
+        return self if self.models else self.replace(models=tuple(self.model_names))
+
     def replace(self, **changes: Any) -> TrainConfig:
         unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
         if unknown:
@@ -223,6 +239,7 @@ class TrainConfig:
         d = dataclasses.asdict(self)
         d["hidden"] = list(self.hidden)
         d["teachers"] = list(self.teachers)
+        d["models"] = list(self.models)
         if self.attacker_weights is not None:
             d["attacker_weights"] = list(self.attacker_weights)
         if self.dr_reference is not None:
@@ -244,6 +261,12 @@ class TrainConfig:
             if isinstance(data["teachers"], str) or not isinstance(data["teachers"], list | tuple):
                 raise PatrolError(f"{source}: teachers must be a list of run directories")
             data["teachers"] = tuple(str(t) for t in data["teachers"])
+        if "models" in data:
+            if isinstance(data["models"], str):
+                data["models"] = [m for m in data["models"].split(",") if m.strip()]
+            if not isinstance(data["models"], list | tuple):
+                raise PatrolError(f"{source}: models must be a list of attacker model names")
+            data["models"] = tuple(str(m).strip().upper() for m in data["models"])
         for key in ("attacker_weights", "dr_reference"):
             if data.get(key) is not None:
                 data[key] = tuple(float(w) for w in data[key])

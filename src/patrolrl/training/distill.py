@@ -88,7 +88,7 @@ def load_teachers(
     """The teachers named by ``paths``, checked against the student's instance and game."""
     from patrolrl.training.policy import load_trained
 
-    names = attacker_names()
+    names = list(env_params.models.names)
     policies: list[TrainedPolicy | None] = [None] * len(names)
     for run_dir in teacher_dirs(paths):
         p = load_trained(run_dir)

@@ -22,7 +22,6 @@ from rich.progress import TextColumn
 
 from patrolrl.errors import PatrolError
 from patrolrl.exported import cached_update
-from patrolrl.game.attackers import attacker_names
 from patrolrl.game.env import stack_params
 from patrolrl.instances import Instance
 from patrolrl.progress import progress_bar
@@ -73,6 +72,7 @@ def train_group(
     already holds a final policy are not trained again.
     """
     out_dir = Path(out_dir)
+    configs = {name: c.with_models() for name, c in configs.items()}
     for name, config in configs.items():
         check_same_run(out_dir / name, config)
     if all((out_dir / n / POLICY).exists() for n in configs):
@@ -83,7 +83,7 @@ def train_group(
             "a group of runs trains on one instance from scratch (no instances, init)"
         )
     names = list(configs)
-    models = attacker_names()
+    models = cfg0.model_names
     drs = [DRSetting.from_config(c) for c in configs.values()]
     settings = stack_settings(drs)
     present = [np.asarray(d.base_weights) > 0 for d in drs]

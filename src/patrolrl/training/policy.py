@@ -16,6 +16,7 @@ from typing import Any
 import jax
 
 from patrolrl.errors import PatrolError
+from patrolrl.game.attackers import SPEC_MODELS
 from patrolrl.game.types import EnvParams
 from patrolrl.instances import Instance, load_instance_json
 from patrolrl.training.checkpoint import load_tree
@@ -37,6 +38,8 @@ def read_run(run_dir: str | Path) -> tuple[TrainConfig, Instance]:
     except json.JSONDecodeError as exc:
         raise PatrolError(f"{cfg_path}: not valid JSON ({exc.msg})") from None
     settings = dict(data.get("config", {}))
+    # Runs saved before the config named its models played the six of SPEC section 3.
+    settings.setdefault("models", list(SPEC_MODELS))
     if settings.get("policy") == "gnn":
         # Graph networks saved before these settings existed played raw features through
         # a readout without the current vertex.
@@ -61,7 +64,7 @@ def check_same_run(run_dir: str | Path, config: TrainConfig) -> None:
     if not (run_dir / "config.json").exists():
         return
     saved, _ = read_run(run_dir)
-    mine, theirs = config.to_dict(), saved.to_dict()
+    mine, theirs = config.with_models().to_dict(), saved.to_dict()
     for d in (mine, theirs):
         d["teachers"] = [Path(t).name for t in d["teachers"]]
     for key in sorted(mine):

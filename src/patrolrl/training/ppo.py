@@ -28,7 +28,6 @@ from flax import struct
 from flax.training.train_state import TrainState
 
 from patrolrl.errors import PatrolError
-from patrolrl.game.attackers import attacker_names
 from patrolrl.game.env import attacker_weights, make_params, stack_params
 from patrolrl.game.graph_obs import graph_feature_names
 from patrolrl.game.types import EnvParams, EnvState, ObsConfig
@@ -64,10 +63,11 @@ class DRSetting:
     @staticmethod
     def from_config(config: TrainConfig) -> DRSetting:
         spec: Any = config.attacker
+        models = config.model_names
         if config.attacker_weights is not None:
             names = [a.strip() for a in config.attacker.split(",")]
             if config.attacker.lower() in ("dr", "all"):
-                names = attacker_names()
+                names = models
             if len(names) != len(config.attacker_weights):
                 raise PatrolError(
                     f"config: {len(config.attacker_weights)} attacker_weights "
@@ -75,13 +75,13 @@ class DRSetting:
                 )
             spec = dict(zip(names, config.attacker_weights, strict=True))
         return DRSetting(
-            base_weights=jnp.asarray(attacker_weights(spec), jnp.float32),
+            base_weights=jnp.asarray(attacker_weights(spec, models), jnp.float32),
             mode=jnp.asarray(DR_MODES[config.dr_mode], jnp.int32),
             per_model_advantages=jnp.asarray(config.per_model_advantages),
             temperature=jnp.asarray(config.adaptive_temperature, jnp.float32),
             floor=jnp.asarray(config.adaptive_floor, jnp.float32),
             reference=jnp.asarray(
-                config.dr_reference or (0.0,) * len(attacker_names()), jnp.float32
+                config.dr_reference or (0.0,) * len(models), jnp.float32
             ),
         )
 
@@ -129,6 +129,7 @@ def obs_config(config: TrainConfig) -> ObsConfig:
         oracle_model=config.oracle_model,
         layout="graph" if config.policy == "gnn" else "flat",
         targets=config.targets,
+        known=tuple(config.model_names),
     )
 
 
@@ -148,6 +149,7 @@ def env_params_for(
         obs=obs_config(config),
         pad_to=pad_to,
         pad_deadlines_to=pad_deadlines_to,
+        models=config.model_names,
     )
 
 
@@ -618,7 +620,7 @@ def make_train(
 
 def graph_features(config: TrainConfig) -> int:
     """The graph network's features per vertex under the config's observation blocks."""
-    return len(graph_feature_names(obs_config(config)))
+    return len(graph_feature_names(obs_config(config), config.model_names))
 
 
 def obs_normalizer(config: TrainConfig) -> ObsNormalizer:

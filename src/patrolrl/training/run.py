@@ -23,7 +23,6 @@ from rich.progress import TextColumn
 from patrolrl.errors import PatrolError
 from patrolrl.exported import cached_update, tree_digest
 from patrolrl.fileio import atomic_write_text
-from patrolrl.game.attackers import attacker_names
 from patrolrl.game.types import EnvParams
 from patrolrl.instances import Instance
 from patrolrl.progress import progress_bar
@@ -173,8 +172,8 @@ def train_run(
         raise PatrolError(
             f"--out: {run_dir} already holds a run; use --resume {run_dir} or another --out"
         )
-    config.validate()
-    models = model_names or attacker_names()
+    config = config.with_models().validate()
+    models = model_names or config.model_names
     dr = dr or DRSetting.from_config(config)
     present = np.asarray(dr.base_weights) > 0
     env_params = env_params if env_params is not None else training_params(config, instance)
