@@ -149,6 +149,8 @@ def test_table1_skips_parts_and_resumes_its_evaluation_from_each_rows_cells(tmp_
     assert not (tmp_path / "runs" / "DR-PPO-distilled").exists()
     saved = json.loads((tmp_path / "run.json").read_text())
     assert saved["skipped"] == sorted(skip) and "best_responses" not in saved["stage_seconds"]
+    # The steps that ran are the budget's; the base config's total_steps never runs.
+    assert saved["budget"]["specialist_steps"] == 8192 and "total_steps" not in saved["config"]
     # The specialists read DR-PPO's blocks; the paper's DR row does not.
     spec, _ = read_run(tmp_path / "runs" / "PPO-MIA")
     uniform, _ = read_run(tmp_path / "runs" / "DR-PPO-uniform")

@@ -109,6 +109,13 @@ def br_config(budget: dict[str, int], seed: int) -> AttackerConfig:
     return cfg
 
 
+def recorded_config(config: TrainConfig) -> dict[str, Any]:
+    """The base config as ``run.json`` records it. Its ``total_steps`` is left out: no row
+    trains for it, since each group's steps come from the budget (``run.json``'s
+    ``budget``), which is what ran."""
+    return {k: v for k, v in config.to_dict().items() if k != "total_steps"}
+
+
 def reproduce_one(
     out: Path,
     instance: Instance,
@@ -241,7 +248,7 @@ def reproduce_one(
         out,
         instance=instance.name,
         budget=budget,
-        config=config.to_dict(),
+        config=recorded_config(config),
         dr_variants=DR_VARIANTS,
         recommended_dr=RECOMMENDED_DR,
         skipped=sorted(skip),
@@ -324,7 +331,7 @@ def reproduce_table1(
                     "budget": budget,
                     "skipped": sorted(skipped),
                     "specialist_obs": specialist_obs,
-                    "config": cfg.to_dict(),
+                    "config": recorded_config(cfg),
                     "machine": machine_info(),
                     **summary,
                     "per_instance_seconds": {
