@@ -8,6 +8,7 @@ from patrolrl.game.attackers import (
     attacker_names,
     attacker_set,
     register_attacker,
+    unregister_attacker,
 )
 from patrolrl.game.env import (
     attacker_weights,
@@ -45,5 +46,6 @@ __all__ = [
     "step",
     "step_autoreset",
     "transition",
+    "unregister_attacker",
     "with_attacker",
 ]

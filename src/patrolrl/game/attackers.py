@@ -70,16 +70,31 @@ def register_attacker(
     that the belief filter knows its odds; a deterministic model needs none.
     """
 
+    name = name.strip().upper()
+
     def deco(fn: AttackerFn) -> AttackerFn:
         if name in _REGISTRY:
             raise ValueError(f"attacker {name!r} is already registered")
+        doc = (fn.__doc__ or "").strip().splitlines()
+        _DESCRIPTIONS[name] = description or (doc[0] if doc else name)
         _REGISTRY[name] = fn
-        _DESCRIPTIONS[name] = description or (fn.__doc__ or "").strip().splitlines()[0]
         if distribution is not None:
             _DISTRIBUTIONS[name] = distribution
         return fn
 
     return deco
+
+
+def unregister_attacker(name: str) -> None:
+    """Remove model ``name`` from the registry (to register an edited version under the
+    same name). Games and runs made before keep the model they hold."""
+    key = name.strip().upper()
+    if key in SPEC_MODELS:
+        raise PatrolError(f"attacker {key} is one of the six models of the game; it stays")
+    if key not in _REGISTRY:
+        raise PatrolError(f"attacker {name!r} is not registered")
+    for table in (_REGISTRY, _DESCRIPTIONS, _DISTRIBUTIONS):
+        table.pop(key, None)
 
 
 def attacker_names() -> list[str]:

@@ -40,7 +40,7 @@ import numpy as np
 from pettingzoo import ParallelEnv
 
 from patrolrl.adversaries.env import attacker_view
-from patrolrl.game.attackers import attacker_names, attacker_observation_size
+from patrolrl.game.attackers import attacker_observation_size
 from patrolrl.game.env import attack_pending, make_params, reset, start_attack, step
 from patrolrl.game.types import EnvParams, EnvState
 from patrolrl.gym_env import env_instance, env_obs_config
@@ -109,7 +109,7 @@ class PatrolParallelEnv(ParallelEnv):
         self._actions = {a: gym.spaces.Discrete(k) for a in self.possible_agents}
         size = self.params.observation_size + attacker_observation_size(k) + k + 1
         self.state_space = gym.spaces.Box(-np.inf, np.inf, (size,), np.float32)
-        self._slot = len(attacker_names())
+        self._slot = self.params.num_models
         self._key: jax.Array | None = None
         self.game_state: EnvState | None = None
         self._obs: dict[str, Any] | None = None
