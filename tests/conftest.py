@@ -16,8 +16,10 @@ from patrolrl.instances import make_instance
 # One compiled transition serves every test (params are an argument, not a constant).
 jit_transition = jax.jit(transition)
 
-SHARED = Path(__file__).resolve().parents[2] / "shared"
+# Exact games and reference maps, kept with the tests so that a fresh clone runs all of them.
+SHARED = Path(__file__).resolve().parent / "data"
 TRACES = sorted((SHARED / "traces").glob("*.json"))
+assert TRACES, f"no traces in {SHARED / 'traces'}"
 
 
 def line(

@@ -69,7 +69,7 @@ def test_rgb_render():
 
 
 def test_stable_baselines3_runs_unchanged():
-    sb3 = pytest.importorskip("stable_baselines3")
+    import stable_baselines3 as sb3
     from stable_baselines3.common.env_util import make_vec_env
 
     venv = make_vec_env("patrolrl/Patrol-v0", n_envs=2, seed=0, env_kwargs={"attacker": "dr"})

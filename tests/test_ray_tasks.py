@@ -4,13 +4,8 @@ from __future__ import annotations
 
 import os
 
-import pytest
-
 from patrolrl.cli.main import main
-
-pytest.importorskip("ray")
-
-from patrolrl.integrations.ray_tasks import map_tasks  # noqa: E402
+from patrolrl.integrations.ray_tasks import map_tasks
 
 
 def _square_or_die(x: int, marker: str) -> int:
