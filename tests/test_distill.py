@@ -15,12 +15,8 @@ from patrolrl.game import make_params, observation, reset
 from patrolrl.game.attackers import attacker_index
 from patrolrl.instances import generate_instance
 from patrolrl.training.config import TrainConfig
-from patrolrl.training.distill import (
-    distill_weight,
-    kl_to_teacher,
-    load_teachers,
-    teacher_log_probs,
-)
+from patrolrl.training.distill import distill_weight, kl_to_teacher, teacher_log_probs
+from patrolrl.training.policy import load_teachers
 from patrolrl.training.ppo import env_params_for
 from patrolrl.training.run import train_run
 

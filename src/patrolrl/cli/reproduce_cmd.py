@@ -5,10 +5,18 @@ from __future__ import annotations
 import shlex
 import sys
 from pathlib import Path
+from typing import Any
 
 import typer
 
-from patrolrl.cli.common import WATCHDOG_HELP, check_positive, stderr, watch
+from patrolrl.cli.common import (
+    PROGRESS_EVERY_HELP,
+    WATCHDOG_HELP,
+    check_positive,
+    stderr,
+    text_progress,
+    watch,
+)
 from patrolrl.errors import PatrolError
 
 app = typer.Typer(help="Reproduce the paper's tables and figures.", no_args_is_help=True)
@@ -28,6 +36,85 @@ def _seeds(text: str, option: str = "--instance-seeds") -> list[int]:
 
 def _command() -> str:
     return "patrolrl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+
+
+def _run_steps(base: Any, total: int) -> int:
+    """The env steps a run of ``base``'s batch trains for a budget of ``total``."""
+    cfg = base.replace(total_steps=total)
+    return int(cfg.num_updates * cfg.batch_size)
+
+
+def _plan(lines: Any, stages: list[Any]) -> None:
+    """Give the progress lines (when on) the experiment's stages."""
+    if lines is not None:
+        lines.plan(stages)
+
+
+def table1_stages(
+    out: Path,
+    seeds: list[int],
+    quick: bool,
+    seed: int,
+    steps: int | None,
+    dr_steps: int | None,
+    episodes: int | None,
+    skip: frozenset[str],
+) -> list[Any]:
+    """The stages of `reproduce table1` (:func:`patrolrl.experiments.table1.reproduce_one`,
+    per instance): its trainings, in their order, then the evaluation."""
+    from patrolrl.experiments.stages import base_config, make_budget
+    from patrolrl.experiments.table1 import BEYOND_PAPER, DR_VARIANTS
+    from patrolrl.experiments.tables import MODELS
+    from patrolrl.training.logger import Stage
+
+    budget = make_budget(quick, steps, dr_steps, episodes)
+    base = base_config(quick, seed, None)
+    plan = []
+    for s in seeds:
+        where = (out if len(seeds) == 1 else out / f"instance_seed_{s}").resolve() / "runs"
+        prefix = "" if len(seeds) == 1 else f"instance seed {s}: "
+
+        def stage(label: str, names: list[str], total: int, prefix=prefix, where=where) -> Any:
+            runs = frozenset(where / n for n in names)
+            return Stage(f"{prefix}{label}", runs, len(names) * _run_steps(base, total))
+
+        specialists = [f"PPO-{m}" for m in MODELS]
+        plan.append(stage("training the specialists", specialists, budget["specialist_steps"]))
+        variants = [n for n in DR_VARIANTS if n not in skip]
+        if variants:
+            plan.append(stage(f"training {', '.join(variants)}", variants, budget["dr_steps"]))
+        for name in BEYOND_PAPER:
+            if name not in skip:
+                plan.append(stage(f"training {name}", [name], budget["beyond_paper_steps"]))
+        label = "evaluation" + ("" if "BR" in skip else ", best responses") + " and figures"
+        plan.append(Stage(f"{prefix}{label}", evaluation=True))
+    return plan
+
+
+def dr_ablation_stages(cfg: Any, out: Path) -> list[Any]:
+    """The stages of `reproduce dr-ablation` (:func:`patrolrl.experiments.dr_ablation.
+    run_instance`, per instance): the specialists and their evaluation, then each variant's
+    run and its evaluation."""
+    from patrolrl.experiments.dr_ablation import _run_name
+    from patrolrl.experiments.tables import MODELS
+    from patrolrl.training.logger import Stage
+
+    base = cfg.base()
+    plan = []
+    for s in cfg.instance_seeds:
+        runs = (out / f"instance_seed_{s}").resolve() / "runs"
+        where = f"instance seed {s}: "
+        specialists = frozenset(runs / f"PPO-{m}" for m in MODELS)
+        spec_steps = len(specialists) * _run_steps(base, cfg.specialist_steps)
+        plan.append(Stage(f"{where}training the specialists", specialists, spec_steps))
+        plan.append(Stage(f"{where}evaluating the specialists", evaluation=True))
+        for variant in cfg.variants:
+            for seed in cfg.seeds:
+                name = _run_name(variant, seed)
+                run_steps = _run_steps(base, cfg.steps)
+                plan.append(Stage(f"{where}training {name}", frozenset([runs / name]), run_steps))
+                plan.append(Stage(f"{where}evaluating {name}", evaluation=True))
+    return plan
 
 
 @app.command("table1")
@@ -73,11 +160,10 @@ def table1(
         "blocks, so rows compare on one footing) or paper (the paper's state).",
     ),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show progress bars."),
+    progress_every: float = typer.Option(30.0, "--progress-every", help=PROGRESS_EVERY_HELP),
     watchdog: float | None = typer.Option(None, "--watchdog", help=WATCHDOG_HELP),
 ) -> None:
     """Table I and II, Fig. 2 and a heatmap: 6 specialists, the DR variants and MI-P."""
-    from patrolrl.experiments.reproduce import reproduce_table1
-
     for value, name in (
         (steps, "--steps"),
         (dr_steps, "--dr-steps"),
@@ -89,30 +175,46 @@ def table1(
     seeds = _seeds(instance_seeds) if instance_seeds is not None else [instance_seed]
     if address is not None and not use_ray:
         raise PatrolError("--address: only with --ray")
+    if specialist_obs not in ("dr", "paper"):
+        raise PatrolError(f"--specialist-obs: {specialist_obs!r} is not one of dr, paper")
+    lines = text_progress(progress and not use_ray, progress_every)
+    from patrolrl.experiments.reproduce import reproduce_table1
+    from patrolrl.experiments.table1 import check_skip
+
+    parts = check_skip([p.strip() for p in skip.split(",") if p.strip()] if skip else ())
+    map_calls = None
     if use_ray:
+        import functools
+
+        from patrolrl.integrations.ray_tasks import map_tasks
         from patrolrl.integrations.ray_tune import require_ray
 
         require_ray()  # the tasks retry a lost worker; the watchdog watches in-process work
+        map_calls = functools.partial(map_tasks, address=address)
     else:
         watch(watchdog)  # a restart reruns the same command, which resumes
     try:
-        res = reproduce_table1(
-            out,
-            vertices,
-            seeds,
-            steps,
-            dr_steps,
-            episodes,
-            quick,
-            seed,
-            show_progress=progress,
-            command=_command(),
-            br_steps=br_steps,
-            use_ray=use_ray,
-            ray_address=address,
-            skip=[p.strip() for p in skip.split(",") if p.strip()] if skip else (),
-            specialist_obs=specialist_obs,
-        )
+        with lines as reporter:
+            _plan(
+                reporter,
+                table1_stages(out, seeds, quick, seed, steps, dr_steps, episodes, parts),
+            )
+            res = reproduce_table1(
+                out,
+                vertices,
+                seeds,
+                steps,
+                dr_steps,
+                episodes,
+                quick,
+                seed,
+                show_progress=progress,
+                command=_command(),
+                br_steps=br_steps,
+                map_calls=map_calls,
+                skip=sorted(parts),
+                specialist_obs=specialist_obs,
+            )
     except KeyboardInterrupt:
         stderr("interrupted: finished trainings are kept; rerun the same command to continue")
         raise typer.Exit(130) from None
@@ -134,27 +236,40 @@ def ablation(
     seed: int = typer.Option(0, "--seed", help="Seed of training and evaluation."),
     quick: bool = typer.Option(False, "--quick", help="A tiny budget: a smoke test."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show progress bars."),
+    progress_every: float = typer.Option(30.0, "--progress-every", help=PROGRESS_EVERY_HELP),
     watchdog: float | None = typer.Option(None, "--watchdog", help=WATCHDOG_HELP),
 ) -> None:
     """The state ablation (Fig. 3 and 4): full state, no history, no idleness; vs MIA and PA."""
-    from patrolrl.experiments.reproduce import reproduce_ablation
-
     for value, name in ((steps, "--steps"), (episodes, "--episodes")):
         if value is not None:
             check_positive(value, name)
+    lines = text_progress(progress, progress_every)
     watch(watchdog)  # a restart reruns the same command, which resumes
+    from patrolrl.experiments.reproduce import ABLATIONS, reproduce_ablation
+    from patrolrl.experiments.stages import base_config, make_budget
+    from patrolrl.training.logger import Stage
+
+    base = base_config(quick, seed, None)
+    per_run = _run_steps(base, make_budget(quick, steps, None, episodes)["specialist_steps"])
+    plan = []
+    for state in ABLATIONS:
+        runs = frozenset((out / "runs" / f"{a}-{state}").resolve() for a in ("MIA", "PA"))
+        plan.append(Stage(f"training {state} (MIA, PA)", runs, len(runs) * per_run))
+        plan.append(Stage(f"evaluating {state}", evaluation=True))
     try:
-        run = reproduce_ablation(
-            out,
-            vertices,
-            instance_seed,
-            steps=steps,
-            episodes=episodes,
-            quick=quick,
-            seed=seed,
-            show_progress=progress,
-            command=_command(),
-        )
+        with lines as reporter:
+            _plan(reporter, plan)
+            run = reproduce_ablation(
+                out,
+                vertices,
+                instance_seed,
+                steps=steps,
+                episodes=episodes,
+                quick=quick,
+                seed=seed,
+                show_progress=progress,
+                command=_command(),
+            )
     except KeyboardInterrupt:
         stderr("interrupted: finished trainings are kept; rerun the same command to continue")
         raise typer.Exit(130) from None
@@ -178,6 +293,7 @@ def dr_ablation(
     vertices: int = typer.Option(10, "--vertices", help="Vertices of the generated instances."),
     quick: bool = typer.Option(False, "--quick", help="A smoke-test network batch."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show progress bars."),
+    progress_every: float = typer.Option(30.0, "--progress-every", help=PROGRESS_EVERY_HELP),
     watchdog: float | None = typer.Option(None, "--watchdog", help=WATCHDOG_HELP),
 ) -> None:
     """The DR ablation: every DR variant at one budget, scored by its worst normalized return.
@@ -189,14 +305,15 @@ def dr_ablation(
     dr_ablation.md (mean, worst and min normalized, mean ± sd over runs, best first) and
     per-model learning curves; running it again resumes.
     """
-    from patrolrl.experiments.dr_ablation import AblationConfig, run_dr_ablation
-
     for value, name in (
         (steps, "--steps"),
         (specialist_steps, "--specialist-steps"),
         (episodes, "--episodes"),
     ):
         check_positive(value, name)
+    lines = text_progress(progress, progress_every)
+    from patrolrl.experiments.dr_ablation import AblationConfig, run_dr_ablation
+
     cfg = AblationConfig(
         instance_seeds=tuple(_seeds(instance_seeds)),
         seeds=tuple(_seeds(seeds, "--seeds")),
@@ -209,7 +326,9 @@ def dr_ablation(
     )
     watch(watchdog)  # a restart reruns the same command, which resumes
     try:
-        run = run_dr_ablation(cfg, out, show_progress=progress, command=_command())
+        with lines as reporter:
+            _plan(reporter, dr_ablation_stages(cfg, out))
+            run = run_dr_ablation(cfg, out, show_progress=progress, command=_command())
     except KeyboardInterrupt:
         stderr("interrupted: finished trainings are kept; rerun the same command to continue")
         raise typer.Exit(130) from None

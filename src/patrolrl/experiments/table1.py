@@ -18,7 +18,7 @@ import dataclasses
 import json
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -75,6 +75,9 @@ BEYOND_PAPER: dict[str, dict[str, Any]] = {
 
 
 RECOMMENDED_DR = "DR-PPO-belief"
+
+# Runs a function over a list of argument tuples, returning the results in order.
+MapCalls = Callable[[Callable[..., Any], list[tuple[Any, ...]]], Sequence[Any]]
 
 
 # The specialists' observation (`--specialist-obs`): the paper's state, or the optional blocks
@@ -272,15 +275,16 @@ def reproduce_table1(
     show_progress: bool = True,
     command: str | None = None,
     br_steps: int | None = None,
-    use_ray: bool = False,
-    ray_address: str | None = None,
+    map_calls: MapCalls | None = None,
     skip: Sequence[str] = (),
     specialist_obs: str = "dr",
 ) -> dict[str, Any]:
     """Table I, Table II and the figures on one or several generated instances.
 
-    With ``use_ray``, each instance is a Ray task (:mod:`patrolrl.integrations.ray_tasks`),
-    on a local Ray or the cluster at ``ray_address``.
+    Each instance is one call of :func:`reproduce_one`; ``map_calls(fn, calls)`` runs them
+    and returns their results in order (by default one after the other, here; ``patrolrl
+    reproduce --ray`` passes :func:`patrolrl.integrations.ray_tasks.map_tasks`, which makes
+    each a Ray task). Progress bars show only for calls run here.
     """
     out = Path(out)
     skipped = check_skip(skip)
@@ -305,16 +309,14 @@ def reproduce_table1(
                 budget,
                 cfg,
                 seed,
-                show_progress and not use_ray,
+                show_progress and map_calls is None,
                 command,
                 skipped,
                 specialist_obs,
             )
         )
-    if use_ray:
-        from patrolrl.integrations.ray_tasks import map_tasks
-
-        done = map_tasks(reproduce_one, calls, address=ray_address)
+    if map_calls is not None:
+        done = list(map_calls(reproduce_one, calls))
     else:
         done = [reproduce_one(*args) for args in calls]
     results = dict(zip(instance_seeds, done, strict=True))

@@ -7,13 +7,9 @@ shipped graph network), or a training run directory (a learned policy).
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
-from typing import Any
 
 from patrolrl.errors import PatrolError
-from patrolrl.game.types import ObsConfig
-from patrolrl.instances import Instance
-from patrolrl.patrollers.base import Apply, Patroller, as_apply
+from patrolrl.patrollers.base import Apply, Patroller, PatrollerSpec, as_apply
 from patrolrl.patrollers.baselines import max_idleness_patroller, random_patroller
 
 BASELINES: dict[str, Patroller] = {"mip": max_idleness_patroller, "random": random_patroller}
@@ -31,22 +27,6 @@ __all__ = [
 ]
 
 
-@dataclass(frozen=True)
-class PatrollerSpec:
-    """A resolved patroller: its display name, its ``act`` function, and, for a learned one,
-    the observation layout it was trained on (None: any layout), its training instance, and
-    the shared ``apply`` with its parameters as data (``policy``), so that batched play of
-    all policies of one shape compiles once."""
-
-    name: str
-    act: Patroller
-    obs: ObsConfig | None = None
-    observation_size: int | None = None
-    instance: Instance | None = None
-    apply: Apply | None = None
-    policy: Any = None
-
-
 def get_patroller(name: str | os.PathLike[str], greedy: bool = False) -> PatrollerSpec:
     """Resolve ``mip``, ``random``, ``pretrained`` (the shipped graph network), a training
     run directory or a mixture directory."""
@@ -55,7 +35,7 @@ def get_patroller(name: str | os.PathLike[str], greedy: bool = False) -> Patroll
         return PatrollerSpec(DISPLAY_NAMES[text.lower()], BASELINES[text.lower()])
     if text.lower() == "pretrained":
         from patrolrl.patrollers.learned import load_patroller
-        from patrolrl.patrollers.pretrained import resolve_run
+        from patrolrl.training.policy import resolve_run
 
         return load_patroller(resolve_run(text), greedy=greedy)
     if os.path.isdir(text):

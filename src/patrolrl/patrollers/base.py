@@ -14,11 +14,13 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 import jax
 
-from patrolrl.game.types import EnvParams, EnvState
+from patrolrl.game.types import EnvParams, EnvState, ObsConfig
+from patrolrl.instances import Instance
 
 
 class Patroller(Protocol):
@@ -47,3 +49,19 @@ def as_apply(patroller: Any) -> tuple[Apply, Any]:
         return apply, patroller.policy
     act = getattr(patroller, "act", patroller)
     return stateless_apply(act), None
+
+
+@dataclass(frozen=True)
+class PatrollerSpec:
+    """A resolved patroller: its display name, its ``act`` function, and, for a learned one,
+    the observation layout it was trained on (None: any layout), its training instance, and
+    the shared ``apply`` with its parameters as data (``policy``), so that batched play of
+    all policies of one shape compiles once."""
+
+    name: str
+    act: Patroller
+    obs: ObsConfig | None = None
+    observation_size: int | None = None
+    instance: Instance | None = None
+    apply: Apply | None = None
+    policy: Any = None

@@ -105,7 +105,7 @@ def load_patroller(run_dir: str | os.PathLike[str], greedy: bool = False):
     """A :class:`~patrolrl.patrollers.PatrollerSpec` for the run's policy: an MLP, a GRU
     (whose ``apply`` carries a memory: see :func:`memory_size`) or a graph network (which
     plays any instance, so its spec has no observation size)."""
-    from patrolrl.patrollers import PatrollerSpec
+    from patrolrl.patrollers.base import PatrollerSpec
     from patrolrl.training.ppo import graph_features, obs_config, obs_normalizer
 
     config, instance, env_params, tree, _ = _load(run_dir)

@@ -58,7 +58,7 @@ def write_mixture(path: str | os.PathLike[str], members: list[Path], weights: An
 
 def load_mixture(path: str | os.PathLike[str], greedy: bool = False):
     """The :class:`~patrolrl.patrollers.PatrollerSpec` of the mixture directory ``path``."""
-    from patrolrl.patrollers import PatrollerSpec
+    from patrolrl.patrollers.base import PatrollerSpec
     from patrolrl.patrollers.learned import load_patroller, memory_size
 
     path = Path(path)

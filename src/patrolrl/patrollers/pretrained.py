@@ -1,4 +1,5 @@
-"""The pretrained graph-network patroller shipped in the package, and resolving run names.
+"""The pretrained graph-network patroller shipped in the package, and resolving run names
+(which live with run folders, in :mod:`patrolrl.training.policy`).
 
 ``pretrained`` names it wherever a patroller or a run is taken (``--patroller pretrained``,
 ``--init pretrained``). It is an ordinary run directory (``config.json``, ``instance.json``,
@@ -8,30 +9,6 @@ records the command, the commit and the wall time. A graph network plays any ins
 
 from __future__ import annotations
 
-import os
-from importlib import resources
-from pathlib import Path
+from patrolrl.training.policy import PRETRAINED, pretrained_dir, resolve_run
 
-from patrolrl.errors import PatrolError
-
-PRETRAINED = "pretrained"
-
-
-def pretrained_dir() -> Path:
-    """The shipped run directory (it holds a policy once ``scripts/train_pretrained.py`` has
-    written one into the source tree)."""
-    return Path(str(resources.files("patrolrl.patrollers") / "pretrained_gnn"))
-
-
-def resolve_run(name: str | os.PathLike[str]) -> Path:
-    """The run directory ``name`` stands for: ``pretrained``'s, or ``name`` itself."""
-    text = os.fspath(name)
-    if text.lower() == PRETRAINED:
-        folder = pretrained_dir()
-        if not (folder / "policy.msgpack").exists():
-            raise PatrolError(
-                "pretrained: this install has no pretrained patroller; run "
-                "scripts/train_pretrained.py from a source checkout"
-            )
-        return folder
-    return Path(text)
+__all__ = ["PRETRAINED", "pretrained_dir", "resolve_run"]

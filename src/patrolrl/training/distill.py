@@ -2,11 +2,11 @@
 that game's attacker model, on the student's own visits (DAgger-style), with a KL loss.
 
 Teachers are trained runs, one per model (a ``table1`` runs folder gives all six), on the
-student's instance. Each teacher reads its own observation layout, computed from the game
-state, so a student with extra observation blocks learns from teachers trained on the
-paper's state. The student never sees the model: only the training signal uses it, to pick
-the teacher. The distillation term applies where the student can know the model
-(``distill_when``):
+student's instance (:func:`patrolrl.training.policy.load_teachers` reads them). Each teacher
+reads its own observation layout, computed from the game state, so a student with extra
+observation blocks learns from teachers trained on the paper's state. The student never
+sees the model: only the training signal uses it, to pick the teacher. The distillation
+term applies where the student can know the model (``distill_when``):
 
 - ``after-first-capture`` (the default): once the game has had a capture. Before it the
   patroller has seen no attack, so it cannot tell its opponent, and imitating then would
@@ -24,91 +24,31 @@ step fills the rest.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass
-from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from patrolrl.errors import PatrolError
-from patrolrl.game.attackers import attacker_names
 from patrolrl.game.env import observation
 from patrolrl.game.types import EnvParams, EnvState
-from patrolrl.instances import Instance
-
-if TYPE_CHECKING:  # the policy module imports the trainer, which imports this one
-    from patrolrl.training.policy import TrainedPolicy
 
 DISTILL_WHEN = ("after-first-capture", "belief", "always")
 
 
 @dataclass(frozen=True)
 class Teachers:
-    """One trained policy per attacker model (None where a model has no teacher)."""
+    """One trained policy per attacker model (None where a model has no teacher): each a
+    :class:`~patrolrl.training.policy.TrainedPolicy`, read by
+    :func:`~patrolrl.training.policy.load_teachers`."""
 
-    policies: tuple[TrainedPolicy | None, ...]
+    policies: tuple[Any, ...]
 
     @property
     def present(self) -> np.ndarray:
         return np.array([p is not None for p in self.policies])
-
-
-def teacher_dirs(paths: Sequence[str | Path]) -> list[Path]:
-    """Run directories named by ``paths``: each is a run, or a folder of runs (such as a
-    ``table1`` runs folder), of which the single-model runs are taken."""
-    found: list[Path] = []
-    for path in map(Path, paths):
-        if (path / "config.json").exists():
-            found.append(path)
-        elif path.is_dir():
-            models = set(attacker_names())
-            for sub in sorted(path.iterdir()):
-                if (sub / "config.json").exists() and _model_of(sub) in models:
-                    found.append(sub)
-        else:
-            raise PatrolError(f"--teachers: {path}: no such run directory")
-    if not found:
-        raise PatrolError(f"--teachers: no single-model runs under {', '.join(map(str, paths))}")
-    return found
-
-
-def _model_of(run_dir: Path) -> str:
-    """The attacker setting a run was trained against, read as every run is read."""
-    from patrolrl.training.policy import read_run
-
-    return read_run(run_dir)[0].attacker.upper()
-
-
-def load_teachers(
-    paths: Sequence[str | Path], instance: Instance, env_params: EnvParams
-) -> Teachers:
-    """The teachers named by ``paths``, checked against the student's instance and game."""
-    from patrolrl.training.policy import load_trained
-
-    names = list(env_params.models.names)
-    policies: list[TrainedPolicy | None] = [None] * len(names)
-    for run_dir in teacher_dirs(paths):
-        p = load_trained(run_dir)
-        model = p.config.attacker.upper()
-        if model not in names:
-            raise PatrolError(
-                f"--teachers: {run_dir} was trained against {p.config.attacker!r}; "
-                "a teacher must be a single-model specialist"
-            )
-        if policies[names.index(model)] is not None:
-            raise PatrolError(f"--teachers: two teachers for {model}")
-        if p.instance != instance:
-            raise PatrolError(
-                f"--teachers: {run_dir} was trained on {p.instance.name}, "
-                f"not on the student's instance {instance.name}"
-            )
-        if p.env_params.obs.belief and not env_params.obs.belief:
-            raise PatrolError(f"--teachers: {run_dir} reads the belief block; give --belief")
-        policies[names.index(model)] = p
-    return Teachers(tuple(policies))
 
 
 def teacher_log_probs(

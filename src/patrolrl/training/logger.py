@@ -1,16 +1,27 @@
-"""Training metrics: one CSV row per update, mirrored to TensorBoard event files.
+"""Training metrics: one CSV row per update, mirrored to TensorBoard event files; and plain
+progress lines where no progress bar shows.
 
 Per-model metrics are arrays over attacker models; they become columns such as
 ``return/MIA``. On resume, rows past the checkpoint are dropped so the CSV stays consistent.
+
+:class:`TextProgress` prints a line every few seconds (steps, steps/s, return, ETA) for the
+runs being logged and the evaluations being played, for logs without a terminal (nohup, CI,
+a batch job), where the rich bar is silent. The command line turns it on
+(:func:`text_progress_lines`); a library user who wants it does the same.
 """
 
 from __future__ import annotations
 
 import csv
+import json
 import math
 import sys
+import time
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 import numpy as np
 
@@ -87,11 +98,203 @@ def _summary_writer_class():
     return SummaryWriter
 
 
+def duration(seconds: float) -> str:
+    """``seconds`` as ``1h05m``, ``3m20s`` or ``42s``."""
+    s = max(0, int(round(seconds)))
+    if s >= 3600:
+        return f"{s // 3600}h{s % 3600 // 60:02d}m"
+    if s >= 60:
+        return f"{s // 60}m{s % 60:02d}s"
+    return f"{s}s"
+
+
+@dataclass
+class Stage:
+    """One stage of an experiment's plan (:meth:`TextProgress.plan`): a training of the runs
+    ``runs`` (their directories) of ``steps`` env steps in all, or (``evaluation``) games."""
+
+    label: str
+    runs: frozenset[Path] = frozenset()
+    steps: int = 0
+    evaluation: bool = False
+
+    def left(self) -> int:
+        """Its steps, or 0 once every run of it has finished (written its policy)."""
+        if self.runs and all((r / "policy.msgpack").exists() for r in self.runs):
+            return 0
+        return self.steps
+
+
+@dataclass
+class _Run:
+    label: str
+    total: int
+    start: int
+    steps: int
+    mean_return: float = math.nan
+
+
+@dataclass
+class TextProgress:
+    """Plain progress lines on ``stream`` (default: the current stderr), at most one every
+    ``every`` seconds: for the runs being trained (:meth:`start_run`, :meth:`update_run`,
+    :meth:`end_run`; a group of runs trained together is one line) and for evaluations
+    (:meth:`task`). With a :meth:`plan` of stages, the lines say which stage of how many and
+    the time left for the trainings of the stages to come."""
+
+    every: float = 30.0
+    stream: TextIO | None = None
+    clock: Callable[[], float] = time.monotonic
+    runs: dict[Path, _Run] = field(default_factory=dict)
+    stages: list[Stage] = field(default_factory=list)
+    stage: int = -1
+    _last: float = field(default=0.0)
+    _t0: float | None = None  # the first update of the runs now trained (after compiling)
+    _steps0: int = 0
+    _rate: float | None = None  # the last measured training rate, steps/s, for later stages
+
+    def __post_init__(self) -> None:
+        self._last = self.clock()
+
+    def emit(self, line: str) -> None:
+        print(line, file=self.stream if self.stream is not None else sys.stderr, flush=True)
+
+    # ------------------------------------------------------------------ stages
+    def plan(self, stages: Sequence[Stage]) -> None:
+        """The stages an experiment will run, in order; runs and evaluations move it on."""
+        self.stages, self.stage = list(stages), -1
+
+    def _enter(self, index: int) -> None:
+        if index <= self.stage:
+            return
+        self.stage = index
+        s = self.stages[index]
+        left = sum(st.left() for st in self.stages[index:])
+        if left and self._rate:
+            eta = f"; trainings left: {left:,} steps, about {duration(left / self._rate)}"
+        elif left:
+            eta = f"; trainings left: {left:,} steps"
+        else:
+            eta = "; no training left"
+        self.emit(f"stage {index + 1} of {len(self.stages)}: {s.label}{eta}")
+
+    def _prefix(self) -> str:
+        if 0 <= self.stage < len(self.stages):
+            return f"stage {self.stage + 1} of {len(self.stages)}, "
+        return ""
+
+    # ------------------------------------------------------------------ training runs
+    def start_run(self, run_dir: Path, total: int, done: int = 0) -> None:
+        key = Path(run_dir).resolve()
+        for i, s in enumerate(self.stages):
+            if key in s.runs and i > self.stage:
+                self._enter(i)
+                break
+        if not self.runs:
+            self._t0 = None
+        self.runs[key] = _Run(Path(run_dir).name, total, done, done)
+
+    def update_run(self, run_dir: Path, steps: int, mean_return: float) -> None:
+        run = self.runs.get(Path(run_dir).resolve())
+        if run is None:
+            return
+        run.steps, run.mean_return = steps, mean_return
+        now = self.clock()
+        done = sum(r.steps for r in self.runs.values())
+        if self._t0 is None:
+            self._t0, self._steps0 = now, done
+            return
+        if now - self._last < self.every:
+            return
+        self._last = now
+        total = sum(r.total for r in self.runs.values())
+        rate = (done - self._steps0) / max(now - self._t0, 1e-9)
+        if rate > 0:
+            self._rate = rate
+        returns = [r.mean_return for r in self.runs.values() if not math.isnan(r.mean_return)]
+        if len(self.runs) == 1:
+            label = run.label
+            ret = f"return {returns[0]:.2f}" if returns else "return -"
+        else:
+            label = f"{len(self.runs)} runs"
+            ret = f"lowest return {min(returns):.2f}" if returns else "return -"
+        eta = f"ETA {duration((total - done) / rate)}" if rate > 0 else "ETA -"
+        line = (
+            f"{self._prefix()}training {label}: {done:,} of {total:,} steps "
+            f"({100 * done / max(total, 1):.0f}%), {rate:,.0f} steps/s, {ret}, {eta}"
+        )
+        if self.stages and 0 <= self.stage < len(self.stages) and rate > 0:
+            later = sum(s.left() for s in self.stages[self.stage + 1 :])
+            if later:
+                line += f"; all trainings {duration((total - done + later) / rate)}"
+        self.emit(line)
+
+    def end_run(self, run_dir: Path) -> None:
+        self.runs.pop(Path(run_dir).resolve(), None)
+
+    # ------------------------------------------------------------------ other work
+    def task(self, label: str, done: int, total: int, unit: str, started: float) -> None:
+        """``done`` of ``total`` ``unit`` of the work ``label`` begun at ``started``
+        (:attr:`clock` time); an evaluation also moves the plan to its next evaluation."""
+        if self.stages and not (
+            0 <= self.stage < len(self.stages) and self.stages[self.stage].evaluation
+        ):
+            for i in range(self.stage + 1, len(self.stages)):
+                if self.stages[i].evaluation:
+                    self._enter(i)
+                    break
+        now = self.clock()
+        if now - self._last < self.every:
+            return
+        self._last = now
+        elapsed = now - started
+        line = f"{self._prefix()}{label}: {done:,} of {total:,} {unit}, {duration(elapsed)}"
+        if 0 < done < total:
+            line += f", ETA {duration(elapsed * (total - done) / done)}"
+        self.emit(line)
+
+
+_ACTIVE: list[TextProgress] = []
+
+
+def active_progress() -> TextProgress | None:
+    """The :class:`TextProgress` turned on by :func:`text_progress_lines`, if any."""
+    return _ACTIVE[-1] if _ACTIVE else None
+
+
+@contextmanager
+def text_progress_lines(
+    every: float = 30.0, stream: TextIO | None = None
+) -> Iterator[TextProgress]:
+    """Turn on plain progress lines (:class:`TextProgress`) for the trainings and evaluations
+    run inside."""
+    reporter = TextProgress(every, stream)
+    _ACTIVE.append(reporter)
+    try:
+        yield reporter
+    finally:
+        _ACTIVE.remove(reporter)
+
+
+def _run_total(run_dir: Path) -> int | None:
+    """The env steps the run in ``run_dir`` trains (per its ``config.json``), if it says."""
+    from patrolrl.training.config import TrainConfig
+
+    try:
+        cfg = json.loads((run_dir / "config.json").read_text())["config"]
+        keys = ("total_steps", "num_envs", "num_steps")
+        c = TrainConfig(**{k: int(cfg[k]) for k in keys})
+        return int(c.num_updates * c.batch_size)
+    except (OSError, KeyError, ValueError, TypeError):
+        return None
+
+
 class MetricsLogger:
     def __init__(
         self, run_dir: Path, models: list[str], present: np.ndarray, resume_steps: int | None
     ):
         self.models, self.present = models, present
+        self.run_dir = run_dir
         self.path = run_dir / "metrics.csv"
         self.fields = [
             c for c in columns(models) if "/" not in c or present[models.index(c.split("/")[1])]
@@ -111,8 +314,20 @@ class MetricsLogger:
             self.tb = SummaryWriter(str(run_dir / "tb"))
         except ImportError:  # pragma: no cover - tensorboardX is a dependency
             self.tb = None
+        self.progress = active_progress()
+        if self.progress is not None:
+            total = _run_total(run_dir)
+            if total is None:
+                self.progress = None
+            else:
+                done = int(float(rows[-1]["env_steps"])) if rows else 0
+                self.progress.start_run(run_dir, total, done)
 
     def log(self, row: dict[str, float]) -> None:
+        if self.progress is not None:
+            self.progress.update_run(
+                self.run_dir, int(row["env_steps"]), float(row.get("mean_return", math.nan))
+            )
         self.writer.writerow(row)
         if self.tb is not None:
             step = int(row["env_steps"])
@@ -126,6 +341,9 @@ class MetricsLogger:
             self.tb.flush()
 
     def close(self) -> None:
+        if self.progress is not None:
+            self.progress.end_run(self.run_dir)
+            self.progress = None
         self.flush()
         self.fh.close()
         if self.tb is not None:

@@ -3,12 +3,15 @@
 :func:`read_run` gives a run's config and instance; :func:`load_trained` also gives its
 policy (the final ``policy.msgpack``, or the latest checkpoint of an unfinished run) and the
 ``logits(net_params, obs_stats, obs)`` function that plays it. Learned patrollers and the
-teachers of distillation both read runs through it.
+teachers of distillation (:func:`load_teachers`) both read runs through it; :func:`resolve_run`
+turns a run's name (``pretrained``, the shipped graph network's) into its folder.
 """
 
 from __future__ import annotations
 
 import json
+import os
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -16,15 +19,38 @@ from typing import Any
 import jax
 
 from patrolrl.errors import PatrolError
-from patrolrl.game.attackers import SPEC_MODELS
+from patrolrl.game.attackers import SPEC_MODELS, attacker_names
 from patrolrl.game.types import EnvParams
 from patrolrl.instances import Instance, load_instance_json
 from patrolrl.training.checkpoint import load_tree
 from patrolrl.training.config import TrainConfig
+from patrolrl.training.distill import Teachers
 from patrolrl.training.ppo import DRSetting, Learner, env_params_for, make_learner, policy_logits
 
 CHECKPOINT = "checkpoint.msgpack"
 POLICY = "policy.msgpack"
+PRETRAINED = "pretrained"
+
+
+def pretrained_dir() -> Path:
+    """The run directory of the pretrained graph network shipped in the package
+    (``patrolrl/patrollers/pretrained_gnn``, package data that ``scripts/train_pretrained.py``
+    writes)."""
+    return Path(__file__).resolve().parents[1] / "patrollers" / "pretrained_gnn"
+
+
+def resolve_run(name: str | os.PathLike[str]) -> Path:
+    """The run directory ``name`` stands for: ``pretrained``'s, or ``name`` itself."""
+    text = os.fspath(name)
+    if text.lower() == PRETRAINED:
+        folder = pretrained_dir()
+        if not (folder / POLICY).exists():
+            raise PatrolError(
+                "pretrained: this install has no pretrained patroller; run "
+                "scripts/train_pretrained.py from a source checkout"
+            )
+        return folder
+    return Path(text)
 
 
 def read_run(run_dir: str | Path) -> tuple[TrainConfig, Instance]:
@@ -111,3 +137,55 @@ def load_trained(run_dir: str | Path) -> TrainedPolicy:
     return TrainedPolicy(
         run_dir, config, instance, env_params, tree, policy_logits(config, env_params)
     )
+
+
+# ---------------------------------------------------------------- teachers of distillation
+def teacher_dirs(paths: Sequence[str | Path]) -> list[Path]:
+    """Run directories named by ``paths``: each is a run, or a folder of runs (such as a
+    ``table1`` runs folder), of which the single-model runs are taken."""
+    found: list[Path] = []
+    for path in map(Path, paths):
+        if (path / "config.json").exists():
+            found.append(path)
+        elif path.is_dir():
+            models = set(attacker_names())
+            for sub in sorted(path.iterdir()):
+                if (sub / "config.json").exists() and _model_of(sub) in models:
+                    found.append(sub)
+        else:
+            raise PatrolError(f"--teachers: {path}: no such run directory")
+    if not found:
+        raise PatrolError(f"--teachers: no single-model runs under {', '.join(map(str, paths))}")
+    return found
+
+
+def _model_of(run_dir: Path) -> str:
+    """The attacker setting a run was trained against, read as every run is read."""
+    return read_run(run_dir)[0].attacker.upper()
+
+
+def load_teachers(
+    paths: Sequence[str | Path], instance: Instance, env_params: EnvParams
+) -> Teachers:
+    """The teachers named by ``paths``, checked against the student's instance and game."""
+    names = list(env_params.models.names)
+    policies: list[TrainedPolicy | None] = [None] * len(names)
+    for run_dir in teacher_dirs(paths):
+        p = load_trained(run_dir)
+        model = p.config.attacker.upper()
+        if model not in names:
+            raise PatrolError(
+                f"--teachers: {run_dir} was trained against {p.config.attacker!r}; "
+                "a teacher must be a single-model specialist"
+            )
+        if policies[names.index(model)] is not None:
+            raise PatrolError(f"--teachers: two teachers for {model}")
+        if p.instance != instance:
+            raise PatrolError(
+                f"--teachers: {run_dir} was trained on {p.instance.name}, "
+                f"not on the student's instance {instance.name}"
+            )
+        if p.env_params.obs.belief and not env_params.obs.belief:
+            raise PatrolError(f"--teachers: {run_dir} reads the belief block; give --belief")
+        policies[names.index(model)] = p
+    return Teachers(tuple(policies))

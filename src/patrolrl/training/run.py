@@ -29,10 +29,17 @@ from patrolrl.progress import progress_bar
 from patrolrl.provenance import git_commit, machine_info
 from patrolrl.training.checkpoint import load_tree, save_tree
 from patrolrl.training.config import TrainConfig
-from patrolrl.training.distill import load_teachers
 from patrolrl.training.games import stack_instances
 from patrolrl.training.logger import MetricsLogger, flatten
-from patrolrl.training.policy import CHECKPOINT, POLICY, load_trained, policy_tree, read_run
+from patrolrl.training.policy import (
+    CHECKPOINT,
+    POLICY,
+    load_teachers,
+    load_trained,
+    policy_tree,
+    read_run,
+    resolve_run,
+)
 from patrolrl.training.ppo import DRSetting, Learner, env_params_for, make_learner
 from patrolrl.watchdog import heartbeat, injected_stall
 
@@ -88,8 +95,6 @@ def network_settings(policy: str) -> tuple[str, ...]:
 def init_settings(init: str) -> dict[str, Any]:
     """The network settings (:func:`network_settings`) of ``init``'s policy (a run directory
     or ``pretrained``), which a run that starts from it adopts unless told otherwise."""
-    from patrolrl.patrollers.pretrained import resolve_run
-
     try:
         source, _ = read_run(resolve_run(init))
     except PatrolError as exc:
@@ -100,8 +105,6 @@ def init_settings(init: str) -> dict[str, Any]:
 def start_from(learner: Learner, config: TrainConfig) -> Learner:
     """``learner`` with the networks (and observation statistics) of ``config.init``'s
     policy: a run directory or ``pretrained``. The optimizer starts afresh."""
-    from patrolrl.patrollers.pretrained import resolve_run
-
     source = resolve_run(config.init)
     other, _ = read_run(source)
     shape = network_settings(config.policy)
