@@ -1,16 +1,26 @@
-"""Options and helpers shared by the CLI commands: resolving the instance, printing."""
+"""Options and helpers shared by the CLI commands: resolving the instance, printing.
+
+This module and the commands' modules import no JAX (nor the trainer, nor scipy) at their
+top: ``--help`` and the checks of cheap arguments (:func:`check_instance_args`,
+:func:`check_attackers`, :func:`check_patroller`) answer at once, and a command imports the
+heavy parts in its body, after them.
+"""
 
 from __future__ import annotations
 
 import json
+import os
 import sys
+from importlib.util import find_spec
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import typer
 
-from patrolrl.errors import PatrolError
-from patrolrl.instances import Instance, check_deadline_mode, generate_instance, load_instance
+from patrolrl.errors import InstanceError, PatrolError
+
+if TYPE_CHECKING:
+    from patrolrl.instances import Instance
 
 INSTANCE_HELP = (
     "Instance: a .json file, a .graph map, or a bundled map name (see `patrolrl instance maps`)."
@@ -21,6 +31,85 @@ DEADLINES_HELP = (
     "Deadlines of a map: scaled (D = {100, 150, 200, 300} * m / 27.3, the default) or "
     "absolute (D as it is). JSON instances keep the deadlines they hold."
 )
+
+
+# The built-in attacker models (patrolrl.game.attackers registers them, in this order), for
+# checking names without importing JAX; tests/test_cli_fast.py keeps the two the same.
+ATTACKER_MODELS: tuple[str, ...] = ("MIA", "AIA", "MISA", "SIA", "MVA", "PA")
+
+# What ``--patroller`` names besides a directory: the baselines of patrolrl.patrollers
+# (BASELINES) and the shipped graph network (patrolrl.patrollers.pretrained.PRETRAINED);
+# tests/test_cli_fast.py keeps them the same.
+PATROLLER_NAMES: tuple[str, ...] = ("mip", "random", "pretrained")
+PATROLLER_HELP = (
+    "mip (the Maximum Idleness Patroller), random, pretrained (the shipped graph network, "
+    "which plays any instance), a training run directory or a mixture directory."
+)
+
+DEADLINE_MODES: tuple[str, ...] = ("scaled", "absolute")  # patrolrl.instances' modes
+
+
+def bundled_maps() -> list[str]:
+    """The names of the maps bundled with :mod:`patrolrl.instances`, found without importing
+    it (it imports scipy)."""
+    spec = find_spec("patrolrl.instances")
+    folders = list(spec.submodule_search_locations or []) if spec is not None else []
+    names: set[str] = set()
+    for folder in folders:
+        maps = Path(folder) / "maps"
+        if maps.is_dir():
+            names.update(p.stem for p in maps.iterdir() if p.suffix == ".graph")
+    return sorted(names)
+
+
+def check_instance_args(
+    instance: str | None, vertices: int | None, deadlines: str = "scaled"
+) -> None:
+    """The checks of :func:`resolve_instance` that need no instance code: the deadline mode,
+    ``--instance`` against ``--vertices``, and that ``--instance`` names a file or a map;
+    the same one-line errors."""
+    if deadlines not in DEADLINE_MODES:
+        raise PatrolError(f"--deadlines: unknown mode {deadlines!r} (scaled or absolute)")
+    if instance is not None and vertices is not None:
+        raise PatrolError("--instance and --vertices are exclusive: give one")
+    if instance is None:
+        return
+    path = Path(instance)
+    if path.suffix in (".graph", ".json") or path.exists():
+        if not path.exists():
+            raise InstanceError(instance, "no such file")
+        if path.is_dir():
+            raise InstanceError(instance, "is a directory, not an instance file")
+        return
+    maps = bundled_maps()
+    if maps and instance not in maps:
+        raise InstanceError(
+            instance, f"no such file, and not an example map (available: {', '.join(maps)})"
+        )
+
+
+def check_attackers(text: str, option: str = "--attacker", groups: tuple[str, ...] = ()) -> None:
+    """Every comma-separated name in ``text`` is a built-in model (or, alone, one of
+    ``groups`` such as ``dr``); a one-line error naming ``option`` if not."""
+    if text.strip().lower() in groups:
+        return
+    names = [p.strip().upper() for p in text.split(",") if p.strip()]
+    if not names:
+        raise PatrolError(f"{option}: give a model name" + (f" or {groups[0]}" if groups else ""))
+    for n in names:
+        if n not in ATTACKER_MODELS:
+            choices = ", ".join(ATTACKER_MODELS + groups)
+            raise PatrolError(f"{option}: unknown model {n!r} (choose from {choices})")
+
+
+def check_patroller(text: str) -> None:
+    """``--patroller`` is a name of :data:`PATROLLER_NAMES` or a directory."""
+    if text.lower() in PATROLLER_NAMES or os.path.isdir(text):
+        return
+    raise PatrolError(
+        f"--patroller: {text!r} is not a patroller: give {', '.join(PATROLLER_NAMES[:-1])} "
+        f"or {PATROLLER_NAMES[-1]}, a training run directory or a mixture directory"
+    )
 
 
 def resolve_instance(
@@ -34,6 +123,8 @@ def resolve_instance(
 
     ``deadlines`` (``--deadlines``) applies to maps: ``scaled`` or ``absolute``.
     """
+    from patrolrl.instances import check_deadline_mode, generate_instance, load_instance
+
     mode = check_deadline_mode(deadlines)
     if instance is not None and vertices is not None:
         raise PatrolError("--instance and --vertices are exclusive: give one")
@@ -61,6 +152,7 @@ def resolve_game(
     from patrolrl.game.types import ObsConfig
     from patrolrl.patrollers import get_patroller
 
+    check_patroller(patroller)
     spec = get_patroller(patroller, greedy=greedy)
     refuse_oracle(spec.obs, f"--patroller: {patroller}")
     if spec.instance is not None and instance is None and vertices is None:
@@ -132,6 +224,27 @@ def watch_resuming(timeout: float | None) -> None:
     """:func:`watch` for a command whose restart is itself with ``--resume``."""
     argv = current_argv()
     watch(timeout, argv + ([] if "--resume" in argv else ["--resume"]))
+
+
+PROGRESS_EVERY_HELP = (
+    "Where the progress bar does not show (stderr not a terminal: nohup, CI, a batch job), "
+    "print a progress line every this many seconds instead."
+)
+
+
+def text_progress(enabled: bool, every: float):
+    """A context in which training and evaluation print plain progress lines every ``every``
+    seconds on stderr, when ``enabled`` (``--progress``) and stderr is not a terminal (where
+    the rich bar shows instead); else a context that does nothing."""
+    from contextlib import nullcontext
+
+    if every <= 0:
+        raise PatrolError(f"--progress-every: must be > 0 seconds, got {every:g}")
+    if not enabled or sys.stderr.isatty():
+        return nullcontext(None)
+    from patrolrl.training.logger import text_progress_lines
+
+    return text_progress_lines(every)
 
 
 def check_positive(value: int, option: str) -> int:

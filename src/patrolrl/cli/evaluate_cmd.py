@@ -3,42 +3,56 @@
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import typer
-from rich.console import Console
-from rich.table import Table
 
 from patrolrl.cli.common import (
+    ATTACKER_MODELS,
     DEADLINES_HELP,
     INSTANCE_HELP,
     INSTANCE_SEED_HELP,
+    PATROLLER_HELP,
+    PROGRESS_EVERY_HELP,
     VERTICES_HELP,
+    check_attackers,
+    check_instance_args,
+    check_patroller,
     check_positive,
     print_json,
     resolve_game,
     stderr,
+    text_progress,
 )
 from patrolrl.errors import PatrolError
-from patrolrl.experiments.evaluate import evaluate as run_evaluation
-from patrolrl.game.attackers import attacker_index, attacker_names
+
+AUTO = "auto"
+EPISODES_HELP = (
+    "Games per attacker: a number, or auto (the default): batches of --batch games, a round "
+    "over the attackers at a time, until every cell's standard error is at most "
+    "--tolerance x max(|mean return|, --capture-reward), or it has --max-episodes games, "
+    "or --time-budget seconds have passed (then the cells keep the games played; the table "
+    "gives each cell's count). A number plays exactly that many, all at once."
+)
 
 
 def parse_attackers(text: str) -> list[str]:
     """``all`` or a comma-separated list of model names."""
-    if text.lower() == "all":
-        return attacker_names()
-    names = [p.strip().upper() for p in text.split(",") if p.strip()]
-    if not names:
-        raise PatrolError("--attacker: give a model name or 'all'")
-    for n in names:
-        try:
-            attacker_index(n)
-        except PatrolError:
-            choices = ", ".join(attacker_names())
-            raise PatrolError(
-                f"--attacker: unknown model {n!r} (choose from {choices} or all)"
-            ) from None
-    return names
+    if text.strip().lower() == "all":
+        return list(ATTACKER_MODELS)
+    check_attackers(text, "--attacker", groups=("all",))
+    return [p.strip().upper() for p in text.split(",") if p.strip()]
+
+
+def parse_episodes(text: str) -> int | None:
+    """``--episodes``: a number of games (>= 1), or None for ``auto``."""
+    if text.strip().lower() == AUTO:
+        return None
+    try:
+        value = int(text)
+    except ValueError:
+        raise PatrolError(f"--episodes: expected a number of games or auto, got {text!r}") from None
+    return check_positive(value, "--episodes")
 
 
 def evaluate(
@@ -46,13 +60,24 @@ def evaluate(
     vertices: int | None = typer.Option(None, "--vertices", help=VERTICES_HELP),
     instance_seed: int = typer.Option(0, "--instance-seed", help=INSTANCE_SEED_HELP),
     deadlines: str = typer.Option("scaled", "--deadlines", help=DEADLINES_HELP),
-    patroller: str = typer.Option(
-        "mip", "--patroller", help="mip, random, or a training run directory."
-    ),
+    patroller: str = typer.Option("mip", "--patroller", help=PATROLLER_HELP),
     attacker: str = typer.Option(
-        "all", "--attacker", help="MIA, AIA, MISA, SIA, MVA, PA, a comma list, or all."
+        "all", "--attacker", help=f"{', '.join(ATTACKER_MODELS)}, a comma list, or all."
     ),
-    episodes: int = typer.Option(5000, "--episodes", help="Games per attacker."),
+    episodes: str = typer.Option(AUTO, "--episodes", help=EPISODES_HELP),
+    tolerance: float = typer.Option(
+        0.05, "--tolerance", help="--episodes auto: the target standard error, relative."
+    ),
+    max_episodes: int = typer.Option(
+        5000, "--max-episodes", help="--episodes auto: the most games per attacker."
+    ),
+    time_budget: float = typer.Option(
+        60.0,
+        "--time-budget",
+        help="--episodes auto: seconds after which no new batch starts (compiling included; "
+        "every attacker plays one batch); 0: no limit.",
+    ),
+    batch: int = typer.Option(64, "--batch", help="--episodes auto: games per batch."),
     seed: int = typer.Option(0, "--seed", help="Seed of the games."),
     greedy: bool = typer.Option(
         False, "--greedy", help="Learned patrollers: play the most likely action."
@@ -66,40 +91,108 @@ def evaluate(
         False, "--json", help="Print one JSON list, one object per attacker."
     ),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
+    progress_every: float = typer.Option(30.0, "--progress-every", help=PROGRESS_EVERY_HELP),
 ) -> None:
     """Mean return (with standard error) of a patroller against each attacker model."""
-    check_positive(episodes, "--episodes")
+    games = parse_episodes(episodes)
+    if games is None:
+        if not tolerance >= 0:
+            raise PatrolError(f"--tolerance: must be >= 0, got {tolerance:g}")
+        check_positive(max_episodes, "--max-episodes")
+        if batch < 2:
+            raise PatrolError(f"--batch: must be >= 2 games, got {batch}")
+        if not time_budget >= 0:
+            raise PatrolError(f"--time-budget: must be >= 0 seconds, got {time_budget:g}")
     check_positive(horizon, "--horizon")
     names = parse_attackers(attacker)
+    check_patroller(patroller)
+    check_instance_args(instance, vertices, deadlines)
+    with text_progress(progress, progress_every):
+        _evaluate(
+            patroller,
+            greedy,
+            instance,
+            vertices,
+            instance_seed,
+            deadlines,
+            names,
+            games,
+            seed,
+            as_json,
+            progress,
+            {
+                "tolerance": tolerance,
+                "max_episodes": max_episodes,
+                "time_budget": time_budget or None,
+                "batch": batch,
+                "scale": abs(capture_reward),
+            },
+            capture_reward=capture_reward,
+            failure_penalty=failure_penalty,
+            horizon=horizon,
+        )
+
+
+def _evaluate(
+    patroller: str,
+    greedy: bool,
+    instance: str | None,
+    vertices: int | None,
+    instance_seed: int,
+    deadlines: str,
+    names: list[str],
+    games: int | None,
+    seed: int,
+    as_json: bool,
+    progress: bool,
+    stopping: dict[str, Any],
+    **game_options: Any,
+) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    from patrolrl.experiments.evaluate import Stopping, evaluate_until
+    from patrolrl.experiments.evaluate import evaluate as run_evaluation
+
     spec, inst, params = resolve_game(
-        patroller,
-        greedy,
-        instance,
-        vertices,
-        instance_seed,
-        deadlines,
-        names[0],
-        capture_reward=capture_reward,
-        failure_penalty=failure_penalty,
-        horizon=horizon,
+        patroller, greedy, instance, vertices, instance_seed, deadlines, names[0], **game_options
     )
     label = spec.name
     start = time.perf_counter()
-    cells = run_evaluation(spec, params, names, episodes, seed, name=label, show_progress=progress)
+    timed_out = False
+    if games is None:
+        rule = Stopping(**stopping)
+        cells, timed_out = evaluate_until(
+            spec, params, names, rule, seed, name=label, show_progress=progress
+        )
+        title = (
+            f"{label} on {inst.name}, seed {seed}: games until the standard error is within "
+            f"{100 * rule.tolerance:g}%"
+        )
+    else:
+        cells = run_evaluation(spec, params, names, games, seed, name=label, show_progress=progress)
+        title = f"{label} on {inst.name}, {games} games per attacker, seed {seed}"
     wall = time.perf_counter() - start
+    if timed_out:
+        stderr(
+            f"stopped at the time budget ({stopping['time_budget']:g} s) before every cell's "
+            "standard error was within the tolerance: --time-budget or --episodes N plays more"
+        )
     if as_json:
         print_json([c.as_dict() for c in cells])
-        return
-    table = Table(title=f"{label} on {inst.name}, {episodes} games per attacker, seed {seed}")
-    for col in ("attacker", "mean return", "± s.e.", "captures", "length"):
-        table.add_column(col, justify="right")
-    for c in cells:
-        table.add_row(
-            c.attacker,
-            f"{c.mean_return:.2f}",
-            f"{c.stderr:.2f}",
-            f"{c.mean_captures:.2f}",
-            f"{c.mean_length:.1f}",
-        )
-    Console().print(table)
-    stderr(f"{len(cells) * episodes} games in {wall:.1f} s")
+    else:
+        table = Table(title=title)
+        columns = ["attacker", "mean return", "± s.e.", "captures", "length"]
+        for col in columns + (["games"] if games is None else []):
+            table.add_column(col, justify="right")
+        for c in cells:
+            row = [
+                c.attacker,
+                f"{c.mean_return:.2f}",
+                f"{c.stderr:.2f}",
+                f"{c.mean_captures:.2f}",
+                f"{c.mean_length:.1f}",
+            ]
+            table.add_row(*row, *([str(c.episodes)] if games is None else []))
+        Console().print(table)
+    stderr(f"{sum(c.episodes for c in cells)} games in {wall:.1f} s")

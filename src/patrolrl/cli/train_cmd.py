@@ -2,31 +2,47 @@
 
 from __future__ import annotations
 
+import math
 import shlex
 import sys
 from pathlib import Path
+from typing import Any
 
 import typer
 
 from patrolrl.cli.common import (
+    ATTACKER_MODELS,
     DEADLINES_HELP,
     INSTANCE_HELP,
     INSTANCE_SEED_HELP,
+    PROGRESS_EVERY_HELP,
     VERTICES_HELP,
     WATCHDOG_HELP,
+    check_attackers,
+    check_instance_args,
+    check_positive,
     resolve_instance,
     stderr,
+    text_progress,
     watch,
 )
 from patrolrl.errors import PatrolError
-from patrolrl.game.env import attacker_weights
-from patrolrl.training.config import (
+from patrolrl.training.config import (  # no JAX: the settings' defaults and the file reader
     DR_DEFAULTS,
     PRESETS,
     load_config_file,
     reference_from_table,
     resolve_config,
 )
+
+# The values of the options that name a mode (TrainConfig.validate and ObsConfig check them
+# again, with JAX imported): checked here so that a misspelling answers at once.
+CHOICES: dict[str, tuple[str, ...]] = {
+    "--dr-mode": ("uniform", "balanced", "adaptive", "regret"),
+    "--policy": ("mlp", "gru", "gnn"),
+    "--distill-when": ("after-first-capture", "belief", "always"),
+    "--oracle-model": ("none", "always", "after-first-capture"),
+}
 
 
 def train(
@@ -35,7 +51,7 @@ def train(
     instance_seed: int = typer.Option(0, "--instance-seed", help=INSTANCE_SEED_HELP),
     deadlines: str = typer.Option("scaled", "--deadlines", help=DEADLINES_HELP),
     attacker: str | None = typer.Option(
-        None, "--attacker", help="MIA, AIA, MISA, SIA, MVA, PA, or dr (all six)."
+        None, "--attacker", help=f"{', '.join(ATTACKER_MODELS)}, or dr (all six)."
     ),
     attackers: str | None = typer.Option(
         None, "--attackers", help="Domain randomization over a subset, e.g. MIA,PA."
@@ -66,7 +82,12 @@ def train(
         "--per-model-advantages/--global-advantages",
         help="Normalize advantages within each model's samples.",
     ),
-    steps: int | None = typer.Option(None, "--steps", help="Total environment steps."),
+    steps: int | None = typer.Option(
+        None,
+        "--steps",
+        help="Total environment steps, rounded up to a whole number of updates "
+        "(num_envs x num_steps each).",
+    ),
     seed: int | None = typer.Option(None, "--seed", help="Training seed."),
     out: Path | None = typer.Option(None, "--out", help="Run directory to create."),
     resume: Path | None = typer.Option(
@@ -150,22 +171,27 @@ def train(
         "game's model) or always.",
     ),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
+    progress_every: float = typer.Option(30.0, "--progress-every", help=PROGRESS_EVERY_HELP),
     watchdog: float | None = typer.Option(None, "--watchdog", help=WATCHDOG_HELP),
 ) -> None:
     """Train a patroller with Clipped PPO; Ctrl-C saves a checkpoint, --resume continues."""
-    from patrolrl.training.run import train_run
-
-    run_dir = resume if resume is not None else out
-    if run_dir is not None:
-        watch(
-            watchdog, ["train", "--resume", str(run_dir)] + ([] if progress else ["--no-progress"])
-        )
-
     command = "patrolrl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    lines = text_progress(progress, progress_every)  # checks --progress-every
     if resume is not None:
         if out is not None and Path(out) != resume:
             raise PatrolError("--resume and --out name different directories: give one")
-        result = _run(lambda: train_run(None, None, resume, resume=True, show_progress=progress))  # type: ignore[arg-type]
+        if not (Path(resume) / "config.json").is_file():
+            raise PatrolError(f"{resume}: not a run directory (no config.json)")
+        watch(
+            watchdog, ["train", "--resume", str(resume)] + ([] if progress else ["--no-progress"])
+        )
+        from patrolrl.training.run import train_run
+
+        def again():  # the run's own config and instance, from its directory
+            return train_run(None, None, resume, resume=True, show_progress=progress)  # type: ignore[arg-type]
+
+        with lines:
+            result = _run(again)
         stderr(f"{result.run_dir}: {result.env_steps} steps, {result.wall_time:.0f} s in all")
         return
     if out is None:
@@ -182,11 +208,50 @@ def train(
                 f"--weights: expected numbers separated by commas, got {weights!r}"
             ) from None
     if spec is not None:
+        check_attackers(spec, "--attacker" if attackers is None else "--attackers", ("dr", "all"))
+    for option, value in (
+        ("--dr-mode", dr_mode),
+        ("--policy", policy),
+        ("--distill-when", distill_when),
+        ("--oracle-model", oracle_model),
+    ):
+        if value is not None and value not in CHOICES[option]:
+            raise PatrolError(
+                f"{option}: unknown value {value!r} (choose from {', '.join(CHOICES[option])})"
+            )
+    if steps is not None:
+        check_positive(steps, "--steps")
+    if memory_size is not None:
+        check_positive(memory_size, "--memory-size")
+    if preset not in PRESETS:
+        raise PatrolError(f"--preset: unknown preset {preset!r} (choose from {', '.join(PRESETS)})")
+    if instances is not None:
+        if instance is not None or vertices is not None:
+            raise PatrolError("--instances and --instance/--vertices are exclusive: give one")
+        if deadlines != "scaled":
+            raise PatrolError("--instances: a set's maps take the scaled deadlines")
+    else:
+        check_instance_args(instance, vertices, deadlines)
+    for path, option in (
+        (dr_reference, "--dr-reference"),
+        *((t, "--teachers") for t in teachers or ()),
+    ):
+        if path is not None and not Path(path).exists():
+            raise PatrolError(f"{option}: {path}: no such file or directory")
+    if init and init.lower() != "pretrained" and not (Path(init) / "config.json").is_file():
+        raise PatrolError(f"--init: {init}: not a run directory (no config.json)")
+    settings = load_config_file(config) if config is not None else {}
+    watch(watchdog, ["train", "--resume", str(out)] + ([] if progress else ["--no-progress"]))
+
+    # The heavy part: JAX, the game and the trainer.
+    from patrolrl.game.env import attacker_weights
+    from patrolrl.training.run import train_run
+
+    if spec is not None:
         try:
             attacker_weights(spec)
         except PatrolError as exc:
             raise PatrolError(f"--attacker: {exc}") from None
-    settings = load_config_file(config) if config is not None else {}
     overrides = {
         "attacker": spec,
         "attacker_weights": w,
@@ -221,22 +286,32 @@ def train(
     if preset == "default" and effective.lower() in ("dr", "all"):
         # The recommended DR variant (docs/dr.md), unless the config file or a flag says else.
         settings = {**DR_DEFAULTS, **settings}
-    cfg = resolve_config(preset, settings, **overrides)
+    cfg = round_up_steps(resolve_config(preset, settings, **overrides), steps)
     if instances is not None:
-        if instance is not None or vertices is not None:
-            raise PatrolError("--instances and --instance/--vertices are exclusive: give one")
         from patrolrl.instances.sets import parse_instance_set
 
-        if deadlines != "scaled":
-            raise PatrolError("--instances: a set's maps take the scaled deadlines")
         inst = parse_instance_set(instances)[0]  # the run's instance.json
     else:
         inst = resolve_instance(instance, vertices, instance_seed, deadlines=deadlines)
-    result = _run(lambda: train_run(cfg, inst, out, show_progress=progress, command=command))
+    with lines:
+        result = _run(lambda: train_run(cfg, inst, out, show_progress=progress, command=command))
     stderr(
         f"{result.run_dir}: {result.env_steps} steps in {result.wall_time:.0f} s; "
         f"last mean return {result.last_metrics.get('mean_return', float('nan')):.2f}"
     )
+
+
+def round_up_steps(cfg: Any, steps: int | None) -> Any:
+    """``cfg`` with its ``total_steps`` rounded up to a whole number of updates of
+    ``num_envs x num_steps`` steps, saying so on stderr: what runs, and what config.json
+    records. (``steps``: the ``--steps`` given, for the message.)"""
+    batch = cfg.batch_size
+    whole = max(1, math.ceil(cfg.total_steps / batch)) * batch
+    if whole == cfg.total_steps:
+        return cfg
+    given = f"--steps {steps}" if steps is not None else f"total_steps {cfg.total_steps}"
+    stderr(f"{given} rounds up to {whole}, a whole number of updates of {batch} steps")
+    return cfg.replace(total_steps=whole)
 
 
 def _run(fn):

@@ -129,9 +129,14 @@ class Stage:
 class _Run:
     label: str
     total: int
-    start: int
     steps: int
     mean_return: float = math.nan
+    first: tuple[float, int] | None = None  # (time, steps) of its first update, compiled
+
+    def rate(self, now: float) -> float:
+        if self.first is None or now <= self.first[0]:
+            return 0.0
+        return (self.steps - self.first[1]) / (now - self.first[0])
 
 
 @dataclass
@@ -149,8 +154,6 @@ class TextProgress:
     stages: list[Stage] = field(default_factory=list)
     stage: int = -1
     _last: float = field(default=0.0)
-    _t0: float | None = None  # the first update of the runs now trained (after compiling)
-    _steps0: int = 0
     _rate: float | None = None  # the last measured training rate, steps/s, for later stages
 
     def __post_init__(self) -> None:
@@ -190,27 +193,26 @@ class TextProgress:
             if key in s.runs and i > self.stage:
                 self._enter(i)
                 break
-        if not self.runs:
-            self._t0 = None
-        self.runs[key] = _Run(Path(run_dir).name, total, done, done)
+        self.runs[key] = _Run(Path(run_dir).name, total, done)
 
     def update_run(self, run_dir: Path, steps: int, mean_return: float) -> None:
-        run = self.runs.get(Path(run_dir).resolve())
+        key = Path(run_dir).resolve()
+        run = self.runs.get(key)
         if run is None:
             return
-        run.steps, run.mean_return = steps, mean_return
         now = self.clock()
+        run.steps, run.mean_return = steps, mean_return
+        if run.first is None:  # its rate counts from here, after the compilation
+            run.first = (now, steps)
+        # Runs trained together log one after the other: a line once the last has logged.
+        if key != next(reversed(self.runs)) or now - self._last < self.every:
+            return
+        rate = sum(r.rate(now) for r in self.runs.values())
+        if rate <= 0:  # no update yet since the compilation: nothing to measure
+            return
+        self._last, self._rate = now, rate
         done = sum(r.steps for r in self.runs.values())
-        if self._t0 is None:
-            self._t0, self._steps0 = now, done
-            return
-        if now - self._last < self.every:
-            return
-        self._last = now
         total = sum(r.total for r in self.runs.values())
-        rate = (done - self._steps0) / max(now - self._t0, 1e-9)
-        if rate > 0:
-            self._rate = rate
         returns = [r.mean_return for r in self.runs.values() if not math.isnan(r.mean_return)]
         if len(self.runs) == 1:
             label = run.label
@@ -218,12 +220,12 @@ class TextProgress:
         else:
             label = f"{len(self.runs)} runs"
             ret = f"lowest return {min(returns):.2f}" if returns else "return -"
-        eta = f"ETA {duration((total - done) / rate)}" if rate > 0 else "ETA -"
+        eta = f"ETA {duration((total - done) / rate)}"
         line = (
             f"{self._prefix()}training {label}: {done:,} of {total:,} steps "
             f"({100 * done / max(total, 1):.0f}%), {rate:,.0f} steps/s, {ret}, {eta}"
         )
-        if self.stages and 0 <= self.stage < len(self.stages) and rate > 0:
+        if 0 <= self.stage < len(self.stages):
             later = sum(s.left() for s in self.stages[self.stage + 1 :])
             if later:
                 line += f"; all trainings {duration((total - done + later) / rate)}"
@@ -289,20 +291,33 @@ def _run_total(run_dir: Path) -> int | None:
         return None
 
 
+def model_columns(models: list[str], present: np.ndarray) -> list[str]:
+    """A patroller's run's columns: the scalars, and the per-model ones of the models that
+    it plays (``present``)."""
+    return [c for c in columns(models) if "/" not in c or present[models.index(c.split("/")[1])]]
+
+
 class MetricsLogger:
+    """A training's ``metrics.csv``, a row of the columns ``fields`` per logged update, and
+    TensorBoard events under ``tb/``; the column ``step`` counts the steps. On resume, the
+    rows up to ``resume_steps`` are kept. Where plain progress lines are on, it reports to
+    them, out of ``total`` steps (by default, the run's ``config.json`` says)."""
+
     def __init__(
-        self, run_dir: Path, models: list[str], present: np.ndarray, resume_steps: int | None
+        self,
+        run_dir: Path,
+        fields: Sequence[str],
+        resume_steps: int | None,
+        step: str = "env_steps",
+        total: int | None = None,
     ):
-        self.models, self.present = models, present
         self.run_dir = run_dir
         self.path = run_dir / "metrics.csv"
-        self.fields = [
-            c for c in columns(models) if "/" not in c or present[models.index(c.split("/")[1])]
-        ]
+        self.fields, self.step = list(fields), step
         rows: list[dict[str, str]] = []
         if resume_steps is not None and self.path.exists():
             with self.path.open() as fh:
-                rows = [r for r in csv.DictReader(fh) if float(r["env_steps"]) <= resume_steps]
+                rows = [r for r in csv.DictReader(fh) if float(r[step]) <= resume_steps]
         self.fh = self.path.open("w", newline="")
         self.writer = csv.DictWriter(self.fh, fieldnames=self.fields, extrasaction="ignore")
         self.writer.writeheader()
@@ -316,23 +331,23 @@ class MetricsLogger:
             self.tb = None
         self.progress = active_progress()
         if self.progress is not None:
-            total = _run_total(run_dir)
+            total = total if total is not None else _run_total(run_dir)
             if total is None:
                 self.progress = None
             else:
-                done = int(float(rows[-1]["env_steps"])) if rows else 0
+                done = int(float(rows[-1][step])) if rows else 0
                 self.progress.start_run(run_dir, total, done)
 
     def log(self, row: dict[str, float]) -> None:
         if self.progress is not None:
             self.progress.update_run(
-                self.run_dir, int(row["env_steps"]), float(row.get("mean_return", math.nan))
+                self.run_dir, int(row[self.step]), float(row.get("mean_return", math.nan))
             )
         self.writer.writerow(row)
         if self.tb is not None:
-            step = int(row["env_steps"])
+            step = int(row[self.step])
             for k, v in row.items():
-                if k != "env_steps" and not math.isnan(v):
+                if k != self.step and not math.isnan(v):
                     self.tb.add_scalar(k, v, step)
 
     def flush(self) -> None:
