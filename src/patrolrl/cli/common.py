@@ -37,6 +37,9 @@ DEADLINES_HELP = (
 # checking names without importing JAX; tests/test_cli_fast.py keeps the two the same.
 ATTACKER_MODELS: tuple[str, ...] = ("MIA", "AIA", "MISA", "SIA", "MVA", "PA")
 
+# Attacker names that the game's own parser reads (the scoring family, patrolrl.game.family).
+PASSED_ON: tuple[str, ...] = ("family",)
+
 # What ``--patroller`` names besides a directory: the baselines of patrolrl.patrollers
 # (BASELINES) and the shipped graph network (patrolrl.patrollers.pretrained.PRETRAINED);
 # tests/test_cli_fast.py keeps them the same.
@@ -77,29 +80,31 @@ def check_instance_args(
     path = Path(instance)
     if path.suffix in (".graph", ".json") or path.exists():
         if not path.exists():
-            raise InstanceError(instance, "no such file")
+            raise InstanceError(f"--instance: {instance}", "no such file")
         if path.is_dir():
-            raise InstanceError(instance, "is a directory, not an instance file")
+            raise InstanceError(f"--instance: {instance}", "is a directory, not an instance file")
         return
     maps = bundled_maps()
     if maps and instance not in maps:
         raise InstanceError(
-            instance, f"no such file, and not an example map (available: {', '.join(maps)})"
+            f"--instance: {instance}",
+            f"no such file, and not an example map (available: {', '.join(maps)})",
         )
 
 
 def check_attackers(text: str, option: str = "--attacker", groups: tuple[str, ...] = ()) -> None:
-    """Every comma-separated name in ``text`` is a built-in model (or, alone, one of
-    ``groups`` such as ``dr``); a one-line error naming ``option`` if not."""
-    if text.strip().lower() in groups:
-        return
-    names = [p.strip().upper() for p in text.split(",") if p.strip()]
+    """Every name in ``text`` (names joined by commas, or parts by ``+``) is a built-in model,
+    one of ``groups`` such as ``dr``, or a name the game reads itself (``family``, a scoring
+    member ``score:...``, checked again with JAX); a one-line error naming ``option`` if not."""
+    names = [p.strip() for part in text.split("+") for p in part.split(",") if p.strip()]
     if not names:
         raise PatrolError(f"{option}: give a model name" + (f" or {groups[0]}" if groups else ""))
     for n in names:
-        if n not in ATTACKER_MODELS:
+        if n.lower() in groups or n.lower() in PASSED_ON or ":" in n or "=" in n:
+            continue
+        if n.upper() not in ATTACKER_MODELS:
             choices = ", ".join(ATTACKER_MODELS + groups)
-            raise PatrolError(f"{option}: unknown model {n!r} (choose from {choices})")
+            raise PatrolError(f"{option}: unknown model {n.upper()!r} (choose from {choices})")
 
 
 def check_patroller(text: str) -> None:

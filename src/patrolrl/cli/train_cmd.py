@@ -181,7 +181,7 @@ def train(
         if out is not None and Path(out) != resume:
             raise PatrolError("--resume and --out name different directories: give one")
         if not (Path(resume) / "config.json").is_file():
-            raise PatrolError(f"{resume}: not a run directory (no config.json)")
+            raise PatrolError(f"--resume: {resume}: not a run directory (no config.json)")
         watch(
             watchdog, ["train", "--resume", str(resume)] + ([] if progress else ["--no-progress"])
         )
