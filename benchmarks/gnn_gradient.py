@@ -23,13 +23,8 @@ from patrolrl.game.env import observation, reset
 from patrolrl.instances import generate_instance
 from patrolrl.provenance import git_commit, machine_info
 from patrolrl.training.config import DR_DEFAULTS, TrainConfig
-from patrolrl.training.ppo import (
-    accumulated,
-    env_params_for,
-    gradient_chunks,
-    obs_normalizer,
-    policy_network,
-)
+from patrolrl.training.factories import obs_normalizer, policy_network
+from patrolrl.training.ppo import accumulated, env_params_for, gradient_chunks
 
 VERTICES = 10
 

@@ -33,7 +33,8 @@ from patrolrl.game import make_params
 from patrolrl.instances import generate_instance
 from patrolrl.patrollers import max_idleness_patroller
 from patrolrl.training.config import TrainConfig
-from patrolrl.training.ppo import DRSetting, env_params_for, make_learner, stack_settings
+from patrolrl.training.curriculum import stack_settings
+from patrolrl.training.ppo import DRSetting, env_params_for, make_learner
 
 first, last, runs, lapack = (int(x) for x in sys.argv[1:5])
 if lapack:

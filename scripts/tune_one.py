@@ -17,7 +17,8 @@ from patrolrl.experiments.evaluate import evaluate
 from patrolrl.game.attackers import attacker_names
 from patrolrl.instances import generate_instance
 from patrolrl.training.config import TrainConfig
-from patrolrl.training.ppo import DRSetting, env_params_for, make_learner, policy_logits
+from patrolrl.training.factories import policy_logits
+from patrolrl.training.ppo import DRSetting, env_params_for, make_learner
 
 over = json.loads(sys.argv[1])
 evals = sys.argv[2].split(",") if len(sys.argv) > 2 else None

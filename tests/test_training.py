@@ -19,17 +19,11 @@ from patrolrl.errors import PatrolError
 from patrolrl.instances import generate_instance
 from patrolrl.training.checkpoint import load_tree, save_tree
 from patrolrl.training.config import TrainConfig, resolve_config
+from patrolrl.training.curriculum import DRSetting, ModelStats, sampling_weights
+from patrolrl.training.factories import env_params_for
 from patrolrl.training.gae import compute_gae
 from patrolrl.training.normalization import RewardScaler, RunningStats
-from patrolrl.training.ppo import (
-    DRSetting,
-    ModelStats,
-    clipped_surrogate,
-    env_params_for,
-    make_learner,
-    sampling_weights,
-    value_loss,
-)
+from patrolrl.training.ppo import clipped_surrogate, make_learner, value_loss
 from patrolrl.training.run import read_run, train_run
 
 TINY = dict(

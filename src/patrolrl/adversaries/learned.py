@@ -72,20 +72,29 @@ def _attacker_logits(
     greedy: bool,
     sees: str,
 ) -> AttackerPolicy:
-    from patrolrl.training.networks import ActorCritic
+    from patrolrl.training.factories import network_logits
+    from patrolrl.training.normalization import ObsNormalizer
 
-    net = ActorCritic(num_vertices, hidden, activation)
+    net_logits = network_logits(
+        attacker_network(num_vertices, hidden, activation), ObsNormalizer("flat", clip=obs_clip)
+    )
     mask = jnp.asarray(sight_mask(num_vertices, sees))
 
     def logits(policy: Any, obs: jax.Array, allowed: jax.Array) -> jax.Array:
-        x = policy["obs_stats"].normalize(obs * mask, obs_clip)
-        out = net.apply(policy["params"], x, allowed)[0]
+        out = net_logits(policy["params"], policy["obs_stats"], obs * mask, allowed)
         if greedy:
             best = jnp.max(jnp.where(allowed, out, -jnp.inf))
             return jnp.where(allowed & (out >= best), 0.0, -1e9)
         return out
 
     return logits
+
+
+def attacker_network(num_vertices: int, hidden: tuple[int, ...], activation: str) -> Any:
+    """The attacker's actor-critic: an MLP over its observation, with a logit per vertex."""
+    from patrolrl.training.networks import ActorCritic
+
+    return ActorCritic(num_vertices, tuple(hidden), activation)
 
 
 @dataclass(frozen=True)
@@ -101,11 +110,10 @@ class LearnedAttacker:
 
 def template_tree(num_vertices: int, hidden: tuple[int, ...], activation: str) -> Any:
     """The shapes of a saved attacker (for reading it back)."""
-    from patrolrl.training.networks import ActorCritic
     from patrolrl.training.normalization import RunningStats
 
     size = attacker_observation_size(num_vertices)
-    net = ActorCritic(num_vertices, hidden, activation)
+    net = attacker_network(num_vertices, hidden, activation)
     params = jax.eval_shape(
         lambda: net.init(jax.random.key(0), jnp.zeros(size), jnp.ones(num_vertices, bool))
     )

@@ -1,23 +1,23 @@
 """Best-response attackers: PPO on the attacker's side of the game, against a fixed patroller.
 
-The learner is the patroller's jitted PPO turned around: the same clipped objective and update
-epochs (:func:`~patrolrl.training.ppo.ppo_objective`, :func:`~patrolrl.training.ppo.run_epochs`),
-GAE, observation normalization and actor-critic MLP, over the attacker's decisions
+The learner is the patroller's jitted PPO turned around: the same clipped objective, update
+epochs and optimizer (:func:`~patrolrl.training.ppo.ppo_objective`,
+:func:`~patrolrl.training.ppo.run_epochs`, :func:`~patrolrl.training.ppo.optimizer`), GAE,
+observation normalization and actor-critic MLP, over the attacker's decisions
 (:class:`~patrolrl.adversaries.env.AttackerGame`). Its targets are masked to the vertices
 other than the patroller's. Rewards are divided by the capture reward, so that a capture
 costs the attacker 1.
 
-:func:`train_attacker` is the host loop: a progress bar, ``metrics.csv``, an atomic
-checkpoint every few updates, ``--resume`` from it, and the final ``attacker.msgpack``.
+:func:`train_attacker` runs it in the trainer's host loop
+(:func:`~patrolrl.training.loop.train_loop`): a progress bar, ``metrics.csv`` (and TensorBoard
+events), a checkpoint every few updates, ``--resume`` from it, and the final
+``attacker.msgpack``.
 """
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import functools
-import json
-import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -25,25 +25,22 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
-import optax
 from flax import struct
 from flax.training.train_state import TrainState
-from rich.progress import TextColumn
 
 from patrolrl.adversaries.env import AttackerCarry, AttackerGame
-from patrolrl.adversaries.learned import ATTACKER, META, sight_mask
+from patrolrl.adversaries.learned import ATTACKER, META, attacker_network, sight_mask
 from patrolrl.errors import PatrolError
-from patrolrl.fileio import atomic_write_text
-from patrolrl.progress import progress_bar
 from patrolrl.provenance import git_commit, machine_info
-from patrolrl.training.checkpoint import load_tree, save_tree
-from patrolrl.training.gae import compute_gae
-from patrolrl.training.networks import ActorCritic
+from patrolrl.training.checkpoint import save_tree
+from patrolrl.training.curriculum import moving_average
+from patrolrl.training.gae import rollout_gae, standardized
+from patrolrl.training.logger import LOSSES, MetricsLogger
+from patrolrl.training.loop import RunFiles, train_loop, write_json
 from patrolrl.training.normalization import RunningStats
-from patrolrl.training.ppo import moving_average, ppo_objective, run_epochs, sample_action
-from patrolrl.watchdog import heartbeat
-
-CHECKPOINT = "checkpoint.msgpack"
+from patrolrl.training.policy import policy_tree
+from patrolrl.training.ppo import optimizer, ppo_objective, run_epochs, samples
+from patrolrl.training.rollouts import flatten_steps, sample_action
 
 
 @dataclass(frozen=True)
@@ -122,13 +119,8 @@ def make_attacker_learner(
     patroller of one network shape."""
     config.validate()
     n = config.num_envs
-    net = ActorCritic(num_vertices, tuple(config.hidden), config.activation)
-    schedule = optax.linear_schedule(
-        config.lr, 0.0, config.num_updates * config.update_epochs * config.num_minibatches
-    )
-    tx = optax.chain(
-        optax.clip_by_global_norm(config.max_grad_norm), optax.adam(schedule, eps=1e-5)
-    )
+    net = attacker_network(num_vertices, config.hidden, config.activation)
+    tx = optimizer(config)
     sight = jnp.asarray(sight_mask(num_vertices, config.sees))
 
     def init(rng: jax.Array, game: AttackerGame) -> AttackerLearner:
@@ -194,26 +186,9 @@ def make_attacker_learner(
         _, next_values = net.apply(
             ts.params, stats.normalize(next_obs, config.obs_clip), traj["allowed"]
         )
-        adv, targets = compute_gae(
-            traj["reward"],
-            traj["value"],
-            next_values,
-            traj["terminated"],
-            traj["done"],
-            config.gamma,
-            config.gae_lambda,
-        )
-        adv = (adv - adv.mean()) / (adv.std() + 1e-8)
-        flat = lambda x: x.reshape((-1,) + x.shape[2:])  # noqa: E731
-        batch = {
-            "obs": flat(obs_n),
-            "allowed": flat(traj["allowed"]),
-            "action": flat(traj["action"]),
-            "logp": flat(traj["logp"]),
-            "value": flat(traj["value"]),
-            "adv": flat(adv),
-            "target": flat(targets),
-        }
+        adv, targets = rollout_gae(traj, next_values, config)
+        batch = samples(traj, obs_n, standardized(adv), targets, allowed=traj["allowed"])
+        batch = jax.tree.map(flatten_steps, batch)
 
         def loss_fn(params, mb):
             logits, value = net.apply(params, mb["obs"], mb["allowed"])
@@ -262,11 +237,6 @@ def _programs(config: AttackerConfig, num_vertices: int) -> tuple[Any, Any]:
     return jax.jit(init), jax.jit(update)
 
 
-def attacker_tree(learner: AttackerLearner) -> dict[str, Any]:
-    """What playing a trained attacker needs: its network and observation statistics."""
-    return {"params": learner.train_state.params, "obs_stats": learner.obs_stats}
-
-
 METRIC_COLUMNS = (
     "steps",
     "wall_time",
@@ -274,12 +244,7 @@ METRIC_COLUMNS = (
     "patroller_return",
     "patroller_return_ema",
     "captures",
-    "loss",
-    "actor_loss",
-    "value_loss",
-    "entropy",
-    "approx_kl",
-    "clip_frac",
+    *LOSSES,
 )
 
 
@@ -301,22 +266,19 @@ def train_attacker(
     """
     out = Path(out_dir)
     config.validate()
-    status_path = out / "status.json"
-    if (out / ATTACKER).exists() and status_path.exists():
-        status = json.loads(status_path.read_text())
-        if status.get("finished"):
-            return status
-    if not resume and (out / CHECKPOINT).exists():
+    files = RunFiles(out)
+    done = files.read_status()
+    if (out / ATTACKER).exists() and done.get("finished"):
+        return done
+    if not resume and files.has_checkpoint():
         raise PatrolError(f"--out: {out} already holds an attacker's training; use --resume")
     init_j, update_j = _programs(
         dataclasses.replace(config, seed=0, checkpoint_every=1), game.num_vertices
     )
     learner = init_j(jax.random.key(config.seed), game)
-    status: dict[str, Any] = {"finished": False, "wall_time": 0.0, "steps": 0}
-    if resume and (out / CHECKPOINT).exists():
-        learner = load_tree(out / CHECKPOINT, learner)
-        if status_path.exists():
-            status.update(json.loads(status_path.read_text()))
+    status: dict[str, Any] = {"wall_time": 0.0, "finished": False}
+    if resume:
+        learner, status = files.resume(learner)
     out.mkdir(parents=True, exist_ok=True)
     meta_doc = {
         "config": config.to_dict(),
@@ -325,58 +287,32 @@ def train_attacker(
         "machine": machine_info(),
         **(meta or {}),
     }
-    atomic_write_text(out / META, json.dumps(meta_doc, indent=1) + "\n")
-    rows = _read_rows(out / "metrics.csv", int(learner.steps))
-    wall_before = float(status.get("wall_time", 0.0))
-    t0 = time.perf_counter()
-
-    def save(finished: bool) -> None:
-        save_tree(out / CHECKPOINT, learner)
-        _write_rows(out / "metrics.csv", rows)
-        status.update(
-            finished=finished,
-            steps=int(learner.steps),
-            updates=int(learner.updates),
-            wall_time=wall_before + time.perf_counter() - t0,
-            patroller_return_ema=float(learner.ema_return),
-        )
-        atomic_write_text(status_path, json.dumps(status, indent=1) + "\n")
-
-    info = TextColumn("{task.fields[info]}")
+    write_json(out / META, meta_doc)
     total = config.num_updates * config.batch_size
-    with progress_bar(show_progress, info) as bar:
-        task = bar.add_task(label, total=total, completed=int(learner.steps), info="compiling")
-        while int(learner.updates) < config.num_updates:
-            learner, metrics = update_j(learner, game)
-            metrics = {k: float(v) for k, v in jax.device_get(metrics).items()}
-            heartbeat()
-            metrics["wall_time"] = wall_before + time.perf_counter() - t0
-            rows.append({k: metrics[k] for k in METRIC_COLUMNS})
-            bar.update(
-                task,
-                completed=int(learner.steps),
-                info=f"patroller's return {metrics['patroller_return_ema']:.1f}",
-            )
-            if int(learner.updates) % config.checkpoint_every == 0:
-                save(False)
-    save_tree(out / ATTACKER, attacker_tree(learner))
-    save(True)
+    resume_steps = int(learner.steps) if resume else None
+    logger = MetricsLogger(out, METRIC_COLUMNS, resume_steps, step="steps", total=total)
+
+    def report(updates: int, metrics: dict[str, Any]) -> str:
+        row = {k: float(metrics[k]) for k in METRIC_COLUMNS}
+        logger.log(row)
+        return f"patroller's return {row['patroller_return_ema']:.1f}"
+
+    train_loop(
+        learner,
+        lambda learner: update_j(learner, game),
+        files,
+        status,
+        num_updates=config.num_updates,
+        steps_per_update=config.batch_size,
+        report=report,
+        loggers=[logger],
+        checkpoint_every_steps=config.checkpoint_every * config.batch_size,
+        describe=lambda learner: {
+            "steps": int(learner.steps),
+            "patroller_return_ema": float(learner.ema_return),
+        },
+        finish=lambda learner: save_tree(out / ATTACKER, policy_tree(learner)),
+        label=label,
+        show_progress=show_progress,
+    )
     return status
-
-
-def _read_rows(path: Path, upto: int) -> list[dict[str, float]]:
-    """The metrics rows already written, up to the checkpoint's step count (on resume)."""
-    if not path.exists() or upto == 0:
-        return []
-    with path.open() as f:
-        return [
-            {k: float(v) for k, v in row.items()}
-            for row in csv.DictReader(f)
-            if float(row["steps"]) <= upto
-        ]
-
-
-def _write_rows(path: Path, rows: list[dict[str, float]]) -> None:
-    lines = [",".join(METRIC_COLUMNS)]
-    lines += [",".join(f"{r[c]:.6g}" for c in METRIC_COLUMNS) for r in rows]
-    atomic_write_text(path, "\n".join(lines) + "\n")

@@ -22,12 +22,11 @@ from typing import Any
 from patrolrl.experiments.evaluate import evaluate
 from patrolrl.experiments.tables import MODELS
 from patrolrl.fileio import atomic_write_text
-from patrolrl.game.env import make_params
-from patrolrl.game.types import ObsConfig
 from patrolrl.instances import Instance
 from patrolrl.patrollers import get_patroller, max_idleness_patroller
 from patrolrl.provenance import git_commit, machine_info
 from patrolrl.training.config import TrainConfig
+from patrolrl.training.factories import game_params
 from patrolrl.training.policy import POLICY, check_same_run
 
 
@@ -105,16 +104,10 @@ def base_config(quick: bool, seed: int, base: TrainConfig | None) -> TrainConfig
 
 def run_game(run_dir: Path | None, instance: Instance, config: TrainConfig) -> tuple[Any, Any]:
     """``(patroller, game params)`` of a run (MI-P for None) on ``instance``."""
-    spec = get_patroller(run_dir) if run_dir is not None else max_idleness_patroller
-    params = make_params(
-        instance,
-        "dr",
-        obs=spec.obs if run_dir is not None else ObsConfig(),  # the run's own layout
-        horizon=config.horizon,
-        capture_reward=config.capture_reward,
-        failure_penalty=config.failure_penalty,
-    )
-    return spec, params
+    if run_dir is None:
+        return max_idleness_patroller, game_params(instance, config)
+    spec = get_patroller(run_dir)
+    return spec, game_params(instance, config, obs=spec.obs)  # the run's own layout
 
 
 def policy_digest(run_dir: Path | None) -> str:

@@ -36,60 +36,31 @@ def _pick(key: jax.Array, logits: jax.Array, greedy: bool) -> jax.Array:
 
 
 @functools.cache
-def _mlp_apply(
-    num_vertices: int, hidden: tuple[int, ...], activation: str, normalizer: Any, greedy: bool
-):
-    """The :data:`~patrolrl.patrollers.base.Apply` shared by every MLP policy of one shape;
-    the network parameters and observation statistics are its data."""
-    from patrolrl.training.networks import ActorCritic
-
-    net = ActorCritic(num_vertices, hidden, activation)
+def _apply(logits: Any, greedy: bool):
+    """The :data:`~patrolrl.patrollers.base.Apply` shared by every feed-forward policy (an MLP
+    or a graph network) of one network shape and normalizer, whose
+    :func:`~patrolrl.training.factories.network_logits` are ``logits``: the network
+    parameters and observation statistics are its data (and a graph network's plays any
+    instance: nothing in it depends on the number of vertices)."""
 
     def apply(policy: Any, key: jax.Array, obs: jax.Array, state: Any, params: Any) -> jax.Array:
-        x = normalizer.normalize(policy["obs_stats"], obs)
-        return _pick(key, net.apply(policy["params"], x, params.vertex_mask)[0], greedy)
+        out = logits(policy["params"], policy["obs_stats"], obs, params.vertex_mask)
+        return _pick(key, out, greedy)
 
     return apply
 
 
 @functools.cache
-def _gnn_apply(
-    num_features: int, width: int, layers: int, ego: bool, normalizer: Any, greedy: bool
-):
-    """The :data:`~patrolrl.patrollers.base.Apply` of every graph-network policy of one
-    shape, on any instance: its parameters and feature statistics are data, and nothing in
-    it depends on the number of vertices."""
-    from patrolrl.training.graph_networks import GraphActorCritic
-
-    net = GraphActorCritic(num_features, width, layers, ego)
-
-    def apply(policy: Any, key: jax.Array, obs: jax.Array, state: Any, params: Any) -> jax.Array:
-        x = normalizer.normalize(policy["obs_stats"], obs)
-        return _pick(key, net.apply(policy["params"], x, params.vertex_mask)[0], greedy)
-
-    return apply
-
-
-@functools.cache
-def _gru_apply(
-    num_vertices: int,
-    hidden: tuple[int, ...],
-    activation: str,
-    memory_size: int,
-    normalizer: Any,
-    greedy: bool,
-):
-    """The recurrent :data:`~patrolrl.patrollers.base.Apply` of every GRU policy of one shape:
-    ``apply(policy, key, obs, state, params, memory) -> (action, memory)``, its memory reset
-    at each game's start (``state.n == 0``). ``apply.memory_size`` tells the players to carry
-    a memory."""
-    from patrolrl.training.networks import GRUActorCritic
-
-    net = GRUActorCritic(num_vertices, hidden, activation, memory_size)
+def _recurrent_apply(step: Any, memory_size: int, greedy: bool):
+    """The recurrent :data:`~patrolrl.patrollers.base.Apply` of every GRU policy of one shape
+    (its :func:`~patrolrl.training.factories.memory_logits` are ``step``): ``apply(policy,
+    key, obs, state, params, memory) -> (action, memory)``, its memory reset at each game's
+    start (``state.n == 0``). ``apply.memory_size`` tells the players to carry a memory."""
 
     def apply(policy: Any, key: jax.Array, obs: jax.Array, state: Any, params: Any, memory):
-        x = normalizer.normalize(policy["obs_stats"], obs)
-        memory, logits, _ = net.apply(policy["params"], memory, x, state.n == 0, params.vertex_mask)
+        memory, logits = step(
+            policy["params"], policy["obs_stats"], memory, obs, state.n == 0, params.vertex_mask
+        )
         return _pick(key, logits, greedy), memory
 
     apply.memory_size = memory_size  # type: ignore[attr-defined]
@@ -106,13 +77,19 @@ def load_patroller(run_dir: str | os.PathLike[str], greedy: bool = False):
     (whose ``apply`` carries a memory: see :func:`memory_size`) or a graph network (which
     plays any instance, so its spec has no observation size)."""
     from patrolrl.patrollers.base import PatrollerSpec
-    from patrolrl.training.ppo import graph_features, obs_config, obs_normalizer
+    from patrolrl.training.factories import (
+        memory_logits,
+        network_logits,
+        obs_config,
+        obs_normalizer,
+        policy_network,
+    )
 
     config, instance, env_params, tree, _ = _load(run_dir)
-    shape = (env_params.num_vertices, tuple(config.hidden), config.activation)
+    net = policy_network(config, env_params.num_vertices)
     normalizer = obs_normalizer(config)
     if config.policy == "gru":
-        apply = _gru_apply(*shape, config.memory_size, normalizer, greedy)
+        apply = _recurrent_apply(memory_logits(net, normalizer), config.memory_size, greedy)
 
         def act(key: jax.Array, obs: jax.Array, state: Any, params: Any) -> jax.Array:
             raise PatrolError(
@@ -121,11 +98,7 @@ def load_patroller(run_dir: str | os.PathLike[str], greedy: bool = False):
             )
 
     else:
-        if config.policy == "gnn":
-            net = (config.gnn_width, config.gnn_layers, config.gnn_ego)
-            apply = _gnn_apply(graph_features(config), *net, normalizer, greedy)
-        else:
-            apply = _mlp_apply(*shape, normalizer, greedy)
+        apply = _apply(network_logits(net, normalizer), greedy)
 
         def act(key: jax.Array, obs: jax.Array, state: Any, params: Any) -> jax.Array:
             return apply(tree, key, obs, state, params)
@@ -144,8 +117,8 @@ class RecurrentPolicy:
     """
 
     def __init__(self, run_dir: str | os.PathLike[str], greedy: bool, seed: int) -> None:
+        from patrolrl.training.factories import recurrent_logits
         from patrolrl.training.policy import load_trained
-        from patrolrl.training.ppo import recurrent_logits
 
         p = load_trained(run_dir)
         self.greedy = greedy

@@ -1,9 +1,9 @@
 """Checkpoints and saved policies: msgpack files written atomically.
 
-A checkpoint is the whole :class:`~patrolrl.training.ppo.Learner` (network, optimizer,
-normalization statistics, the games in progress, the random key), so that a resumed run
-continues exactly where it stopped. A policy file holds only what playing needs: the
-network parameters and the observation statistics.
+A checkpoint is the whole learner (network, optimizer, normalization statistics, the games in
+progress, the random key: :class:`~patrolrl.training.ppo.Learner`, or an attacker's), so that
+a resumed training continues exactly where it stopped. A policy file holds only what playing
+needs: the network parameters and the observation statistics.
 """
 
 from __future__ import annotations
@@ -17,6 +17,8 @@ from flax import serialization
 
 from patrolrl.errors import PatrolError
 from patrolrl.fileio import atomic_write_bytes
+
+CHECKPOINT = "checkpoint.msgpack"  # a training's latest checkpoint, in its folder
 
 
 def _raw_keys(tree: Any) -> Any:

@@ -3,10 +3,14 @@
 At a truncated step the return is bootstrapped with the critic's value of the final
 observation; only a termination (an attack that succeeded) cuts it. ``next_values[t]`` is
 the value of the observation that followed step ``t`` in the same game (its final
-observation where the game ended there).
+observation where the game ended there). :func:`rollout_gae` reads a trainer's rollout
+(a dict of ``reward``, ``value``, ``terminated`` and ``done``, the patroller's and the
+attacker's alike).
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -38,3 +42,27 @@ def compute_gae(
 
     _, adv = jax.lax.scan(body, jnp.zeros_like(values[0]), (deltas, cont), reverse=True)
     return adv, adv + values
+
+
+def rollout_gae(
+    traj: dict[str, jax.Array],
+    next_values: jax.Array,
+    config: Any,
+    rewards: jax.Array | None = None,
+) -> tuple[jax.Array, jax.Array]:
+    """:func:`compute_gae` of a rollout ``traj``, with ``config.gamma`` and
+    ``config.gae_lambda``; ``rewards`` (scaled) replace the rollout's own."""
+    return compute_gae(
+        traj["reward"] if rewards is None else rewards,
+        traj["value"],
+        next_values,
+        traj["terminated"],
+        traj["done"],
+        config.gamma,
+        config.gae_lambda,
+    )
+
+
+def standardized(adv: jax.Array) -> jax.Array:
+    """Advantages shifted and scaled to mean 0 and standard deviation 1."""
+    return (adv - adv.mean()) / (adv.std() + 1e-8)

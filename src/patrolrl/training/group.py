@@ -10,29 +10,27 @@ where it stopped.
 
 from __future__ import annotations
 
-import json
-import time
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import jax
 import numpy as np
-from rich.progress import TextColumn
 
 from patrolrl.errors import PatrolError
 from patrolrl.exported import cached_update
 from patrolrl.game.env import stack_params
 from patrolrl.instances import Instance
-from patrolrl.progress import progress_bar
 from patrolrl.provenance import git_commit
-from patrolrl.training.checkpoint import load_tree, save_tree
+from patrolrl.training.checkpoint import save_tree
 from patrolrl.training.config import TrainConfig
-from patrolrl.training.logger import MetricsLogger, flatten
-from patrolrl.training.policy import check_same_run
-from patrolrl.training.ppo import DRSetting, env_params_for, make_learner, stack_settings
-from patrolrl.training.run import POLICY, policy_tree, program_settings, write_json
-from patrolrl.watchdog import heartbeat
+from patrolrl.training.curriculum import DRSetting, stack_settings
+from patrolrl.training.factories import env_params_for
+from patrolrl.training.logger import MetricsLogger, flatten, model_columns
+from patrolrl.training.loop import RunFiles, train_loop, updates_done, write_json
+from patrolrl.training.policy import POLICY, check_same_run, policy_tree
+from patrolrl.training.ppo import make_learner
+from patrolrl.training.run import program_settings
 
 _DATA_FIELDS = {
     "attacker",
@@ -98,17 +96,16 @@ def train_group(
     learners = stack_params(
         [init_j(jax.random.key(c.seed), d) for c, d in zip(configs.values(), drs, strict=True)]
     )
-    ckpt = out_dir / f"group-{group}.msgpack"
-    status_path = out_dir / f"group-{group}.json"
-    resumed = ckpt.exists() and status_path.exists()
-    wall_before = 0.0
+    files = RunFiles(out_dir, f"group-{group}.msgpack", f"group-{group}.json")
+    status: dict[str, Any] = {"wall_time": 0.0, "finished": False}
+    resumed = files.has_checkpoint() and (out_dir / files.status).exists()
     if resumed:
-        status = json.loads(status_path.read_text())
-        if status.get("names") != names:
-            raise PatrolError(f"{ckpt}: a checkpoint of other runs ({status.get('names')})")
-        learners = load_tree(ckpt, learners)
-        wall_before = float(status.get("wall_time", 0.0))
-    start_updates = int(np.asarray(learners.updates)[0])
+        saved = files.read_status().get("names")
+        if saved != names:
+            raise PatrolError(f"{out_dir / files.checkpoint}: a checkpoint of other runs ({saved})")
+        learners, status = files.resume(learners)
+    resume_steps = updates_done(learners) * cfg0.batch_size if resumed else None
+    status["names"] = names
     loggers = {}
     for i, name in enumerate(names):
         rd = out_dir / name
@@ -123,75 +120,40 @@ def train_group(
                 "commit": git_commit(),
             },
         )
-        loggers[name] = MetricsLogger(
-            rd,
-            models,
-            present[i],
-            resume_steps=start_updates * cfg0.batch_size if resumed else None,
-        )
-    t_start = time.perf_counter()
-    compile_s = None
+        loggers[name] = MetricsLogger(rd, model_columns(models, present[i]), resume_steps)
 
-    def save(finished: bool) -> None:
-        save_tree(ckpt, learners)
-        write_json(
-            status_path,
-            {
-                "names": names,
-                "updates": int(np.asarray(learners.updates)[0]),
-                "finished": finished,
-                "wall_time": wall_before + time.perf_counter() - t_start,
-            },
-        )
-        for lg in loggers.values():
-            lg.flush()
+    def report(updates: int, metrics: dict[str, Any]) -> str:
+        for i, name in enumerate(names):
+            m = {k: np.asarray(v)[i] for k, v in metrics.items() if k not in ("sps", "wall_time")}
+            m.update(sps=metrics["sps"] / len(names), wall_time=metrics["wall_time"])
+            loggers[name].log(flatten(m, models, present[i]))
+        worst = float(np.min(metrics["mean_return"]))
+        return f"{metrics['sps'] / 1e3:.0f}k steps/s  lowest run return {worst:.1f}"
 
-    try:
-        with progress_bar(show_progress, TextColumn("{task.fields[info]}")) as bar:
-            total = cfg0.num_updates * cfg0.batch_size * len(names)
-            task = bar.add_task(
-                group,
-                total=total,
-                completed=start_updates * cfg0.batch_size * len(names),
-                info="compiling",
-            )
-            for u in range(start_updates, cfg0.num_updates):
-                t0 = time.perf_counter()
-                learners, metrics = update_v(learners, settings)
-                metrics = jax.device_get(metrics)
-                heartbeat()
-                now = time.perf_counter()
-                if compile_s is None:
-                    compile_s = now - t0
-                sps = cfg0.batch_size * len(names) / max(now - t0, 1e-9)
-                for i, name in enumerate(names):
-                    m = {k: np.asarray(v)[i] for k, v in metrics.items()}
-                    m["sps"] = sps / len(names)
-                    m["wall_time"] = wall_before + now - t_start
-                    loggers[name].log(flatten(m, models, present[i]))
-                worst = min(float(np.asarray(metrics["mean_return"])[i]) for i in range(len(names)))
-                bar.update(
-                    task,
-                    advance=cfg0.batch_size * len(names),
-                    info=f"{sps / 1e3:.0f}k steps/s  lowest run return {worst:.1f}",
-                )
-                if (u + 1) % checkpoint_every_updates == 0:
-                    save(finished=False)
-    except KeyboardInterrupt:
-        save(finished=False)
-        for lg in loggers.values():
-            lg.close()
-        raise
-    save(finished=True)
-    for i, name in enumerate(names):
-        one = jax.tree.map(lambda x, i=i: x[i], learners)
-        save_tree(out_dir / name / POLICY, policy_tree(one))
-        loggers[name].close()
-    wall = wall_before + time.perf_counter() - t_start
+    def finish(learners: Any) -> None:
+        for i, name in enumerate(names):
+            one = jax.tree.map(lambda x, i=i: x[i], learners)
+            save_tree(out_dir / name / POLICY, policy_tree(one))
+
+    steps = cfg0.batch_size * len(names)  # of an update of the group
+    train_loop(
+        learners,
+        lambda learners: update_v(learners, settings),
+        files,
+        status,
+        num_updates=cfg0.num_updates,
+        steps_per_update=steps,
+        report=report,
+        loggers=list(loggers.values()),
+        checkpoint_every_steps=checkpoint_every_updates * steps,
+        finish=finish,
+        label=group,
+        show_progress=show_progress,
+    )
     return {
         "skipped": False,
         "runs": names,
         "env_steps_per_run": cfg0.num_updates * cfg0.batch_size,
-        "wall_time": wall,
-        "compile_seconds": compile_s,
+        "wall_time": status["wall_time"],
+        "compile_seconds": status["compile_seconds"],
     }

@@ -25,18 +25,15 @@ from typing import Any, TextIO
 
 import numpy as np
 
+# PPO's losses and statistics of an update (ppo.ppo_objective's), in every trainer's columns
+LOSSES = ("loss", "actor_loss", "value_loss", "entropy", "approx_kl", "clip_frac")
 SCALARS = (
     "env_steps",
     "wall_time",
     "sps",
     "mean_return",
     "episodes",
-    "loss",
-    "actor_loss",
-    "value_loss",
-    "entropy",
-    "approx_kl",
-    "clip_frac",
+    *LOSSES,
     "distill_loss",
     "distill_share",
 )

@@ -22,12 +22,13 @@ from patrolrl.errors import PatrolError
 from patrolrl.game.attackers import SPEC_MODELS, attacker_names
 from patrolrl.game.types import EnvParams
 from patrolrl.instances import Instance, load_instance_json
-from patrolrl.training.checkpoint import load_tree
+from patrolrl.training.checkpoint import CHECKPOINT, load_tree
 from patrolrl.training.config import TrainConfig
+from patrolrl.training.curriculum import DRSetting
 from patrolrl.training.distill import Teachers
-from patrolrl.training.ppo import DRSetting, Learner, env_params_for, make_learner, policy_logits
+from patrolrl.training.factories import env_params_for, policy_logits
+from patrolrl.training.ppo import make_learner
 
-CHECKPOINT = "checkpoint.msgpack"
 POLICY = "policy.msgpack"
 PRETRAINED = "pretrained"
 
@@ -101,8 +102,9 @@ def check_same_run(run_dir: str | Path, config: TrainConfig) -> None:
             )
 
 
-def policy_tree(learner: Learner) -> dict[str, Any]:
-    """The part of a learner that plays: network parameters and observation statistics."""
+def policy_tree(learner: Any) -> dict[str, Any]:
+    """The part of a learner (a patroller's or an attacker's) that plays: its network
+    parameters and observation statistics."""
     return {"params": learner.train_state.params, "obs_stats": learner.obs_stats}
 
 

@@ -9,8 +9,6 @@ checkpoint; resuming gives the same numbers as an uninterrupted run.
 
 from __future__ import annotations
 
-import json
-import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,21 +16,20 @@ from typing import Any
 
 import jax
 import numpy as np
-from rich.progress import TextColumn
 
 from patrolrl.errors import PatrolError
 from patrolrl.exported import cached_update, tree_digest
-from patrolrl.fileio import atomic_write_text
 from patrolrl.game.types import EnvParams
 from patrolrl.instances import Instance
-from patrolrl.progress import progress_bar
 from patrolrl.provenance import git_commit, machine_info
-from patrolrl.training.checkpoint import load_tree, save_tree
+from patrolrl.training.checkpoint import CHECKPOINT, save_tree
 from patrolrl.training.config import TrainConfig
+from patrolrl.training.curriculum import DRSetting
+from patrolrl.training.factories import env_params_for
 from patrolrl.training.games import stack_instances
-from patrolrl.training.logger import MetricsLogger, flatten
+from patrolrl.training.logger import MetricsLogger, flatten, model_columns
+from patrolrl.training.loop import RunFiles, train_loop, write_json
 from patrolrl.training.policy import (
-    CHECKPOINT,
     POLICY,
     load_teachers,
     load_trained,
@@ -40,8 +37,7 @@ from patrolrl.training.policy import (
     read_run,
     resolve_run,
 )
-from patrolrl.training.ppo import DRSetting, Learner, env_params_for, make_learner
-from patrolrl.watchdog import heartbeat, injected_stall
+from patrolrl.training.ppo import Learner, make_learner
 
 __all__ = ["CHECKPOINT", "POLICY", "RunResult", "policy_tree", "read_run", "train_run"]
 
@@ -53,10 +49,6 @@ class RunResult:
     wall_time: float
     finished: bool
     last_metrics: dict[str, float]
-
-
-def write_json(path: Path, data: Any) -> None:
-    atomic_write_text(path, json.dumps(data, indent=1) + "\n")
 
 
 def training_params(config: TrainConfig, instance: Instance) -> EnvParams:
@@ -169,9 +161,10 @@ def train_run(
     every row written to ``metrics.csv`` (a sweep reports them to its scheduler).
     """
     run_dir = Path(run_dir)
+    files = RunFiles(run_dir)
     if resume:
         config, instance = read_run(run_dir)
-    elif (run_dir / CHECKPOINT).exists() or (run_dir / "config.json").exists():
+    elif files.has_checkpoint() or (run_dir / "config.json").exists():
         raise PatrolError(
             f"--out: {run_dir} already holds a run; use --resume {run_dir} or another --out"
         )
@@ -182,22 +175,15 @@ def train_run(
     env_params = env_params if env_params is not None else training_params(config, instance)
     teachers = load_teachers(config.teachers, instance, env_params) if config.teachers else None
     init, update = make_learner(config, env_params, teachers)
-    init_j = jax.jit(init)
     update_j = cached_update(
         update, "ppo-update", lambda: program_settings(config, env_params, teachers)
     )
-    learner = init_j(jax.random.key(config.seed), dr)
-    if config.init and not (resume and (run_dir / CHECKPOINT).exists()):
+    learner = jax.jit(init)(jax.random.key(config.seed), dr)
+    if config.init and not (resume and files.has_checkpoint()):
         learner = start_from(learner, config)
     status: dict[str, Any] = {"wall_time": 0.0, "finished": False}
-    if resume and (run_dir / CHECKPOINT).exists():
-        learner = load_tree(run_dir / CHECKPOINT, learner)
-        status.update(
-            json.loads((run_dir / "status.json").read_text())
-            if (run_dir / "status.json").exists()
-            else {}
-        )
     if resume:  # without a checkpoint yet, the run starts again from its first update
+        learner, status = files.resume(learner)
         if status.get("finished"):
             raise PatrolError(f"--resume: {run_dir} has finished ({status.get('env_steps')} steps)")
     else:
@@ -213,91 +199,40 @@ def train_run(
                 "machine": machine_info(),
             },
         )
-    start_steps = int(learner.env_steps)
-    logger = MetricsLogger(run_dir, models, present, resume_steps=start_steps if resume else None)
-    wall_before = float(status.get("wall_time", 0.0))
-    t_start = time.perf_counter()
-    next_ckpt = (start_steps // config.checkpoint_every_steps + 1) * config.checkpoint_every_steps
+    resume_steps = int(learner.env_steps) if resume else None
+    logger = MetricsLogger(run_dir, model_columns(models, present), resume_steps)
     last_row: dict[str, float] = {}
-    compile_time = None
 
-    def save_checkpoint(finished: bool = False) -> None:
-        steps = int(learner.env_steps)
-        save_tree(run_dir / CHECKPOINT, learner)
-        status.update(
-            env_steps=steps,
-            updates=int(learner.updates),
-            finished=finished,
-            wall_time=wall_before + time.perf_counter() - t_start,
-            compile_seconds=compile_time,
+    def report(updates: int, metrics: dict[str, Any]) -> str:
+        nonlocal last_row
+        last_row = flatten(metrics, models, present)
+        if updates % config.log_every == 0 or updates == config.num_updates:
+            logger.log(last_row)
+            if on_log is not None:
+                on_log(last_row)
+        played = [m for m, p in zip(models, present, strict=True) if p]
+        caps = np.nanmean([last_row.get(f"captures/{m}", np.nan) for m in played])
+        return (
+            f"{metrics['sps'] / 1e3:.0f}k steps/s  return {last_row['mean_return']:.1f}  "
+            f"captures {caps:.2f}"
         )
-        write_json(run_dir / "status.json", status)
-        logger.flush()
 
-    info_col = TextColumn("{task.fields[info]}")
-    total = config.num_updates * config.batch_size
-    interrupted = False
-    try:
-        with progress_bar(show_progress, info_col) as bar:
-            task = bar.add_task("training", total=total, completed=start_steps, info="compiling")
-            window: list[tuple[float, int]] = []
-            while int(learner.updates) < config.num_updates:
-                t0 = time.perf_counter()
-                new, metrics = update_j(learner, dr)
-                metrics = jax.device_get(metrics)
-                learner = new
-                heartbeat()
-                injected_stall(int(learner.updates), run_dir)
-                now = time.perf_counter()
-                if compile_time is None:
-                    compile_time = now - t0
-                window = (window + [(now, int(metrics["env_steps"]))])[-20:]
-                if len(window) > 1:
-                    sps = (window[-1][1] - window[0][1]) / max(window[-1][0] - window[0][0], 1e-9)
-                else:
-                    sps = config.batch_size / max(now - t0, 1e-9)
-                metrics["sps"] = sps
-                metrics["wall_time"] = wall_before + now - t_start
-                row = flatten(metrics, models, present)
-                if (
-                    int(learner.updates) % config.log_every == 0
-                    or int(learner.updates) == config.num_updates
-                ):
-                    logger.log(row)
-                    if on_log is not None:
-                        on_log(row)
-                last_row = row
-                caps = np.nanmean(
-                    [
-                        row.get(f"captures/{m}", np.nan)
-                        for m, p in zip(models, present, strict=True)
-                        if p
-                    ]
-                )
-                bar.update(
-                    task,
-                    completed=int(metrics["env_steps"]),
-                    info=f"{sps / 1e3:.0f}k steps/s  return {row['mean_return']:.1f}  "
-                    f"captures {caps:.2f}",
-                )
-                if int(learner.env_steps) >= next_ckpt:
-                    save_checkpoint()
-                    save_tree(
-                        run_dir / "checkpoints" / f"step_{int(learner.env_steps):010d}.msgpack",
-                        learner,
-                    )
-                    next_ckpt += config.checkpoint_every_steps
-                if stop_after_steps is not None and int(learner.env_steps) >= stop_after_steps:
-                    break
-    except KeyboardInterrupt:
-        interrupted = True
-    finished = int(learner.updates) >= config.num_updates
-    save_checkpoint(finished=finished)
-    if finished:
-        save_tree(run_dir / POLICY, policy_tree(learner))
-    logger.close()
-    if interrupted:
-        raise KeyboardInterrupt
+    learner, finished = train_loop(
+        learner,
+        lambda learner: update_j(learner, dr),
+        files,
+        status,
+        num_updates=config.num_updates,
+        steps_per_update=config.batch_size,
+        report=report,
+        loggers=[logger],
+        checkpoint_every_steps=config.checkpoint_every_steps,
+        describe=lambda learner: {"env_steps": int(learner.env_steps)},
+        finish=lambda learner: save_tree(run_dir / POLICY, policy_tree(learner)),
+        keep_checkpoints=True,
+        stop_after_steps=stop_after_steps,
+        show_progress=show_progress,
+    )
     return RunResult(
         run_dir, int(learner.env_steps), float(status["wall_time"]), finished, last_row
     )

@@ -1,0 +1,186 @@
+"""The domain-randomization curriculum: how games draw their attacker model, update by update.
+
+A :class:`DRSetting` is data (it vmaps, so runs of several settings train in one program): the
+user's weights over the models and a mode that rebalances them each update from the
+:class:`ModelStats` of the games that finished, moving averages per model of the return and
+the length:
+
+- ``uniform``: the user's weights as they are;
+- ``balanced``: equal shares of steps per model (weights divided by the mean game length);
+- ``adaptive``: balanced, then tilted towards the models with the lowest returns;
+- ``regret``: balanced, then tilted towards the model with the lowest normalized return,
+  return / a per-model reference (:func:`regret_tilt`).
+
+A ``floor`` keeps a share of the user's weights in every mode but ``uniform``. The trainer
+sees each game's model (the policy never does): it also normalizes advantages per model where
+the setting says so (:func:`normalized_advantages`), and reports per-model statistics of each
+rollout (:func:`model_statistics`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from patrolrl.errors import PatrolError
+from patrolrl.game.env import attacker_weights, stack_params
+from patrolrl.training.config import TrainConfig
+from patrolrl.training.gae import standardized
+
+DR_MODES = {"uniform": 0, "balanced": 1, "adaptive": 2, "regret": 3}
+EMA = 0.1
+
+
+@struct.dataclass
+class DRSetting:
+    """How games draw their attacker model; data, so settings vmap."""
+
+    base_weights: jax.Array  # (A,) the user's weights over models
+    mode: jax.Array  # 0 uniform, 1 balanced, 2 adaptive, 3 regret
+    per_model_advantages: jax.Array  # bool
+    temperature: jax.Array
+    floor: jax.Array
+    reference: jax.Array  # (A,) regret's per-model reference returns; 0: the running best
+
+    @staticmethod
+    def from_config(config: TrainConfig) -> DRSetting:
+        spec: Any = config.attacker
+        models = config.model_names
+        if config.attacker_weights is not None:
+            names = [a.strip() for a in config.attacker.split(",")]
+            if config.attacker.lower() in ("dr", "all"):
+                names = models
+            if len(names) != len(config.attacker_weights):
+                raise PatrolError(
+                    f"config: {len(config.attacker_weights)} attacker_weights "
+                    f"for {len(names)} models"
+                )
+            spec = dict(zip(names, config.attacker_weights, strict=True))
+        return DRSetting(
+            base_weights=jnp.asarray(attacker_weights(spec, models), jnp.float32),
+            mode=jnp.asarray(DR_MODES[config.dr_mode], jnp.int32),
+            per_model_advantages=jnp.asarray(config.per_model_advantages),
+            temperature=jnp.asarray(config.adaptive_temperature, jnp.float32),
+            floor=jnp.asarray(config.adaptive_floor, jnp.float32),
+            reference=jnp.asarray(config.dr_reference or (0.0,) * len(models), jnp.float32),
+        )
+
+
+def stack_settings(settings: list[DRSetting]) -> DRSetting:
+    """Settings stacked along a new leading axis, for ``vmap`` over runs."""
+    return stack_params(settings)  # any pytrees of equal shapes stack alike
+
+
+@struct.dataclass
+class ModelStats:
+    """Moving averages, per attacker model, of finished games' returns and lengths, and the
+    best moving average of the return so far."""
+
+    returns: jax.Array
+    lengths: jax.Array
+    seen: jax.Array
+    best: jax.Array
+
+    @staticmethod
+    def create(num_models: int) -> ModelStats:
+        zeros = jnp.zeros(num_models)
+        return ModelStats(zeros, zeros, jnp.zeros(num_models, bool), zeros)
+
+
+def sampling_weights(dr: DRSetting, stats: ModelStats) -> jax.Array:
+    """The per-game model weights for the next rollout."""
+    base = dr.base_weights
+    active = base > 0
+    seen = stats.seen & active
+    mean_len = jnp.sum(jnp.where(seen, stats.lengths, 0.0)) / jnp.maximum(jnp.sum(seen), 1)
+    lengths = jnp.where(seen, stats.lengths, jnp.where(jnp.any(seen), mean_len, 1.0))
+    balanced = base / jnp.maximum(lengths, 1.0)
+    mean_ret = jnp.sum(jnp.where(seen, stats.returns, 0.0)) / jnp.maximum(jnp.sum(seen), 1)
+    rel = jnp.where(seen, stats.returns, mean_ret) / (jnp.abs(mean_ret) + 1e-3)
+    tilt = jnp.where(
+        active, jnp.exp(-dr.temperature * (rel - jnp.min(jnp.where(active, rel, jnp.inf)))), 0.0
+    )
+    adaptive = balanced * tilt
+    w = jnp.stack([base, balanced, adaptive, balanced * regret_tilt(dr, stats)])[dr.mode]
+    w = w / jnp.sum(w)
+    mixed = (1.0 - dr.floor) * w + dr.floor * base
+    return jnp.where(dr.mode == DR_MODES["uniform"], base, mixed)
+
+
+def regret_tilt(dr: DRSetting, stats: ModelStats) -> jax.Array:
+    """``exp(-T (n_m - min n))`` over the active models, ``n_m`` = return / reference.
+
+    The reference is ``dr.reference`` where given (> 0), else the best moving-average
+    return seen against that model so far. Models not yet seen count as normalized 0.
+    """
+    active = dr.base_weights > 0
+    ref = jnp.where(dr.reference > 0, dr.reference, stats.best)
+    norm = jnp.where(stats.seen & (ref > 0), stats.returns / jnp.maximum(ref, 1e-6), 0.0)
+    lowest = jnp.min(jnp.where(active, norm, jnp.inf))
+    return jnp.where(active, jnp.exp(-dr.temperature * (norm - lowest)), 0.0)
+
+
+def moving_average(old: jax.Array, new: jax.Array, seen: jax.Array, got: jax.Array) -> jax.Array:
+    """The exponential moving average (weight ``EMA``) of statistics that got a new value
+    (``got``); the first value seen is taken as it is."""
+    return jnp.where(got, jnp.where(seen, (1 - EMA) * old + EMA * new, new), old)
+
+
+def segment_mean(x: jax.Array, mask: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Mean of ``x`` over ``mask`` (True entries) for each of the A masks ``(A, ...)``, and
+    how many entries each mask holds."""
+    n = jnp.sum(mask, axis=tuple(range(1, mask.ndim)))
+    s = jnp.sum(jnp.where(mask, x[None], 0.0), axis=tuple(range(1, mask.ndim)))
+    return s / jnp.maximum(n, 1), n
+
+
+def model_masks(attacker: jax.Array, num_models: int) -> jax.Array:
+    """``(A, T, N)``: which steps of a rollout ``(T, N)`` each model played."""
+    return attacker[None] == jnp.arange(num_models)[:, None, None]
+
+
+def normalized_advantages(
+    adv: jax.Array, attacker: jax.Array, num_models: int, per_model: jax.Array
+) -> jax.Array:
+    """Advantages standardized over the rollout, or (``per_model``) over each model's steps."""
+    masks = model_masks(attacker, num_models)
+    mean, _ = segment_mean(adv, masks)
+    sq, _ = segment_mean(adv**2, masks)
+    std = jnp.sqrt(jnp.maximum(sq - mean**2, 0.0))
+    by_model = (adv - mean[attacker]) / (std[attacker] + 1e-8)
+    return jnp.where(per_model, by_model, standardized(adv))
+
+
+def model_statistics(
+    old: ModelStats, traj: dict[str, jax.Array], num_models: int
+) -> tuple[ModelStats, dict[str, jax.Array]]:
+    """The statistics after a rollout ``traj`` (``attacker``, ``done``, and the running
+    ``ep_return``, ``ep_length`` and ``ep_captures`` of each step), and the rollout's own per
+    model: the mean return, captures, first-catch share and length of its finished games,
+    their number, and the share of its steps."""
+    masks = model_masks(traj["attacker"], num_models)
+    finished = traj["done"][None] & masks
+    m_ret, m_eps = segment_mean(traj["ep_return"], finished)
+    m_len, _ = segment_mean(traj["ep_length"].astype(jnp.float32), finished)
+    m_cap, _ = segment_mean(traj["ep_captures"].astype(jnp.float32), finished)
+    m_first, _ = segment_mean((traj["ep_captures"] > 0).astype(jnp.float32), finished)
+    got = m_eps > 0
+    returns = moving_average(old.returns, m_ret, old.seen, got)
+    stats = ModelStats(
+        returns=returns,
+        lengths=moving_average(old.lengths, m_len, old.seen, got),
+        seen=old.seen | got,
+        best=jnp.where(got, jnp.maximum(old.best, returns), old.best),
+    )
+    metrics = {
+        "model_return": m_ret,
+        "model_captures": m_cap,
+        "model_first_catch": m_first,
+        "model_length": m_len,
+        "model_episodes": m_eps,
+        "model_step_share": jnp.mean(masks, axis=(1, 2)),
+    }
+    return stats, metrics
