@@ -16,7 +16,8 @@ from patrolrl.game import (
     transition,
 )
 from patrolrl.game.attackers import attacker_names
-from patrolrl.game.reference import ref_extra_blocks, ref_reset, ref_step
+from patrolrl.game.family import FAMILY, parse_member
+from patrolrl.game.reference import ref_extra_blocks, ref_prior, ref_reset, ref_step
 from patrolrl.instances import generate_instance, load_instance
 
 
@@ -25,6 +26,9 @@ def _compare(inst, attacker, seed, steps, horizon=1000, x64=True):
         params = make_params(inst, attacker, horizon=horizon)
         blocks = params.replace(obs=ObsConfig(last_capture=True, mean_idleness=True))
         weights = [float(w) for w in params.attacker_weights]
+        names = params.models.names
+        # The reference's models: names, and members of the scoring family as theta.
+        models = tuple(parse_member(n) if n.startswith("score:") else n for n in names)
         step_fn = jax.jit(lambda s, a, d: transition(s, a, d, params))
         reset_fn = jax.jit(lambda d: reset_from_draws(d, params))
         rng = np.random.default_rng(seed)
@@ -39,12 +43,20 @@ def _compare(inst, attacker, seed, steps, horizon=1000, x64=True):
                 rd = ResetDraws.sample(sub)
                 state = reset_fn(rd)
                 ref = ref_reset(
-                    inst, weights, float(rd.pos), float(rd.deadline), float(rd.attacker)
+                    inst,
+                    weights,
+                    float(rd.pos),
+                    float(rd.deadline),
+                    float(rd.attacker),
+                    models=models,
                 )
                 games += 1
                 assert int(state.pos) == ref.pos
                 assert float(state.deadline) == pytest.approx(ref.deadline, rel=rtol)
-                assert attacker_names()[int(state.attacker)] == ref.attacker
+                assert models[int(state.attacker)] == ref.attacker
+                if ref.attacker == FAMILY:  # a member drawn from the prior, on the same draws
+                    ref.attacker = ref_prior([float(u) for u in rd.family])
+                    np.testing.assert_allclose(np.asarray(state.theta), ref.attacker, rtol=rtol)
             # A random policy that stays a quarter of the time.
             action = ref.pos if rng.random() < 0.25 else int(rng.integers(k))
             key, sub = jax.random.split(key)
@@ -87,6 +99,23 @@ def _compare(inst, attacker, seed, steps, horizon=1000, x64=True):
 def test_jax_matches_reference_on_generated_instances(attacker):
     for seed, (k, topo) in enumerate([(5, "delaunay"), (8, "complete"), (10, "delaunay")]):
         inst = generate_instance(k, seed, topo)
+        games = _compare(inst, attacker, seed, steps=400, horizon=60)
+        assert games >= 2
+
+
+@pytest.mark.parametrize(
+    "attacker",
+    [
+        "family",
+        "dr+family",
+        "score:idle=1.5,value=-1,beta=3",
+        "score:avg=0.7,pref=2,subset=yes,occupied=wait",
+        "score:pref=-1,beta=0.5,occupied=wait",
+    ],
+)
+def test_the_scoring_family_matches_the_reference(attacker):
+    for seed, (k, topo) in enumerate([(5, "delaunay"), (8, "complete")]):
+        inst = generate_instance(k, seed + 10, topo)
         games = _compare(inst, attacker, seed, steps=400, horizon=60)
         assert games >= 2
 

@@ -145,7 +145,7 @@ class PatrolEnv(gym.Env):
         self._state = None
         self._names = list(self.params.models.names)
         if backend == "auto":
-            backend = "jax" if obs_cfg.belief else "numpy"
+            backend = "jax" if obs_cfg.belief or self.params.models.draws_members else "numpy"
         self.backend = backend
         self._game = NumpyGame(self.params) if backend == "numpy" else None
         self._started = False

@@ -27,6 +27,7 @@ from patrolrl.game.env import (
     reset_from_draws,
     transition,
 )
+from patrolrl.game.family import PRIOR_DRAWS
 from patrolrl.game.types import EnvParams, ObsConfig, ResetDraws, StepDraws
 from patrolrl.gym_env import env_instance, env_obs_config
 from patrolrl.instances import Instance
@@ -43,10 +44,21 @@ def _pack(obs, reward, term, trunc, info):
 
 @jax.jit
 def _reset_all(u: jax.Array, params: EnvParams):
-    state = jax.vmap(reset_from_draws, in_axes=(0, None))(
-        ResetDraws(u[:, 0], u[:, 1], u[:, 2]), params
-    )
+    state = jax.vmap(reset_from_draws, in_axes=(0, None))(_reset_draws(u, 0), params)
     return state, _v_obs(state, params)
+
+
+def _reset_draws(u: jax.Array, at: int) -> ResetDraws:
+    """A reset's draws from columns ``at, at + 1, at + 2`` of ``u``, and the member of the
+    scoring family's from the columns past ``FAMILY_AT[at]`` when ``u`` has them."""
+    extra = FAMILY_AT[at]
+    member = u[:, extra : extra + PRIOR_DRAWS] if u.shape[1] > extra else None
+    return ResetDraws(u[:, at], u[:, at + 1], u[:, at + 2], member)
+
+
+# Where a reset's family draws start in the host's block of uniforms: after the reset's
+# three (a reset alone) or the step's seven (a step with its fresh game).
+FAMILY_AT = {0: 3, 4: 7}
 
 
 def _transitions(u, state, actions, params):
@@ -56,9 +68,7 @@ def _transitions(u, state, actions, params):
     new, reward, term, trunc, info = v_transition(
         state, actions, StepDraws(u[:, 0], u[:, 1], u[:, 2], u[:, 3]), params
     )
-    fresh = jax.vmap(reset_from_draws, in_axes=(0, None))(
-        ResetDraws(u[:, 4], u[:, 5], u[:, 6]), params
-    )
+    fresh = jax.vmap(reset_from_draws, in_axes=(0, None))(_reset_draws(u, 4), params)
     return new, fresh, reward, term, trunc, info
 
 
@@ -129,6 +139,8 @@ class GameBatch:
         self.render_mode = None
 
     def _uniforms(self, width: int) -> np.ndarray:
+        if self.params.models.draws_members:  # and the family's member of each fresh game
+            width += PRIOR_DRAWS
         return self.rng.random((self.num_envs, width), dtype=np.float32)
 
     def reset(self, seed: int | None = None) -> np.ndarray:

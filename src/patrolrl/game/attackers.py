@@ -29,6 +29,7 @@ import jax
 import jax.numpy as jnp
 
 from patrolrl.errors import PatrolError
+from patrolrl.game import family
 from patrolrl.game.types import categorical_from_uniform
 
 
@@ -43,6 +44,9 @@ class AttackerView(NamedTuple):
     preference: jax.Array
     vertex_mask: jax.Array
     draw: jax.Array  # a U[0, 1) number for stochastic models
+    attack_times: jax.Array | None = None  # (K,) how long an attack on each vertex takes
+    dist: jax.Array | None = None  # (K,) shortest-path distances from the occupied vertex
+    theta: jax.Array | None = None  # the game's member of the scoring family (game.family)
 
     @property
     def allowed(self) -> jax.Array:
@@ -154,9 +158,15 @@ class AttackerSet:
     def __repr__(self) -> str:
         return f"AttackerSet({','.join(self.names)}; code {self.digest})"
 
+    @property
+    def draws_members(self) -> bool:
+        """Whether a game may face the family under its prior (``FAMILY``), whose member is
+        drawn at reset."""
+        return family.FAMILY in self.names
+
     def index(self, name: str) -> int:
         """The index of model ``name`` (case-insensitive) in this set."""
-        key = name.strip().upper()
+        key = canonical_name(name)
         if key not in self.names:
             raise PatrolError(f"unknown attacker {name!r} (choose from {', '.join(self.names)})")
         return self.names.index(key)
@@ -180,23 +190,59 @@ class AttackerSet:
         return jnp.stack(rows)
 
 
+def canonical_name(name: str) -> str:
+    """A model's name as sets hold it: upper case, or a family member's canonical name
+    (:func:`patrolrl.game.family.member_name`), or ``FAMILY``."""
+    text = str(name).strip()
+    if text.lower() == family.FAMILY.lower():
+        return family.FAMILY
+    if text.lower().startswith(family.PREFIX):
+        return family.member_name(family.parse_member(text))
+    return text.upper()
+
+
+def _game_member_pick(view: AttackerView) -> tuple[jax.Array, jax.Array]:
+    """The family under its prior: the member drawn for this game (``view.theta``)."""
+    return family.member_pick(view.theta, view)
+
+
+@functools.cache
+def _member(theta: tuple[float, ...]) -> tuple[AttackerFn, DistributionFn]:
+    """One member's pick and distribution (cached: the same functions for the same member)."""
+
+    def pick(view: AttackerView) -> tuple[jax.Array, jax.Array]:
+        return family.member_pick(jnp.asarray(theta), view)
+
+    def distribution(view: AttackerView) -> jax.Array:
+        return family.member_distribution(jnp.asarray(theta), view)
+
+    return pick, distribution
+
+
+def _entry(key: str) -> tuple[AttackerFn, DistributionFn | None]:
+    if key == family.FAMILY:
+        return _game_member_pick, None
+    if key.startswith(family.PREFIX):
+        return _member(family.parse_member(key))
+    if key not in _REGISTRY:
+        choices = ", ".join([*_REGISTRY, "family", "score:..."])
+        raise PatrolError(f"unknown attacker {key!r} (choose from {choices})")
+    return _REGISTRY[key], _DISTRIBUTIONS.get(key)
+
+
 def attacker_set(names: Sequence[str] | AttackerSet | None = None) -> AttackerSet:
-    """The registered models ``names`` (all of them, in index order, by default)."""
+    """The models ``names`` (all the registered ones, in index order, by default): registered
+    names, members of the scoring family (``score:...``) and ``family`` (a member drawn per
+    game from the family's prior)."""
     if isinstance(names, AttackerSet):
         return names
     if names is None:
         names = list(_REGISTRY)
-    keys = tuple(str(n).strip().upper() for n in names)
-    unknown = [n for n in keys if n not in _REGISTRY]
-    if unknown:
-        raise PatrolError(
-            f"unknown attacker {unknown[0]!r} (choose from {', '.join(_REGISTRY)})"
-        )
+    keys = tuple(canonical_name(n) for n in names)
     if len(set(keys)) != len(keys) or not keys:
         raise PatrolError(f"attacker models must be distinct and at least one: {list(keys)}")
-    return AttackerSet(
-        keys, tuple(_REGISTRY[k] for k in keys), tuple(_DISTRIBUTIONS.get(k) for k in keys)
-    )
+    entries = [_entry(k) for k in keys]
+    return AttackerSet(keys, tuple(e[0] for e in entries), tuple(e[1] for e in entries))
 
 
 def describe(name: str) -> str:

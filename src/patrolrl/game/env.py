@@ -27,9 +27,11 @@ from patrolrl.game.attackers import (
     AttackerView,
     attacker_observation,
     attacker_set,
+    canonical_name,
     learned_pick,
 )
 from patrolrl.game.belief import belief_posterior, init_belief, update_belief
+from patrolrl.game.family import FAMILY, PRIOR_DRAWS, is_member_name, prior_theta
 from patrolrl.game.graph_obs import graph_observation
 from patrolrl.game.types import (
     EnvParams,
@@ -38,6 +40,7 @@ from patrolrl.game.types import (
     ResetDraws,
     StepDraws,
     categorical_from_uniform,
+    family_draws,
     index_from_uniform,
 )
 from patrolrl.instances import Instance
@@ -46,10 +49,47 @@ AttackerSpec = str | Sequence[str] | Mapping[str, float] | np.ndarray
 ModelsSpec = Sequence[str] | AttackerSet | None
 
 
+def split_attackers(spec: str) -> list[str]:
+    """The names in a comma list of attackers, where a family member's own commas
+    (``score:idle=1,beta=2``) stay with it."""
+    names: list[str] = []
+    for part in (p.strip() for p in spec.split(",")):
+        if not part:
+            continue
+        member = bool(names) and names[-1].lower().startswith("score:")
+        if member and "=" in part and not part.lower().startswith("score:"):
+            names[-1] += "," + part
+        else:
+            names.append(part)
+    return names
+
+
+def _named(spec: AttackerSpec) -> list[str]:
+    """The model names an attacker spec names (``dr`` and ``all`` name none)."""
+    if isinstance(spec, np.ndarray):
+        return []
+    if isinstance(spec, str):
+        parts = [p for q in spec.split("+") for p in split_attackers(q)]
+        return [p for p in parts if p.lower() not in ("dr", "all")]
+    return [str(p) for p in spec]
+
+
+def game_models(spec: AttackerSpec, models: ModelsSpec = None) -> AttackerSet:
+    """The models of a game facing ``spec``: ``models``, or by default every registered
+    model and the members of the scoring family that ``spec`` names (``family``,
+    ``score:...``)."""
+    if models is not None:
+        return attacker_set(models)
+    extra = [n for n in _named(spec) if is_member_name(n)]
+    return attacker_set([*attacker_set().names, *dict.fromkeys(canonical_name(n) for n in extra)])
+
+
 def attacker_weights(spec: AttackerSpec, models: ModelsSpec = None) -> np.ndarray:
-    """Weights over ``models`` (by default the registered ones) for a model name, ``"dr"``
-    (all, uniform), a list of names (uniform over them) or a ``{name: weight}`` mapping."""
-    models = attacker_set(models)
+    """Weights over ``models`` (by default those of :func:`game_models`) for a model name,
+    ``"dr"`` (every model but the family's members, uniform), a comma list of names
+    (uniform over them), parts joined by ``+`` (each part an equal share: ``dr+family`` is
+    half the models, half the family) or a ``{name: weight}`` mapping."""
+    models = game_models(spec, models)
     names = models.names
     w = np.zeros(len(names))
     if isinstance(spec, np.ndarray):
@@ -59,10 +99,16 @@ def attacker_weights(spec: AttackerSpec, models: ModelsSpec = None) -> np.ndarra
             )
         return spec / spec.sum()
     if isinstance(spec, str):
-        if spec.lower() in ("dr", "all"):
-            w[:] = 1.0
+        if "+" in spec:
+            shares = [attacker_weights(part, models) for part in spec.split("+") if part.strip()]
+            if not shares:
+                raise PatrolError("no attacker model given")
+            return np.mean(shares, axis=0)
+        if spec.strip().lower() in ("dr", "all"):  # the models, not the family's members
+            w[:] = [not is_member_name(n) for n in names]
+            w[:] = w if w.sum() > 0 else 1.0
             return w / w.sum()
-        parts: Sequence[str] | Mapping[str, float] = [p for p in spec.split(",") if p.strip()]
+        parts: Sequence[str] | Mapping[str, float] = split_attackers(spec)
     else:
         parts = spec
     items = parts.items() if isinstance(parts, Mapping) else ((p, 1.0) for p in parts)
@@ -132,8 +178,16 @@ def make_params(
     if pass_through:
         offsets = pad(offsets, -1.0)
     fdt = jnp.zeros(()).dtype
-    models = attacker_set(models)
+    models = game_models(attacker, models)
     known = attacker_set(obs.known) if obs.known is not None else models
+    if (obs.belief or obs.targets) and known.draws_members:
+        rest = [n for n in known.names if n != FAMILY]
+        if obs.known is not None or not rest:
+            raise PatrolError(
+                "the belief weighs models whose rules it knows: the family under its prior "
+                "(family) is none (name its members, score:...)"
+            )
+        known = attacker_set(rest)
     return EnvParams(
         dist=jnp.asarray(pad(instance.dist), fdt),
         weights=jnp.asarray(pad(instance.weights), fdt),
@@ -226,7 +280,18 @@ def reset_from_draws(draws: ResetDraws, params: EnvParams) -> EnvState:
         # vertex: the game's coin costs no extra draw, so every random stream stays as it was.
         coin=jnp.mod(draws.pos * num_real, 1.0).astype(fdt),
         belief=init_belief(params) if params.obs.belief else None,
+        theta=_reset_theta(draws, params),
     )
+
+
+def _reset_theta(draws: ResetDraws, params: EnvParams) -> jax.Array | None:
+    """The game's member of the scoring family, drawn from its prior (SPEC section 3), when
+    the game's models include the family under its prior."""
+    if not params.models.draws_members:
+        return None
+    fdt = params.dist.dtype
+    u = draws.family if draws.family is not None else jnp.full(PRIOR_DRAWS, 0.5, fdt)
+    return prior_theta(jnp.asarray(u, fdt))
 
 
 def reset(key: jax.Array, params: EnvParams) -> tuple[jax.Array, EnvState]:
@@ -281,6 +346,9 @@ def transition(
         preference=params.preference,
         vertex_mask=params.vertex_mask,
         draw=draws.target,
+        attack_times=params.attack_times,
+        dist=params.dist[j],
+        theta=state.theta,
     )
     picked, can_pick = params.models.pick(state.attacker, view)
     num_models = params.num_models
@@ -324,6 +392,7 @@ def transition(
         v_cap=jnp.where(captured, j, state.v_cap),
         coin=state.coin,
         belief=belief,
+        theta=state.theta,
     )
     info = {
         "captured": captured,
@@ -371,7 +440,8 @@ def step_autoreset(
     )
     obs = observation(new_state, params)
     done = terminated | truncated
-    reset_state = reset_from_draws(ResetDraws(u[4], u[5], u[6]), params)
+    member = family_draws(key) if params.models.draws_members else None
+    reset_state = reset_from_draws(ResetDraws(u[4], u[5], u[6], member), params)
     reset_obs = observation(reset_state, params)
     info = dict(info, final_obs=obs)
     state_out = jax.tree.map(lambda r, s: jnp.where(done, r, s), reset_state, new_state)

@@ -6,8 +6,9 @@ the same rules (``floor(u * count)``, inverse CDF), so the two agree transition 
 transition when given the same draws (tested in float64), and in distribution otherwise.
 The Gymnasium env uses it by default; it is what an SB3 user with one env steps.
 
-The six models have numpy versions here. A model registered later (a JAX function) is
-called as it is, on numpy inputs: correct, only slower. The belief block needs the JAX
+The six models have numpy versions here. A model registered later (a JAX function), or
+a member of the scoring family, is called as it is, on numpy inputs: correct, only slower.
+The belief block and the family under its prior (a member drawn per game) need the JAX
 engine.
 """
 
@@ -105,6 +106,11 @@ class NumpyGame:
         self.pref_last = int(np.flatnonzero(pref > 0)[-1])
         self.set_attacker_weights(p["attacker_weights"])
         models = params.models
+        if models.draws_members:
+            raise PatrolError(
+                "the numpy engine plays named members of the scoring family (score:...), not "
+                "the family under its prior: use the JAX engine (backend='jax')"
+            )
         self.pickers = [
             PICKERS.get(n) or self._jax_picker(f)
             for n, f in zip(models.names, models.fns, strict=True)
@@ -139,6 +145,8 @@ class NumpyGame:
                 g.preference,
                 g.vertex_mask,
                 np.float32(u),
+                attack_times=g.attack_times,
+                dist=g.dist[g.pos],
             )
             target, ok = fn(view)
             return int(target) if bool(ok) else None

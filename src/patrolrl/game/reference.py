@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from patrolrl.instances import Instance
 
 MODELS = ("MIA", "AIA", "MISA", "SIA", "MVA", "PA")
+INF = math.inf
 
 
 @dataclass
@@ -25,7 +26,7 @@ class RefState:
     avg: list[float]
     n: int
     deadline: float
-    attacker: str
+    attacker: str | tuple[float, ...]  # a model's name, or a member of the scoring family
     history: list[int]
     target: int = -1
     end: float | None = None
@@ -56,7 +57,10 @@ def ref_reset(
     u_deadline: float,
     u_attacker: float,
     history_length: int | None = None,
+    models: tuple[str | tuple[float, ...], ...] = MODELS,
 ) -> RefState:
+    """A game's start; ``models`` (names, or members ``theta`` of the scoring family) are
+    what ``attacker_weights`` weighs."""
     k = inst.num_vertices
     pos = uniform_index(u_pos, k)
     deadlines = [float(x) for x in inst.deadlines]
@@ -67,7 +71,7 @@ def ref_reset(
         avg=[0.0] * k,
         n=0,
         deadline=0.0 + deadlines[uniform_index(u_deadline, len(deadlines))],
-        attacker=MODELS[inverse_cdf(u_attacker, attacker_weights)],
+        attacker=models[inverse_cdf(u_attacker, attacker_weights)],
         history=[pos] * (history_length or k),
     )
 
@@ -80,8 +84,56 @@ def _first_max(scores: dict[int, float]) -> int | None:
     return best
 
 
+def ref_prior(u: list[float]) -> tuple[float, ...]:
+    """A member of the scoring family from the default prior, on the engine's nine uniforms:
+    ``u[0]`` picks one of the 15 non-empty sets of features (each feature on with probability
+    1/2, drawn again if none is), ``u[1..4]`` their weights ``U(0.5, 2)``, ``u[5]`` the subset
+    (1/4), ``u[6]`` whether ``beta`` is finite (1/2) and ``u[7]`` its log-uniform value on
+    ``[0.5, 20]``, ``u[8]`` ``occupied = wait`` (1/4)."""
+    on = 1 + min(math.floor(u[0] * 15), 14)
+    weights = [0.5 + 1.5 * u[1 + i] if (on >> i) & 1 else 0.0 for i in range(4)]
+    beta = INF if u[6] < 0.5 else math.exp(math.log(0.5) + u[7] * math.log(20 / 0.5))
+    return (*weights, float(u[5] < 0.25), beta, float(u[8] < 0.25))
+
+
+def ref_member_pick(
+    theta: tuple[float, ...], s: RefState, inst: Instance, idle: list[float], u_target: float
+) -> int | None:
+    """SPEC section 3's scoring family, read literally: member ``theta``'s target, or None
+    if it waits."""
+    w_idle, w_avg, w_value, w_pref, subset, beta, wait = theta
+    k = inst.num_vertices
+    candidates = []
+    for i in range(k):
+        if subset and i not in {int(x) for x in inst.subset}:
+            continue
+        if i == s.pos and not wait:
+            continue
+        if float(inst.preference[i]) == 0 and w_pref < 0:
+            continue
+        candidates.append(i)
+    if not candidates:
+        return None
+    features = [(idle, w_idle), (s.avg, w_avg), (inst.values, w_value), (inst.preference, w_pref)]
+    score = {}
+    for i in candidates:
+        score[i] = 1.0
+        for f, w in features:
+            score[i] *= 1.0 if w == 0 else float(f[i]) ** w
+    if beta == INF:
+        target = _first_max(score)
+    else:
+        odds = [score[i] ** beta if i in score else 0.0 for i in range(k)]
+        if sum(odds) == 0:
+            odds = [1.0 if i in score else 0.0 for i in range(k)]
+        target = inverse_cdf(u_target, odds)
+    return None if target == s.pos else target
+
+
 def ref_pick(s: RefState, inst: Instance, idle: list[float], u_target: float) -> int | None:
     """The attacker's target, or None if it waits."""
+    if isinstance(s.attacker, tuple):
+        return ref_member_pick(s.attacker, s, inst, idle, u_target)
     k = inst.num_vertices
     others = [i for i in range(k) if i != s.pos]
     if s.attacker == "MIA":

@@ -223,7 +223,9 @@ class EnvState:
     first, SPEC section 4). ``coin`` is a U[0, 1) number fixed for the whole game, the
     patroller's own (a mixture of policies draws its member with it, once per game); the
     game never reads it. ``belief`` is the patroller's Bayes filter over the attacker
-    models when the observation has the belief block, else None.
+    models when the observation has the belief block, else None. ``theta`` is the member of
+    the scoring family drawn at reset (:mod:`patrolrl.game.family`) when the game's models
+    include the family under its prior, else None.
     """
 
     t: jax.Array
@@ -241,6 +243,7 @@ class EnvState:
     v_cap: jax.Array
     coin: jax.Array
     belief: Any = None
+    theta: Any = None
 
     @property
     def idleness(self) -> jax.Array:
@@ -268,16 +271,25 @@ class StepDraws:
 
 @struct.dataclass
 class ResetDraws:
-    """The random numbers a reset uses: start vertex, first deadline, attacker model."""
+    """The random numbers a reset uses: start vertex, first deadline, attacker model, and
+    ``family`` (``(9,)``, or None for all 0.5) for a member of the scoring family drawn from
+    its prior. ``family`` comes from a key of its own, so the other draws are the same with
+    or without it."""
 
     pos: jax.Array
     deadline: jax.Array
     attacker: jax.Array
+    family: Any = None
 
     @staticmethod
     def sample(key: jax.Array) -> ResetDraws:
         u = jax.random.uniform(key, (3,))
-        return ResetDraws(u[0], u[1], u[2])
+        return ResetDraws(u[0], u[1], u[2], family_draws(key))
+
+
+def family_draws(key: jax.Array) -> jax.Array:
+    """The uniforms a reset's member of the scoring family takes, from ``key`` folded."""
+    return jax.random.uniform(jax.random.fold_in(key, 1), (9,))
 
 
 def index_from_uniform(u: jax.Array, count: jax.Array) -> jax.Array:
