@@ -1,27 +1,27 @@
-"""Sweeps: a YAML of settings becomes a list of trials; each trial trains and evaluates.
+"""Sweeps: a sweep's settings, its trials, and what one trial does; the tables at the end.
 
-This module knows nothing of Ray (the scheduler is :mod:`patrolrl.integrations.ray_tune`):
+This module knows nothing of Ray (the search and the scheduling are Tune's, in
+:mod:`patrolrl.integrations.ray_tune`) nor of the sweep file (its schema is
+:mod:`patrolrl.experiments.sweep_schema`):
 
-- :func:`load_sweep` reads ``SWEEP.yaml`` with a safe loader and checks every key: ``base``
-  (train settings as in a run's ``config.json``, plus the instance options and ``steps``),
-  ``grid`` (every combination), ``random`` (``samples`` draws of ``loguniform``,
-  ``uniform``, ``randint`` or ``choice`` settings), ``seeds``, ``metric``, and the optional
-  ``episodes``, ``scheduler`` (``asha``), ``reference`` (a ``table1.csv``, for
-  ``normalized/min``) and ``sample_seed``. An unknown key is an error that names it.
-- :func:`expand` turns it into :class:`Trial` s with stable names (the random draws come
-  from ``sample_seed``), so an interrupted sweep resumes the same trials.
+- :class:`Sweep` is a checked ``SWEEP.yaml``: ``base`` settings, ``grid`` values, ``random``
+  distributions (``loguniform``, ``uniform``, ``randint``, ``choice``), ``seeds``, the
+  ``search`` (``basic`` or ``optuna``), the ``scheduler`` (``none``, ``asha`` or ``pbt``)
+  and the ``metric``.
+- A :class:`Trial` is one configuration the search drew: its swept settings and seed.
 - :func:`run_trial` trains one trial's run directory (resuming it if it exists), reporting
-  every logged row through a callback, then evaluates it against the six attackers and
-  writes ``result.json``.
+  every logged row through a callback, then evaluates it against the attackers it trained
+  on and writes ``result.json``. Under PBT it trains in pieces and hands over each piece's
+  end (:func:`snapshot_run`); a trial that continues another's state takes it with
+  :func:`adopt_run`.
 - :func:`write_summary` writes ``sweep.csv``, ``sweep.md`` and ``sweep.png``.
 """
 
 from __future__ import annotations
 
-import hashlib
-import itertools
 import json
 import math
+import shutil
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -33,30 +33,14 @@ import numpy as np
 from patrolrl.errors import PatrolError
 from patrolrl.fileio import atomic_write_text
 from patrolrl.game.attackers import attacker_names
-from patrolrl.training.config import DR_DEFAULTS, TrainConfig, reference_from_table
+from patrolrl.instances import Instance, check_deadline_mode, generate_instance, load_instance
+from patrolrl.training.config import DR_DEFAULTS, TrainConfig
 
-TOP_KEYS = {
-    "base",
-    "grid",
-    "random",
-    "seeds",
-    "metric",
-    "episodes",
-    "scheduler",
-    "reference",
-    "sample_seed",
-}
 INSTANCE_KEYS = {"vertices", "instance_seed", "instance", "deadlines", "topology"}
 ALIASES = {"steps": "total_steps"}
-DISTRIBUTIONS = {"loguniform", "uniform", "randint", "choice"}
-SCHEDULERS = {"none", "asha"}
 RESULT = "result.json"
-
-
-def _setting_names() -> set[str]:
-    import dataclasses
-
-    return {f.name for f in dataclasses.fields(TrainConfig)} | INSTANCE_KEYS | set(ALIASES)
+# What a PBT snapshot of a run keeps: enough to continue it (not its TensorBoard events).
+SNAPSHOT_FILES = ("config.json", "instance.json", "status.json", "checkpoint.msgpack")
 
 
 def metric_names() -> list[str]:
@@ -69,15 +53,30 @@ def metric_names() -> list[str]:
 class Sweep:
     base: dict[str, Any]
     grid: dict[str, list[Any]]
-    random: dict[str, dict[str, Any]]
+    random: dict[str, dict[str, Any]]  # setting -> {KIND: ARGS}
     samples: int
     seeds: list[int]
     metric: str
     episodes: int = 1000
+    search: str = "basic"
     scheduler: str = "none"
+    pbt: dict[str, Any] = field(default_factory=dict)  # interval, quantile, resample
     reference: tuple[float, ...] | None = None
     sample_seed: int = 0
     source: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def swept(self) -> list[str]:
+        """The settings the search sets: the grid's, then the random ones."""
+        return list(self.grid) + list(self.random)
+
+    def trial_count(self) -> int:
+        """How many trials the search runs."""
+        if self.search == "optuna":
+            return self.samples
+        return (
+            math.prod(len(v) for v in self.grid.values()) * max(self.samples, 1) * len(self.seeds)
+        )
 
 
 @dataclass(frozen=True)
@@ -96,143 +95,36 @@ def _fmt(v: Any) -> str:
     return f"{v:.4g}" if isinstance(v, float) else str(v)
 
 
-def _check_setting(key: str, where: str) -> None:
-    if key not in _setting_names():
-        raise PatrolError(f"{where}: unknown setting {key!r}")
+def _plain(v: Any) -> Any:
+    """A drawn value as plain Python (a search may give NumPy scalars)."""
+    if isinstance(v, np.generic):
+        return v.item()
+    if isinstance(v, list | tuple):
+        return [_plain(x) for x in v]
+    return v
 
 
-def load_sweep(path: str | Path) -> Sweep:
-    """Parse and check ``SWEEP.yaml``; every problem is one :class:`PatrolError` line."""
-    import yaml
-
-    path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise PatrolError(f"{path}: no such file") from None
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" (line {mark.line + 1})" if mark is not None else ""
-        raise PatrolError(f"{path}: not valid YAML{where}") from None
-    return parse_sweep(data, str(path))
+def trial_from_config(sweep: Sweep, name: str, config: dict[str, Any]) -> Trial:
+    """The trial of a configuration the search drew (the swept settings and ``seed``)."""
+    return Trial(name, {k: _plain(config[k]) for k in sweep.swept}, int(config["seed"]))
 
 
-def parse_sweep(data: Any, source: str = "sweep") -> Sweep:
-    if not isinstance(data, dict):
-        raise PatrolError(f"{source}: expected a mapping of sweep keys")
-    unknown = sorted(set(data) - TOP_KEYS)
-    if unknown:
-        raise PatrolError(
-            f"{source}: unknown key {unknown[0]!r} (known: {', '.join(sorted(TOP_KEYS))})"
-        )
-    base = data.get("base") or {}
-    if not isinstance(base, dict):
-        raise PatrolError(f"{source}: base: expected a mapping of settings")
-    for key in base:
-        _check_setting(key, f"{source}: base")
-    grid = data.get("grid") or {}
-    if not isinstance(grid, dict):
-        raise PatrolError(f"{source}: grid: expected a mapping of setting: [values]")
-    for key, values in grid.items():
-        _check_setting(key, f"{source}: grid")
-        if not isinstance(values, list) or not values:
-            raise PatrolError(f"{source}: grid: {key} needs a non-empty list of values")
-    random = dict(data.get("random") or {})
-    if not isinstance(data.get("random") or {}, dict):
-        raise PatrolError(f"{source}: random: expected a mapping")
-    samples = random.pop("samples", 1 if random else 0)
-    if not isinstance(samples, int) or isinstance(samples, bool) or samples < (1 if random else 0):
-        raise PatrolError(f"{source}: random: samples must be a positive integer")
-    for key, dist in random.items():
-        _check_setting(key, f"{source}: random")
-        if key in grid:
-            raise PatrolError(f"{source}: random: {key} is also in grid")
-        if not isinstance(dist, dict) or len(dist) != 1 or next(iter(dist)) not in DISTRIBUTIONS:
-            raise PatrolError(
-                f"{source}: random: {key} must be {{KIND: ARGS}}, KIND one of "
-                f"{', '.join(sorted(DISTRIBUTIONS))}"
-            )
+def candidates(sweep: Sweep) -> dict[str, list[Any]]:
+    """The values of each swept setting that stand for all it may take: the grid's, the
+    choices, and the bounds of a range."""
+    out = {k: list(v) for k, v in sweep.grid.items()}
+    for key, dist in sweep.random.items():
         kind, args = next(iter(dist.items()))
-        if kind != "choice" and not (
-            isinstance(args, list)
-            and len(args) == 2
-            and all(isinstance(a, int | float) for a in args)
-        ):
-            raise PatrolError(f"{source}: random: {key}: {kind} takes [low, high]")
-        if kind == "loguniform" and not 0 < args[0] < args[1]:
-            raise PatrolError(f"{source}: random: {key}: loguniform needs 0 < low < high")
-        if kind == "choice" and (not isinstance(args, list) or not args):
-            raise PatrolError(f"{source}: random: {key}: choice takes a non-empty list")
-    seeds = data.get("seeds", [0])
-    if (
-        not isinstance(seeds, list)
-        or not seeds
-        or not all(isinstance(s, int) and not isinstance(s, bool) for s in seeds)
-    ):
-        raise PatrolError(f"{source}: seeds: expected a non-empty list of integers")
-    metric = data.get("metric", "return/worst")
-    if metric not in metric_names():
-        raise PatrolError(f"{source}: metric: {metric!r} is not one of {', '.join(metric_names())}")
-    episodes = data.get("episodes", 1000)
-    if not isinstance(episodes, int) or episodes < 1:
-        raise PatrolError(f"{source}: episodes: must be a positive integer")
-    scheduler = str(data.get("scheduler", "none")).lower()
-    if scheduler not in SCHEDULERS:
-        raise PatrolError(f"{source}: scheduler: {scheduler!r} is not one of none, asha")
-    reference = None
-    if "reference" in data:
-        reference = reference_from_table(data["reference"], option=f"{source}: reference")
-    elif metric == "normalized/min":
-        raise PatrolError(f"{source}: metric normalized/min needs reference: a table1.csv")
-    sweep = Sweep(
-        base=dict(base),
-        grid={k: list(v) for k, v in grid.items()},
-        random=random,
-        samples=samples if random else 0,
-        seeds=list(seeds),
-        metric=metric,
-        episodes=episodes,
-        scheduler=scheduler,
-        reference=reference,
-        sample_seed=int(data.get("sample_seed", 0)),
-        source=data,
-    )
-    # Every trial's settings must make a valid config: check them now, not mid-sweep.
-    for trial in expand(sweep):
-        trial_config(sweep, trial, source)
-    return sweep
+        out[key] = list(args) if kind == "choice" else [args[0], args[1] - (kind == "randint")]
+    return out
 
 
-def _draw(kind: str, args: Any, rng: np.random.Generator) -> Any:
-    if kind == "loguniform":
-        return float(math.exp(rng.uniform(math.log(args[0]), math.log(args[1]))))
-    if kind == "uniform":
-        return float(rng.uniform(args[0], args[1]))
-    if kind == "randint":
-        return int(rng.integers(int(args[0]), int(args[1])))
-    return args[int(rng.integers(len(args)))]
-
-
-def expand(sweep: Sweep) -> list[Trial]:
-    """Every trial: the grid's combinations, times the random samples, times the seeds."""
-    keys = list(sweep.grid)
-    combos = [
-        dict(zip(keys, vals, strict=True)) for vals in itertools.product(*sweep.grid.values())
-    ]
-    rng = np.random.default_rng(sweep.sample_seed)
-    draws = [
-        {k: _draw(*next(iter(d.items())), rng) for k, d in sweep.random.items()}
-        for _ in range(max(sweep.samples, 1))
-    ]
-    trials = []
-    for combo in combos:
-        for draw in draws:
-            settings = {**combo, **draw}
-            for seed in sweep.seeds:
-                text = json.dumps({"settings": settings, "seed": seed}, sort_keys=True)
-                digest = hashlib.sha1(text.encode()).hexdigest()[:8]
-                trials.append(Trial(f"t{len(trials):03d}-{digest}", settings, seed))
-    return trials
+def max_steps(sweep: Sweep) -> int:
+    """The largest training budget (env steps) among the sweep's trials."""
+    values = candidates(sweep)
+    settings = [{}] + [{k: v} for k in ("steps", "total_steps") for v in values.get(k, [])]
+    trials = [Trial("budget", s, sweep.seeds[0]) for s in settings]
+    return max(trial_config(sweep, t)[0].total_steps for t in trials)
 
 
 def trial_config(sweep: Sweep, trial: Trial, source: str = "sweep") -> tuple[TrainConfig, dict]:
@@ -244,6 +136,21 @@ def trial_config(sweep: Sweep, trial: Trial, source: str = "sweep") -> tuple[Tra
         settings = {**DR_DEFAULTS, **settings}  # as `patrolrl train --attacker dr` does
     settings["seed"] = trial.seed
     return TrainConfig.from_dict(settings, source=f"{source}: {trial.group}"), instance
+
+
+def trial_instance(options: dict[str, Any], source: str = "sweep") -> Instance:
+    """The instance of a trial's instance options: ``instance`` (a file or map name) or
+    ``vertices`` (generated), with ``instance_seed``, ``deadlines`` and ``topology``."""
+    key = "instance" if "instance" in options else "vertices"
+    try:
+        seed = int(options.get("instance_seed", 0))
+        if "instance" in options:
+            mode = check_deadline_mode(options.get("deadlines", "scaled"), "deadlines")
+            return load_instance(options["instance"], seed=seed, deadlines=mode)
+        topology = options.get("topology", "delaunay")
+        return generate_instance(int(options.get("vertices", 10)), seed, topology)
+    except PatrolError as exc:
+        raise PatrolError(f"{source}: {key}: {exc}") from None
 
 
 def metric_value(metric: str, returns: dict[str, float], reference: tuple | None) -> float:
@@ -262,18 +169,35 @@ def metric_value(metric: str, returns: dict[str, float], reference: tuple | None
     return float(returns.get(metric.split("/", 1)[1], float("nan")))
 
 
+def row_metric(sweep: Sweep, row: dict[str, float]) -> float:
+    """The sweep's metric from a logged training row (its per-model returns)."""
+    returns = {
+        m: row[f"return/{m}"]
+        for m in attacker_names()
+        if f"return/{m}" in row and not math.isnan(row[f"return/{m}"])
+    }
+    return metric_value(sweep.metric, returns, sweep.reference)
+
+
+Report = Callable[[dict[str, float]], None]
+
+
 def run_trial(
     sweep: Sweep,
     trial: Trial,
     trial_dir: Path,
-    report: Callable[[dict[str, float]], None] | None = None,
+    report: Report | None = None,
     show_progress: bool = False,
+    pause_every: int | None = None,
+    on_pause: Callable[[dict[str, float], Path], None] | None = None,
 ) -> dict[str, Any]:
-    """Train (or resume) and evaluate one trial in ``trial_dir``; writes ``result.json``."""
-    from patrolrl.cli.common import resolve_instance
+    """Train (or resume) and evaluate one trial in ``trial_dir``; writes ``result.json``.
+
+    With ``pause_every`` (env steps), training stops that often with a checkpoint, and the
+    row it stopped at goes to ``on_pause`` with the run directory instead of ``report``."""
     from patrolrl.experiments.evaluate import evaluate
     from patrolrl.patrollers import get_patroller
-    from patrolrl.training.ppo import env_params_for
+    from patrolrl.training.factories import env_params_for
     from patrolrl.training.run import train_run
 
     done = trial_dir / RESULT
@@ -281,40 +205,36 @@ def run_trial(
         return json.loads(done.read_text())
     t0 = time.perf_counter()
     config, inst_opts = trial_config(sweep, trial)
-    inst = resolve_instance(
-        inst_opts.get("instance"),
-        inst_opts.get("vertices"),
-        int(inst_opts.get("instance_seed", 0)),
-        inst_opts.get("topology", "delaunay"),
-        inst_opts.get("deadlines", "scaled"),
-    )
+    inst = trial_instance(inst_opts)
     run_dir = trial_dir / "run"
-    status = run_dir / "status.json"
-    finished = status.exists() and json.loads(status.read_text()).get("finished")
-    if not finished:
+    while not _finished(run_dir):
+        stop = _steps_done(run_dir) + pause_every if pause_every else None
+        # the row a pause stops at goes to on_pause (with the run), not to report
+        held = stop if stop is not None and stop < config.total_steps else math.inf
 
-        def on_log(row: dict[str, float]) -> None:
-            if report is not None:
-                returns = {
-                    m: row[f"return/{m}"]
-                    for m in attacker_names()
-                    if f"return/{m}" in row and not math.isnan(row[f"return/{m}"])
-                }
-                value = metric_value(sweep.metric, returns, sweep.reference)
-                report({"metric": value, "env_steps": row["env_steps"], "final": False})
+        def on_log(row: dict[str, float], held: float = held) -> None:
+            if report is not None and row["env_steps"] < held:
+                metric = row_metric(sweep, row)
+                report({"metric": metric, "env_steps": row["env_steps"], "final": False})
 
-        train_run(
+        part = train_run(
             config,
             inst,
             run_dir,
             resume=(run_dir / "config.json").exists(),
             show_progress=show_progress,
             command=f"patrolrl sweep ({trial.name})",
+            stop_after_steps=stop,
             on_log=on_log,
         )
+        if not part.finished and on_pause is not None:
+            metric = row_metric(sweep, part.last_metrics) if part.last_metrics else float("nan")
+            on_pause(
+                {"metric": metric, "env_steps": float(part.env_steps), "final": False}, run_dir
+            )
     spec = get_patroller(run_dir)
     params = env_params_for(config, inst)
-    models = [m for m, w in zip(attacker_names(), _weights(config), strict=True) if w > 0]
+    models = [m for m, w in zip(attacker_names(), model_weights(config), strict=True) if w > 0]
     cells = evaluate(
         spec, params, models, sweep.episodes, trial.seed, name=trial.name, show_progress=False
     )
@@ -337,8 +257,87 @@ def run_trial(
     return result
 
 
-def _weights(config: TrainConfig) -> np.ndarray:
-    from patrolrl.training.ppo import DRSetting
+def _status(run_dir: Path) -> dict[str, Any]:
+    path = run_dir / "status.json"
+    return json.loads(path.read_text()) if path.exists() else {}
+
+
+def _finished(run_dir: Path) -> bool:
+    return bool(_status(run_dir).get("finished"))
+
+
+def _steps_done(run_dir: Path) -> int:
+    """The env steps a resume of ``run_dir`` starts from (its checkpoint's)."""
+    if not (run_dir / "checkpoint.msgpack").exists():
+        return 0
+    return int(_status(run_dir).get("env_steps", 0))
+
+
+def snapshot_run(run_dir: Path, dest: Path, trial: str) -> None:
+    """Copy what continues ``run_dir`` (config, instance, status, checkpoint, metrics) to
+    ``dest/run``, and which trial's run it is to ``dest/origin.json``."""
+    target = dest / "run"
+    target.mkdir(parents=True, exist_ok=True)
+    for name in (*SNAPSHOT_FILES, "metrics.csv"):
+        if (run_dir / name).exists():
+            shutil.copy2(run_dir / name, target / name)
+    origin = {"trial": trial, "env_steps": _steps_done(target)}
+    atomic_write_text(dest / "origin.json", json.dumps(origin) + "\n")
+
+
+def snapshot_origin(snapshot: Path) -> dict[str, Any]:
+    """``{"trial", "env_steps"}`` of a snapshot: whose run it holds, and how far it got."""
+    return json.loads((snapshot / "origin.json").read_text())
+
+
+def adopt_run(
+    run_dir: Path, snapshot: Path, config: TrainConfig, command: str | None = None
+) -> None:
+    """Make ``run_dir`` the run saved in ``snapshot`` (by :func:`snapshot_run`), going on
+    under ``config`` (and ``command``, else the run's own): how a PBT trial continues the
+    state it was given with its new settings. The settings that shape the networks or the
+    game must not differ."""
+    source = snapshot / "run"
+    if not all((source / name).exists() for name in SNAPSHOT_FILES):
+        raise PatrolError(f"{snapshot}: not a snapshot of a run")
+    if run_dir.exists():
+        shutil.rmtree(run_dir)
+    shutil.copytree(source, run_dir)
+    saved = json.loads((run_dir / "config.json").read_text())
+    saved.update(config=config.to_dict(), command=command or saved.get("command"))
+    atomic_write_text(run_dir / "config.json", json.dumps(saved, indent=1) + "\n")
+
+
+def stopped_record(sweep: Sweep, trial: Trial, trial_dir: Path, last: dict[str, Any]) -> None:
+    """Write ``result.json`` for a trial the scheduler stopped early: its last reported metric
+    (nothing when the trial wrote its own)."""
+    path = trial_dir / RESULT
+    if path.exists():
+        return
+    record = {
+        "trial": trial.name,
+        "settings": trial.settings,
+        "seed": trial.seed,
+        "metric": float(last.get("metric", float("nan"))),
+        "mean": float("nan"),
+        "worst": float("nan"),
+        "returns": {},
+        "wall_seconds": float(last.get("time_total_s", 0.0)),
+        "run_dir": str(trial_dir / "run"),
+        "status": "stopped",
+    }
+    atomic_write_text(path, json.dumps(record, indent=1) + "\n")
+
+
+def read_results(out: Path, names: list[str]) -> list[dict[str, Any]]:
+    """The ``result.json`` of each named trial under ``out/trials`` that has one."""
+    paths = [out / "trials" / n / RESULT for n in names]
+    return [json.loads(p.read_text()) for p in paths if p.exists()]
+
+
+def model_weights(config: TrainConfig) -> np.ndarray:
+    """The weight of each attacker model in a config's games, as the trainer reads them."""
+    from patrolrl.training.curriculum import DRSetting
 
     return np.asarray(DRSetting.from_config(config).base_weights)
 
@@ -346,7 +345,7 @@ def _weights(config: TrainConfig) -> np.ndarray:
 def write_summary(out: Path, sweep: Sweep, results: list[dict[str, Any]]) -> None:
     """``sweep.csv`` (a row per trial), ``sweep.md`` (best settings first, mean ± sd over
     seeds) and ``sweep.png``."""
-    keys = list(sweep.grid) + list(sweep.random)
+    keys = sweep.swept
     models = attacker_names()
     head = ["trial", *keys, "seed", "metric", "mean", "worst"]
     head += [f"return/{m}" for m in models] + ["wall_seconds", "status", "run_dir"]
