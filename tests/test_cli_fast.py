@@ -11,8 +11,6 @@ import subprocess
 import sys
 import textwrap
 
-import pytest
-
 from patrolrl.cli.common import ATTACKER_MODELS, PATROLLER_NAMES
 from patrolrl.cli.main import COMMANDS, load_command, main
 from patrolrl.training.logger import Stage, TextProgress
@@ -82,10 +80,6 @@ def test_the_cli_modules_answer_help_and_cheap_errors_without_jax():
         assert line.startswith("patrolrl: error: ") and needle in line, line
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="src/patrolrl/__init__.py imports patrolrl.game (JAX) when the package loads",
-)
 def test_help_and_cheap_errors_import_no_jax():
     report, _, _ = _probe(HELPS + [argv for argv, _ in CHEAP_ERRORS[:3]], stub=False)
     assert report["codes"] == [0] * len(HELPS) + [2] * 3

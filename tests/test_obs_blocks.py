@@ -150,4 +150,4 @@ def test_oracle_runs_are_refused_outside_training(tmp_path, capsys):
     with pytest.raises(PatrolError, match="oracle_model"):
         PatrolEnv(obs={"oracle_model": "always"})
     assert main([*args, "sometimes", "--out", str(tmp_path / "x"), *tiny]) == 2
-    assert "oracle_model" in capsys.readouterr().err
+    assert "--oracle-model: unknown value 'sometimes'" in capsys.readouterr().err

@@ -191,7 +191,7 @@ def test_smoke_run_resume_and_determinism(tmp_path):
         train_run(cfg, inst, tmp_path / "full", show_progress=False)
     with pytest.raises(PatrolError, match="has finished"):
         train_run(None, None, tmp_path / "full", resume=True, show_progress=False)
-    assert read_run(tmp_path / "full")[0] == cfg
+    assert read_run(tmp_path / "full")[0] == cfg.with_models()  # the run names its models
 
 
 def test_learned_patroller_plays(tmp_path):

@@ -17,7 +17,6 @@ from patrolrl.cli.common import (
     stderr,
 )
 from patrolrl.errors import PatrolError
-from patrolrl.game.env import attacker_weights
 
 FORMATS = (".html", ".gif", ".mp4", ".json")
 
@@ -50,6 +49,7 @@ def replay(
     """Record games of a patroller and write a self-contained HTML player (or GIF/MP4/JSON)."""
     from patrolrl.experiments.record import record_games
     from patrolrl.fileio import atomic_write_text
+    from patrolrl.game.env import attacker_weights
 
     suffix = out.suffix.lower()
     if suffix not in FORMATS:

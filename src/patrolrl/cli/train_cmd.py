@@ -10,6 +10,7 @@ from typing import Any
 
 import typer
 
+from patrolrl import choices
 from patrolrl.cli.common import (
     ATTACKER_MODELS,
     DEADLINES_HELP,
@@ -38,10 +39,10 @@ from patrolrl.training.config import (  # no JAX: the settings' defaults and the
 # The values of the options that name a mode (TrainConfig.validate and ObsConfig check them
 # again, with JAX imported): checked here so that a misspelling answers at once.
 CHOICES: dict[str, tuple[str, ...]] = {
-    "--dr-mode": ("uniform", "balanced", "adaptive", "regret"),
-    "--policy": ("mlp", "gru", "gnn"),
-    "--distill-when": ("after-first-capture", "belief", "always"),
-    "--oracle-model": ("none", "always", "after-first-capture"),
+    "--dr-mode": choices.DR_MODES,
+    "--policy": choices.POLICIES,
+    "--distill-when": choices.DISTILL_WHEN,
+    "--oracle-model": choices.ORACLE_MODES,
 }
 
 

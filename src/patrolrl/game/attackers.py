@@ -29,7 +29,14 @@ import jax
 import jax.numpy as jnp
 
 from patrolrl.errors import PatrolError
-from patrolrl.game import family
+from patrolrl.game.family import (
+    FAMILY,
+    PREFIX,
+    member_distribution,
+    member_name,
+    member_pick,
+    parse_member,
+)
 from patrolrl.game.types import categorical_from_uniform
 
 
@@ -162,7 +169,7 @@ class AttackerSet:
     def draws_members(self) -> bool:
         """Whether a game may face the family under its prior (``FAMILY``), whose member is
         drawn at reset."""
-        return family.FAMILY in self.names
+        return FAMILY in self.names
 
     def index(self, name: str) -> int:
         """The index of model ``name`` (case-insensitive) in this set."""
@@ -192,18 +199,18 @@ class AttackerSet:
 
 def canonical_name(name: str) -> str:
     """A model's name as sets hold it: upper case, or a family member's canonical name
-    (:func:`patrolrl.game.family.member_name`), or ``FAMILY``."""
+    (:func:`patrolrl.game.member_name`), or ``FAMILY``."""
     text = str(name).strip()
-    if text.lower() == family.FAMILY.lower():
-        return family.FAMILY
-    if text.lower().startswith(family.PREFIX):
-        return family.member_name(family.parse_member(text))
+    if text.lower() == FAMILY.lower():
+        return FAMILY
+    if text.lower().startswith(PREFIX):
+        return member_name(parse_member(text))
     return text.upper()
 
 
 def _game_member_pick(view: AttackerView) -> tuple[jax.Array, jax.Array]:
     """The family under its prior: the member drawn for this game (``view.theta``)."""
-    return family.member_pick(view.theta, view)
+    return member_pick(view.theta, view)
 
 
 @functools.cache
@@ -211,19 +218,19 @@ def _member(theta: tuple[float, ...]) -> tuple[AttackerFn, DistributionFn]:
     """One member's pick and distribution (cached: the same functions for the same member)."""
 
     def pick(view: AttackerView) -> tuple[jax.Array, jax.Array]:
-        return family.member_pick(jnp.asarray(theta), view)
+        return member_pick(jnp.asarray(theta), view)
 
     def distribution(view: AttackerView) -> jax.Array:
-        return family.member_distribution(jnp.asarray(theta), view)
+        return member_distribution(jnp.asarray(theta), view)
 
     return pick, distribution
 
 
 def _entry(key: str) -> tuple[AttackerFn, DistributionFn | None]:
-    if key == family.FAMILY:
+    if key == FAMILY:
         return _game_member_pick, None
-    if key.startswith(family.PREFIX):
-        return _member(family.parse_member(key))
+    if key.startswith(PREFIX):
+        return _member(parse_member(key))
     if key not in _REGISTRY:
         choices = ", ".join([*_REGISTRY, "family", "score:..."])
         raise PatrolError(f"unknown attacker {key!r} (choose from {choices})")

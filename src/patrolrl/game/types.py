@@ -16,8 +16,9 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-ORACLE_MODES = ("none", "always", "after-first-capture")
-LAYOUTS = ("flat", "graph")
+from patrolrl.choices import LAYOUTS, ORACLE_MODES
+
+__all__ = ["LAYOUTS", "ORACLE_MODES"]  # with the classes below, re-exported for callers
 
 
 @dataclass(frozen=True)

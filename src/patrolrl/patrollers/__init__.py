@@ -47,5 +47,6 @@ def get_patroller(name: str | os.PathLike[str], greedy: bool = False) -> Patroll
 
         return load_patroller(text, greedy=greedy)
     raise PatrolError(
-        f"--patroller: {text!r} is neither a baseline ({', '.join(BASELINES)}) nor a run directory"
+        f"--patroller: {text!r} is neither a baseline ({', '.join(BASELINES)}), pretrained, "
+        "a run directory nor a mixture directory"
     )

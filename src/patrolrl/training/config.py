@@ -13,6 +13,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
+from patrolrl.choices import (
+    ACTIVATIONS,
+    DISTILL_WHEN,
+    DR_MODES,
+    ORACLE_MODES,
+    POLICIES,
+    SCHEDULES,
+    check_choice,
+)
 from patrolrl.errors import PatrolError
 
 DRMode = Literal["uniform", "balanced", "adaptive", "regret"]
@@ -145,7 +154,9 @@ class TrainConfig:
 
     @property
     def num_updates(self) -> int:
-        return max(1, self.total_steps // self.batch_size)
+        """Updates that make at least ``total_steps`` steps: the budget rounded up to whole
+        rollouts of ``num_envs x num_steps`` (``patrolrl train`` says when it rounds)."""
+        return max(1, -(-self.total_steps // self.batch_size))
 
     def validate(self) -> TrainConfig:
         positive = (
@@ -165,22 +176,13 @@ class TrainConfig:
                 f"config: num_envs x num_steps ({self.batch_size}) must divide into "
                 f"num_minibatches ({self.num_minibatches})"
             )
-        if self.dr_mode not in ("uniform", "balanced", "adaptive", "regret"):
-            raise PatrolError(
-                "config: dr_mode must be uniform, balanced, adaptive or regret, "
-                f"not {self.dr_mode!r}"
-            )
+        check_choice(self.dr_mode, DR_MODES, "config: dr_mode")
         if self.dr_reference is not None:
             n = len(self.model_names)
             if len(self.dr_reference) != n or any(not r > 0 for r in self.dr_reference):
                 raise PatrolError(f"config: dr_reference must be {n} numbers > 0, one per model")
-        if self.distill_when not in ("after-first-capture", "belief", "always"):
-            raise PatrolError(
-                "config: distill_when must be after-first-capture, belief or always, "
-                f"not {self.distill_when!r}"
-            )
-        if self.policy not in ("mlp", "gru", "gnn"):
-            raise PatrolError(f"config: policy must be mlp, gru or gnn, not {self.policy!r}")
+        check_choice(self.distill_when, DISTILL_WHEN, "config: distill_when")
+        check_choice(self.policy, POLICIES, "config: policy")
         if self.policy == "gnn" and (self.gnn_width < 1 or self.gnn_layers < 0):
             raise PatrolError("config: gnn_width must be >= 1 and gnn_layers >= 0")
         if self.targets and self.policy != "gnn":
@@ -200,17 +202,11 @@ class TrainConfig:
             )
         if self.policy == "gru" and self.memory_size < 1:
             raise PatrolError("config: memory_size must be >= 1")
-        from patrolrl.game.types import ORACLE_MODES
-
-        if self.oracle_model not in ORACLE_MODES:
-            raise PatrolError(
-                f"config: oracle_model must be one of {', '.join(ORACLE_MODES)}, "
-                f"got {self.oracle_model!r}"
-            )
+        check_choice(self.oracle_model, ORACLE_MODES, "config: oracle_model")
         if self.distill_when == "belief" and self.teachers and not self.belief:
             raise PatrolError("config: distill_when 'belief' needs the belief block (--belief)")
-        if self.lr_schedule not in ("linear", "exponential", "constant"):
-            raise PatrolError("config: lr_schedule must be linear, exponential or constant")
+        check_choice(self.lr_schedule, SCHEDULES, "config: lr_schedule")
+        check_choice(self.activation, ACTIVATIONS, "config: activation")
         if not 0 < self.gamma <= 1 or not 0 <= self.gae_lambda <= 1:
             raise PatrolError("config: gamma must be in (0, 1] and gae_lambda in [0, 1]")
         if self.lr <= 0 or self.clip_eps <= 0:

@@ -25,12 +25,14 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from patrolrl import choices
 from patrolrl.errors import PatrolError
 from patrolrl.game.env import attacker_weights, stack_params
 from patrolrl.training.config import TrainConfig
 from patrolrl.training.gae import standardized
 
-DR_MODES = {"uniform": 0, "balanced": 1, "adaptive": 2, "regret": 3}
+# Each mode's number in a DRSetting (data, so settings vmap): its place in choices.DR_MODES.
+DR_MODES = {mode: i for i, mode in enumerate(choices.DR_MODES)}
 EMA = 0.1
 
 

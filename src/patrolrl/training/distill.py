@@ -31,11 +31,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from patrolrl.choices import DISTILL_WHEN
 from patrolrl.errors import PatrolError
 from patrolrl.game.env import observation
 from patrolrl.game.types import EnvParams, EnvState
-
-DISTILL_WHEN = ("after-first-capture", "belief", "always")
 
 
 @dataclass(frozen=True)

@@ -66,7 +66,8 @@ def read_run(run_dir: str | Path) -> tuple[TrainConfig, Instance]:
         raise PatrolError(f"{cfg_path}: not valid JSON ({exc.msg})") from None
     settings = dict(data.get("config", {}))
     # Runs saved before the config named its models played the six of SPEC section 3.
-    settings.setdefault("models", list(SPEC_MODELS))
+    if not settings.get("models"):
+        settings["models"] = list(SPEC_MODELS)
     if settings.get("policy") == "gnn":
         # Graph networks saved before these settings existed played raw features through
         # a readout without the current vertex.

@@ -1,0 +1,25 @@
+"""The values of every enumerated setting, defined once, with no heavy import: the game's
+observation options, the trainer's settings and what the command line checks before it
+imports JAX."""
+
+from __future__ import annotations
+
+# The game (patrolrl.game.types.ObsConfig)
+ORACLE_MODES = ("none", "always", "after-first-capture")
+LAYOUTS = ("flat", "graph")
+
+# The trainer (patrolrl.training.config.TrainConfig)
+DR_MODES = ("uniform", "balanced", "adaptive", "regret")
+SCHEDULES = ("linear", "exponential", "constant")
+POLICIES = ("mlp", "gru", "gnn")
+DISTILL_WHEN = ("after-first-capture", "belief", "always")
+ACTIVATIONS = ("tanh", "relu")
+
+
+def check_choice(value: str, choices: tuple[str, ...], option: str) -> str:
+    """``value`` if it is one of ``choices``, else a one-line error naming ``option``."""
+    if value not in choices:
+        from patrolrl.errors import PatrolError
+
+        raise PatrolError(f"{option}: unknown value {value!r} (choose from {', '.join(choices)})")
+    return value
