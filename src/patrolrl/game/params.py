@@ -1,0 +1,195 @@
+"""Game parameters: the attacker models a game faces and their weights, and
+:func:`make_params`, which turns an :class:`~patrolrl.instances.Instance` and options into
+:class:`~patrolrl.game.types.EnvParams` (optionally padded to more vertices, for batching
+mixed sizes)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from scipy.sparse.csgraph import shortest_path
+
+from patrolrl.errors import PatrolError
+from patrolrl.game.attackers import AttackerSet, attacker_set, canonical_name
+from patrolrl.game.family import FAMILY, is_member_name
+from patrolrl.game.types import EnvParams, ObsConfig
+from patrolrl.instances import Instance
+
+AttackerSpec = str | Sequence[str] | Mapping[str, float] | np.ndarray
+ModelsSpec = Sequence[str] | AttackerSet | None
+
+
+def split_attackers(spec: str) -> list[str]:
+    """The names in a comma list of attackers, where a family member's own commas
+    (``score:idle=1,beta=2``) stay with it."""
+    names: list[str] = []
+    for part in (p.strip() for p in spec.split(",")):
+        if not part:
+            continue
+        member = bool(names) and names[-1].lower().startswith("score:")
+        if member and "=" in part and not part.lower().startswith("score:"):
+            names[-1] += "," + part
+        else:
+            names.append(part)
+    return names
+
+
+def _named(spec: AttackerSpec) -> list[str]:
+    """The model names an attacker spec names (``dr`` and ``all`` name none)."""
+    if isinstance(spec, np.ndarray):
+        return []
+    if isinstance(spec, str):
+        parts = [p for q in spec.split("+") for p in split_attackers(q)]
+        return [p for p in parts if p.lower() not in ("dr", "all")]
+    return [str(p) for p in spec]
+
+
+def game_models(spec: AttackerSpec, models: ModelsSpec = None) -> AttackerSet:
+    """The models of a game facing ``spec``: ``models``, or by default every registered
+    model and the members of the scoring family that ``spec`` names (``family``,
+    ``score:...``)."""
+    if models is not None:
+        return attacker_set(models)
+    extra = [n for n in _named(spec) if is_member_name(n)]
+    return attacker_set([*attacker_set().names, *dict.fromkeys(canonical_name(n) for n in extra)])
+
+
+def attacker_weights(spec: AttackerSpec, models: ModelsSpec = None) -> np.ndarray:
+    """Weights over ``models`` (by default those of :func:`game_models`) for a model name,
+    ``"dr"`` (every model but the family's members, uniform), a comma list of names
+    (uniform over them), parts joined by ``+`` (each part an equal share: ``dr+family`` is
+    half the models, half the family) or a ``{name: weight}`` mapping."""
+    models = game_models(spec, models)
+    names = models.names
+    w = np.zeros(len(names))
+    if isinstance(spec, np.ndarray):
+        if spec.shape != w.shape or np.any(spec < 0) or spec.sum() <= 0:
+            raise PatrolError(
+                f"attacker weights must be {len(names)} non-negative numbers, not all 0"
+            )
+        return spec / spec.sum()
+    if isinstance(spec, str):
+        if "+" in spec:
+            shares = [attacker_weights(part, models) for part in spec.split("+") if part.strip()]
+            if not shares:
+                raise PatrolError("no attacker model given")
+            return np.mean(shares, axis=0)
+        if spec.strip().lower() in ("dr", "all"):  # the models, not the family's members
+            w[:] = [not is_member_name(n) for n in names]
+            w[:] = w if w.sum() > 0 else 1.0
+            return w / w.sum()
+        parts: Sequence[str] | Mapping[str, float] = split_attackers(spec)
+    else:
+        parts = spec
+    items = parts.items() if isinstance(parts, Mapping) else ((p, 1.0) for p in parts)
+    for name, weight in items:
+        if not weight >= 0:
+            raise PatrolError(f"attacker weight for {name} must be >= 0, got {weight}")
+        w[models.index(name)] += float(weight)
+    if w.sum() <= 0:
+        raise PatrolError("no attacker model given")
+    return w / w.sum()
+
+
+def _pass_offsets(inst: Instance) -> np.ndarray:
+    """``off[i, j, v]``: time after leaving i at which the shortest path i->j passes v (else -1)."""
+    k = inst.num_vertices
+    dist, pred = shortest_path(inst.weights, method="D", directed=False, return_predecessors=True)
+    off = -np.ones((k, k, k))
+    for i in range(k):
+        for j in range(k):
+            v = pred[i, j]
+            while i != j and v >= 0 and v != i:
+                off[i, j, v] = dist[i, v]
+                v = pred[i, v]
+    return off
+
+
+def make_params(
+    instance: Instance,
+    attacker: AttackerSpec = "dr",
+    *,
+    capture_reward: float = 5.0,
+    failure_penalty: float = 0.0,
+    horizon: int = 1000,
+    stay_scale: float = 2.0,
+    obs: ObsConfig = ObsConfig(),
+    pass_through: bool = False,
+    pad_to: int | None = None,
+    pad_deadlines_to: int | None = None,
+    models: ModelsSpec = None,
+) -> EnvParams:
+    """Game parameters for ``instance``.
+
+    ``models`` are the attacker models games draw from (names, or an
+    :class:`~patrolrl.game.attackers.AttackerSet`; by default every registered model), and
+    ``attacker`` weights them: a model name, ``"dr"`` (domain randomization over all of
+    them), a list or a ``{name: weight}`` mapping. The observation's model-aware blocks weigh
+    ``obs.known`` (by default ``models``). ``pad_to`` pads the vertex arrays to a larger size
+    so that instances of different sizes batch together; padding vertices are masked out
+    everywhere.
+    """
+    k = instance.num_vertices
+    size = pad_to or k
+    if size < k:
+        raise PatrolError(f"pad_to={size} is smaller than the instance's {k} vertices")
+    if horizon < 1:
+        raise PatrolError(f"horizon must be >= 1, got {horizon}")
+    nd = instance.deadlines.shape[0]
+    dsize = pad_deadlines_to or nd
+
+    def pad(a: np.ndarray, fill: float = 0.0) -> np.ndarray:
+        widths = [(0, size - s) for s in a.shape]
+        return np.pad(a, widths, constant_values=fill)
+
+    subset = np.zeros(k, dtype=bool)
+    subset[instance.subset] = True
+    offsets = _pass_offsets(instance) if pass_through else -np.ones((1, 1, 1))
+    if pass_through:
+        offsets = pad(offsets, -1.0)
+    fdt = jnp.zeros(()).dtype
+    models = game_models(attacker, models)
+    known = attacker_set(obs.known) if obs.known is not None else models
+    if (obs.belief or obs.targets) and known.draws_members:
+        rest = [n for n in known.names if n != FAMILY]
+        if obs.known is not None or not rest:
+            raise PatrolError(
+                "the belief weighs models whose rules it knows: the family under its prior "
+                "(family) is none (name its members, score:...)"
+            )
+        known = attacker_set(rest)
+    return EnvParams(
+        dist=jnp.asarray(pad(instance.dist), fdt),
+        weights=jnp.asarray(pad(instance.weights), fdt),
+        values=jnp.asarray(pad(instance.values), fdt),
+        attack_times=jnp.asarray(pad(instance.attack_times, 1.0), fdt),
+        preference=jnp.asarray(pad(instance.preference), fdt),
+        subset_mask=jnp.asarray(pad(subset)),
+        vertex_mask=jnp.asarray(pad(np.ones(k, dtype=bool))),
+        deadlines=jnp.asarray(np.pad(instance.deadlines, (0, dsize - nd)), fdt),
+        num_deadlines=jnp.asarray(nd, jnp.int32),
+        attacker_weights=jnp.asarray(attacker_weights(attacker, models), fdt),
+        pass_offsets=jnp.asarray(offsets, fdt),
+        capture_reward=jnp.asarray(capture_reward, fdt),
+        failure_penalty=jnp.asarray(failure_penalty, fdt),
+        stay_scale=jnp.asarray(stay_scale, fdt),
+        horizon=jnp.asarray(horizon, jnp.int32),
+        obs=obs,
+        pass_through=pass_through,
+        models=models,
+        known=known,
+    )
+
+
+def stack_params(params: Sequence[EnvParams]) -> EnvParams:
+    """Stack params of equal shapes along a new leading axis, for ``vmap`` over params."""
+    return jax.tree.map(lambda *xs: jnp.stack(xs), *params)
+
+
+def with_attacker(params: EnvParams, attacker: AttackerSpec) -> EnvParams:
+    """The same params facing another attacker setting (over the same models)."""
+    weights = attacker_weights(attacker, params.models)
+    return params.replace(attacker_weights=jnp.asarray(weights, params.attacker_weights.dtype))
