@@ -23,3 +23,18 @@ def check_choice(value: str, choices: tuple[str, ...], option: str) -> str:
 
         raise PatrolError(f"{option}: unknown value {value!r} (choose from {', '.join(choices)})")
     return value
+
+
+def split_attackers(spec: str) -> list[str]:
+    """The names in a comma list of attackers, where a member of the scoring family keeps its
+    own commas (``MIA,score:idle=1,beta=2`` is two names)."""
+    names: list[str] = []
+    for part in (p.strip() for p in spec.split(",")):
+        if not part:
+            continue
+        member = bool(names) and names[-1].lower().startswith("score:")
+        if member and "=" in part and not part.lower().startswith("score:"):
+            names[-1] += "," + part
+        else:
+            names.append(part)
+    return names

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import time
+from pathlib import Path
 from typing import Any
 
 import typer
 
+from patrolrl.choices import split_attackers
 from patrolrl.cli.common import (
     ATTACKER_MODELS,
     DEADLINES_HELP,
@@ -36,12 +38,22 @@ EPISODES_HELP = (
 )
 
 
-def parse_attackers(text: str) -> list[str]:
-    """``all`` or a comma-separated list of model names."""
+def parse_attackers(text: str, registered: list[str] | None = None) -> list[str]:
+    """``all`` (the six, or every model of ``registered``) or a comma-separated list of
+    model names and members of the scoring family (``score:...``, ``family``)."""
     if text.strip().lower() == "all":
-        return list(ATTACKER_MODELS)
-    check_attackers(text, "--attacker", groups=("all",))
-    return [p.strip().upper() for p in text.split(",") if p.strip()]
+        return list(registered or ATTACKER_MODELS)
+    if registered is None:
+        check_attackers(text, "--attacker", groups=("all",))
+    names = split_attackers(text)
+    for n in names:
+        if registered is not None and ":" not in n and n.lower() != "family":
+            if n.upper() not in registered:
+                choices = ", ".join([*registered, "all", "family", "score:..."])
+                raise PatrolError(
+                    f"--attacker: unknown model {n.upper()!r} (choose from {choices})"
+                )
+    return [n if ":" in n else n.upper() for n in names]
 
 
 def parse_episodes(text: str) -> int | None:
@@ -62,7 +74,17 @@ def evaluate(
     deadlines: str = typer.Option("scaled", "--deadlines", help=DEADLINES_HELP),
     patroller: str = typer.Option("mip", "--patroller", help=PATROLLER_HELP),
     attacker: str = typer.Option(
-        "all", "--attacker", help=f"{', '.join(ATTACKER_MODELS)}, a comma list, or all."
+        "all",
+        "--attacker",
+        help=f"{', '.join(ATTACKER_MODELS)}, a member of the scoring family "
+        "(score:idle=W,avg=W,value=W,pref=W,subset=yes|no,beta=B|inf,occupied=avoid|wait), "
+        "family (a member drawn per game), a model of --attackers-file, a comma list, or all.",
+    ),
+    attackers_file: list[Path] = typer.Option(
+        [],
+        "--attackers-file",
+        help="A Python file of @register_attacker functions to evaluate against (by name, or "
+        "all); repeatable. A trained patroller plays them unchanged.",
     ),
     episodes: str = typer.Option(AUTO, "--episodes", help=EPISODES_HELP),
     tolerance: float = typer.Option(
@@ -104,7 +126,14 @@ def evaluate(
         if not time_budget >= 0:
             raise PatrolError(f"--time-budget: must be >= 0 seconds, got {time_budget:g}")
     check_positive(horizon, "--horizon")
-    names = parse_attackers(attacker)
+    if attackers_file:
+        from patrolrl.game.attackers import attacker_names, load_attacker_file
+
+        for path in attackers_file:
+            load_attacker_file(path)
+        names = parse_attackers(attacker, attacker_names())
+    else:
+        names = parse_attackers(attacker)
     check_patroller(patroller)
     check_instance_args(instance, vertices, deadlines)
     with text_progress(progress, progress_every):
@@ -155,7 +184,7 @@ def _evaluate(
     from patrolrl.experiments.evaluate import evaluate as run_evaluation
 
     spec, inst, params = resolve_game(
-        patroller, greedy, instance, vertices, instance_seed, deadlines, names[0], **game_options
+        patroller, greedy, instance, vertices, instance_seed, deadlines, names, **game_options
     )
     label = spec.name
     start = time.perf_counter()

@@ -182,7 +182,8 @@ def _cell(params: EnvParams, attacker: str | LearnedAttacker) -> tuple[str, int,
     """``(name, index, params)`` of a cell's attacker."""
     if isinstance(attacker, LearnedAttacker):
         return attacker.name, learned_slot(params, 0), with_learned_attackers(params, [attacker])
-    return attacker.upper(), params.models.index(attacker), params
+    idx = params.models.index(attacker)
+    return params.models.names[idx], idx, params
 
 
 def _cell_key(seed: int, idx: int) -> jax.Array:

@@ -12,6 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 from scipy.sparse.csgraph import shortest_path
 
+from patrolrl.choices import split_attackers
 from patrolrl.errors import PatrolError
 from patrolrl.game.attackers import AttackerSet, attacker_set, canonical_name
 from patrolrl.game.family import FAMILY, is_member_name
@@ -21,20 +22,7 @@ from patrolrl.instances import Instance
 AttackerSpec = str | Sequence[str] | Mapping[str, float] | np.ndarray
 ModelsSpec = Sequence[str] | AttackerSet | None
 
-
-def split_attackers(spec: str) -> list[str]:
-    """The names in a comma list of attackers, where a family member's own commas
-    (``score:idle=1,beta=2``) stay with it."""
-    names: list[str] = []
-    for part in (p.strip() for p in spec.split(",")):
-        if not part:
-            continue
-        member = bool(names) and names[-1].lower().startswith("score:")
-        if member and "=" in part and not part.lower().startswith("score:"):
-            names[-1] += "," + part
-        else:
-            names.append(part)
-    return names
+__all__ = ["split_attackers"]  # with the functions below
 
 
 def _named(spec: AttackerSpec) -> list[str]:
