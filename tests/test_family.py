@@ -232,3 +232,19 @@ def test_engines_and_the_belief_refuse_what_they_cannot_play():
     # Beside the six, the belief weighs the six and not the family under its prior.
     params = make_params(inst, "dr+family", obs=ObsConfig(belief=True))
     assert params.known.names == SPEC_MODELS and params.num_models == 7
+
+
+def test_a_run_trains_over_the_family_and_names_it(tmp_path):
+    from patrolrl.training.config import TrainConfig
+    from patrolrl.training.policy import read_run
+    from patrolrl.training.run import train_run
+
+    cfg = TrainConfig(
+        attacker="dr+family", belief=True, total_steps=1024, num_envs=32, num_steps=32
+    )
+    assert cfg.model_names == [*SPEC_MODELS, "FAMILY"] and cfg.known_models == list(SPEC_MODELS)
+    train_run(cfg, generate_instance(5, 0), tmp_path / "run", show_progress=False)
+    saved, _ = read_run(tmp_path / "run")
+    assert saved.models == (*SPEC_MODELS, "FAMILY")
+    header = (tmp_path / "run" / "metrics.csv").read_text().splitlines()[0].split(",")
+    assert "return/FAMILY" in header and "first_catch/FAMILY" in header

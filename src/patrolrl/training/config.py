@@ -21,6 +21,7 @@ from patrolrl.choices import (
     POLICIES,
     SCHEDULES,
     check_choice,
+    split_attackers,
 )
 from patrolrl.errors import PatrolError
 
@@ -215,10 +216,23 @@ class TrainConfig:
 
     @property
     def model_names(self) -> list[str]:
-        """The game's attacker models: ``models``, or every registered one."""
-        from patrolrl.game.attackers import attacker_names
+        """The game's attacker models: ``models``, or every registered one, and the members
+        of the scoring family that ``attacker`` names (``family``, ``score:...``)."""
+        from patrolrl.game.attackers import attacker_names, canonical_name
+        from patrolrl.game.family import is_member_name
 
-        return list(self.models) if self.models else attacker_names()
+        names = list(self.models) if self.models else attacker_names()
+        named = [p for part in self.attacker.split("+") for p in split_attackers(part)]
+        extra = [canonical_name(n) for n in named if is_member_name(n)]
+        return names + [n for n in dict.fromkeys(extra) if n not in names]
+
+    @property
+    def known_models(self) -> list[str]:
+        """The models the belief weighs: the game's, but the family under its prior (whose
+        member no filter knows)."""
+        from patrolrl.game.family import FAMILY
+
+        return [n for n in self.model_names if n != FAMILY]
 
     def with_models(self) -> TrainConfig:
         """This config with its models named (``models=()`` becomes the registered ones), as

@@ -43,7 +43,7 @@ def obs_config(config: TrainConfig) -> ObsConfig:
         oracle_model=config.oracle_model,
         layout="graph" if config.policy == "gnn" else "flat",
         targets=config.targets,
-        known=tuple(config.model_names),
+        known=tuple(config.known_models),
     )
 
 
