@@ -153,9 +153,8 @@ def resolve_game(
     A learned patroller plays on its training instance unless told otherwise, and must fit
     the instance's observation length.
     """
-    from patrolrl.game.env import make_params
-    from patrolrl.game.types import ObsConfig
     from patrolrl.patrollers import get_patroller
+    from patrolrl.training.factories import game_params
 
     check_patroller(patroller)
     spec = get_patroller(patroller, greedy=greedy)
@@ -164,8 +163,7 @@ def resolve_game(
         inst = spec.instance
     else:
         inst = resolve_instance(instance, vertices, instance_seed, deadlines=deadlines)
-    obs_cfg = spec.obs if spec.obs is not None else ObsConfig()
-    params = make_params(inst, attacker, obs=obs_cfg, **game_options)
+    params = game_params(inst, obs=spec.obs, attacker=attacker, **game_options)
     if spec.observation_size is not None and params.observation_size != spec.observation_size:
         raise PatrolError(
             f"--patroller: {patroller} was trained on observations of length "
