@@ -20,12 +20,9 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from patrolrl.game.attackers import (
-    attacker_observation,
-    attacker_observation_size,
-    view_of_state,
-)
+from patrolrl.game.attackers import view_of_state
 from patrolrl.game.env import attack_pending, reset, start_attack, step
+from patrolrl.game.learned_attackers import attacker_observation, attacker_observation_size
 from patrolrl.game.types import EnvParams, EnvState, categorical_from_uniform
 from patrolrl.patrollers.base import Apply
 

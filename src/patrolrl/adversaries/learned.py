@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from patrolrl.errors import PatrolError
-from patrolrl.game.attackers import AttackerPolicy, attacker_observation_size
+from patrolrl.game.learned_attackers import AttackerPolicy, attacker_observation_size
 from patrolrl.game.types import EnvParams
 
 ATTACKER = "attacker.msgpack"

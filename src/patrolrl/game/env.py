@@ -18,14 +18,11 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from patrolrl.game.attackers import (
-    AttackerView,
-    attacker_observation,
-    learned_pick,
-)
+from patrolrl.game.attackers import AttackerView
 from patrolrl.game.belief import belief_posterior, init_belief, update_belief
 from patrolrl.game.family import PRIOR_DRAWS, prior_theta
 from patrolrl.game.graph_obs import graph_observation
+from patrolrl.game.learned_attackers import attacker_observation, learned_pick
 from patrolrl.game.params import (  # re-exported: the game's parameters
     AttackerSpec,
     ModelsSpec,

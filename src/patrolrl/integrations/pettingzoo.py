@@ -40,8 +40,8 @@ import numpy as np
 from pettingzoo import ParallelEnv
 
 from patrolrl.adversaries.env import attacker_view
-from patrolrl.game.attackers import attacker_observation_size
 from patrolrl.game.env import attack_pending, make_params, reset, start_attack, step
+from patrolrl.game.learned_attackers import attacker_observation_size
 from patrolrl.game.types import EnvParams, EnvState
 from patrolrl.gym_env import env_instance, env_obs_config
 from patrolrl.instances import Instance
