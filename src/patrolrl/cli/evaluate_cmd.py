@@ -78,7 +78,8 @@ def evaluate(
         "--attacker",
         help=f"{', '.join(ATTACKER_MODELS)}, a member of the scoring family "
         "(score:idle=W,avg=W,value=W,pref=W,subset=yes|no,beta=B|inf,occupied=avoid|wait), "
-        "family (a member drawn per game), a model of --attackers-file, a comma list, or all.",
+        "family (a member drawn per game), a model of --attackers-file, a comma list, all, "
+        "or zoo (the suite of attackers no patroller trains against).",
     ),
     attackers_file: list[Path] = typer.Option(
         [],
@@ -126,7 +127,11 @@ def evaluate(
         if not time_budget >= 0:
             raise PatrolError(f"--time-budget: must be >= 0 seconds, got {time_budget:g}")
     check_positive(horizon, "--horizon")
-    if attackers_file:
+    if attacker.strip().lower() == "zoo":  # the suite of unseen attackers
+        from patrolrl.adversaries.zoo import zoo
+
+        names = zoo()
+    elif attackers_file:
         from patrolrl.game.attackers import attacker_names, load_attacker_file
 
         for path in attackers_file:

@@ -70,15 +70,22 @@ SPEC_MODELS = ("MIA", "AIA", "MISA", "SIA", "MVA", "PA")
 _REGISTRY: dict[str, AttackerFn] = {}
 _DESCRIPTIONS: dict[str, str] = {}
 _DISTRIBUTIONS: dict[str, DistributionFn] = {}
+_HELD_OUT: set[str] = set()
 
 
 def register_attacker(
-    name: str, description: str = "", distribution: DistributionFn | None = None
+    name: str,
+    description: str = "",
+    distribution: DistributionFn | None = None,
+    held_out: bool = False,
 ) -> Callable[[AttackerFn], AttackerFn]:
     """Decorator that adds an attacker model under ``name`` (its index is its order).
 
     ``distribution`` is required for a stochastic model (one that reads ``view.draw``), so
-    that the belief filter knows its odds; a deterministic model needs none.
+    that the belief filter knows its odds; a deterministic model needs none. A ``held_out``
+    model plays where it is named but is not among :func:`attacker_names`, the default
+    models of a new game or run (``dr`` never draws it): the suite of unseen attackers
+    (:mod:`patrolrl.adversaries.zoo`) registers so.
     """
 
     name = name.strip().upper()
@@ -91,6 +98,8 @@ def register_attacker(
         _REGISTRY[name] = fn
         if distribution is not None:
             _DISTRIBUTIONS[name] = distribution
+        if held_out:
+            _HELD_OUT.add(name)
         return fn
 
     return deco
@@ -106,10 +115,17 @@ def unregister_attacker(name: str) -> None:
         raise PatrolError(f"attacker {name!r} is not registered")
     for table in (_REGISTRY, _DESCRIPTIONS, _DISTRIBUTIONS):
         table.pop(key, None)
+    _HELD_OUT.discard(key)
 
 
 def attacker_names() -> list[str]:
-    """Registered model names, in index order: the default set of a new game or run."""
+    """Registered model names, in index order, but the held-out ones: the default set of a
+    new game or run."""
+    return [n for n in _REGISTRY if n not in _HELD_OUT]
+
+
+def registered_names() -> list[str]:
+    """Every registered model name, held-out ones included."""
     return list(_REGISTRY)
 
 
@@ -244,7 +260,7 @@ def attacker_set(names: Sequence[str] | AttackerSet | None = None) -> AttackerSe
     if isinstance(names, AttackerSet):
         return names
     if names is None:
-        names = list(_REGISTRY)
+        names = attacker_names()
     keys = tuple(canonical_name(n) for n in names)
     if len(set(keys)) != len(keys) or not keys:
         raise PatrolError(f"attacker models must be distinct and at least one: {list(keys)}")

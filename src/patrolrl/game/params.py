@@ -36,13 +36,14 @@ def _named(spec: AttackerSpec) -> list[str]:
 
 
 def game_models(spec: AttackerSpec, models: ModelsSpec = None) -> AttackerSet:
-    """The models of a game facing ``spec``: ``models``, or by default every registered
-    model and the members of the scoring family that ``spec`` names (``family``,
-    ``score:...``)."""
+    """The models of a game facing ``spec``: ``models``, or by default the default models
+    (:func:`~patrolrl.game.attackers.attacker_names`) and whatever else ``spec`` names:
+    members of the scoring family (``family``, ``score:...``) and held-out models."""
     if models is not None:
         return attacker_set(models)
-    extra = [n for n in _named(spec) if is_member_name(n)]
-    return attacker_set([*attacker_set().names, *dict.fromkeys(canonical_name(n) for n in extra)])
+    base = attacker_set().names
+    extra = [canonical_name(n) for n in _named(spec)]
+    return attacker_set([*base, *(n for n in dict.fromkeys(extra) if n not in base)])
 
 
 def attacker_weights(spec: AttackerSpec, models: ModelsSpec = None) -> np.ndarray:
