@@ -57,7 +57,7 @@ def test_the_search_reports_the_worst_member_it_found(tmp_path):
         final_episodes=50,
     )
     history = found["search_best_by_generation"]
-    assert len(history) == 3 and all(a >= b for a, b in zip(history, history[1:]))
+    assert len(history) == 3 and all(a >= b for a, b in zip(history, history[1:], strict=False))
     assert parse_member(found["member"])  # a name the game reads back
     assert found["episodes"] == 50 and np.isfinite(found["return"]) and found["return"] >= 0
 
