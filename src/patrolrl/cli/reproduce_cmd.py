@@ -139,8 +139,12 @@ def table1(
     ),
     seed: int = typer.Option(0, "--seed", help="Seed of training and evaluation."),
     quick: bool = typer.Option(
-        False, "--quick", help="A tiny budget: a smoke test of the pipeline."
+        False,
+        "--quick",
+        help="A tiny budget: a smoke test of the pipeline. It leaves out the best-response "
+        "column (one attacker training per row, most of a quick run's time) unless --br.",
     ),
+    br: bool = typer.Option(False, "--br", help="With --quick: keep the best-response column."),
     use_ray: bool = typer.Option(
         False, "--ray", help="Run each instance as a Ray task (pip install -e '.[ray]')."
     ),
@@ -182,6 +186,9 @@ def table1(
     from patrolrl.experiments.table1 import check_skip
 
     parts = check_skip([p.strip() for p in skip.split(",") if p.strip()] if skip else ())
+    if quick and not br and "BR" not in parts:
+        parts = parts | {"BR"}
+        stderr("--quick leaves out the best-response column (BR); --quick --br keeps it")
     map_calls = None
     if use_ray:
         import functools
