@@ -10,7 +10,17 @@ from test_cli import run
 
 from patrolrl.experiments.record import record_games
 from patrolrl.game import make_params
-from patrolrl.game.replay import compact, embed_json, render_html
+from patrolrl.game.replay import (
+    IDLE_COLOURS,
+    compact,
+    embed_json,
+    idleness_cap,
+    idleness_level,
+    idleness_ratios,
+    idleness_rgb,
+    idleness_ticks,
+    render_html,
+)
 from patrolrl.instances import generate_instance
 from patrolrl.patrollers import max_idleness_patroller
 
@@ -56,6 +66,89 @@ def test_player_file_is_self_contained_and_small(recording):
     assert len(html.encode()) < 1_000_000  # 10 games of 10 vertices, well under 5 MB
     # The idleness the player rebuilds from the visits is left out, and rebuilds exactly.
     assert all("idleness" not in g for g in compact(recording)["games"])
+
+
+def test_the_idleness_scale_is_in_attack_times_and_separates_vertices(recording):
+    ratios = idleness_ratios(recording)
+    cap = idleness_cap(recording)
+    # The cap is a round number of attack times that at most a tenth of the ratios pass.
+    assert cap >= 2 and np.mean(ratios > cap) <= 0.1 and cap in (2, 3, 5, 10, 20, 30, 50, 100)
+    assert np.mean(ratios > cap / 2) > 0.05  # not so high that every colour is light
+    assert idleness_rgb(0.0, cap) == (255, 255, 204) and idleness_rgb(cap, cap) == (128, 0, 38)
+    assert idleness_rgb(10 * cap, cap) == idleness_rgb(cap, cap)  # past the cap: the darkest
+    levels = [idleness_level(x, cap) for x in np.linspace(0, cap, 50)]
+    assert levels == sorted(levels) and levels[0] == 0 and levels[-1] == pytest.approx(1)
+    ticks = idleness_ticks(cap)
+    assert ticks[0] == 0 and 1 in ticks and ticks[-1] == cap
+    # The page embeds the same scale.
+    html = render_html(recording)
+    data = json.loads(html.split('id="replay-data">', 1)[1].split("</script>", 1)[0])
+    assert data["view"]["idleness_cap"] == cap
+    assert data["view"]["idleness_colours"] == list(IDLE_COLOURS)
+    assert data["view"]["idleness_ticks"] == ticks
+
+
+def _near(pixels: np.ndarray, colour: str, tol: int = 40) -> int:
+    rgb = np.array([int(colour[j : j + 2], 16) for j in (1, 3, 5)])
+    return int(np.sum(np.abs(pixels.astype(int) - rgb).max(axis=-1) <= tol))
+
+
+def test_gif_frames_have_vertex_labels_the_legend_and_the_scale(recording, tmp_path):
+    from PIL import Image
+
+    from patrolrl.game import animation
+
+    g = max(range(len(recording["games"])), key=lambda g: recording["games"][g]["length"])
+    one = dict(recording, games=[recording["games"][g]])
+    out = animation.write_animation(one, tmp_path / "a.gif", fps=4, seconds_per_game=2)
+    scene = animation.Scene(one, fps=4, seconds_per_game=2)
+    gif = Image.open(out)
+    assert gif.n_frames == len(scene.plan) == 8
+    frame = len(scene.plan) - 2
+    gif.seek(frame)
+    image = np.asarray(gif.convert("RGB"))
+    assert image.shape[1::-1] == scene.fig.canvas.get_width_height()
+    scene.draw(frame)
+    centres = scene.vertex_pixels()
+    radius_px = scene.radius_pt * scene.fig.dpi / 72
+    # Where the patroller, the attack's ring and the capture's ring are not in the way:
+    _, tau, k = scene.plan[frame]
+    game = one["games"][0]
+    walker = scene.ax.transData.transform(np.asarray(scene.walker.get_data()).T)[0]
+    walker[1] = image.shape[0] - walker[1]
+    busy = {game["target"][k], game["pos"][k]}
+    attack = np.asarray(one["instance"]["attack_times"])
+    last = np.asarray(game["t"][k]) - np.asarray(game["idleness"][k])
+    cap = idleness_cap(one)
+    checked = 0
+    for i, (cx, cy) in enumerate(centres):
+        if i in busy or np.hypot(*(walker - (cx, cy))) < 2.5 * radius_px.max():
+            continue
+        r = radius_px[i]
+        # The vertex's colour, off its label: the shared scale's colour of idleness / a.
+        want = np.array(idleness_rgb((tau - last[i]) / attack[i], cap))
+        got = image[int(round(cy - 0.7 * r)), int(round(cx))].astype(int)
+        assert np.abs(got - want).max() <= 24, (i, got, want)
+        # Its label: text pixels unlike the fill at the centre.
+        box = image[int(cy) - 3 : int(cy) + 4, int(cx) - 3 : int(cx) + 4].astype(int)
+        assert np.abs(box - want).max(axis=-1).max() > 80, f"vertex {i} has no label"
+        checked += 1
+    assert checked >= 6, checked
+    assert [t.get_text() for t in scene.labels] == [str(i) for i in range(10)]
+    # The legend: its marks in the frame, and what they mean.
+    x0, y0, x1, y1 = scene.legend.get_window_extent().extents
+    h = image.shape[0]
+    legend = image[int(h - y1) : int(h - y0), int(x0) : int(x1)]
+    for colour in (animation.PATROLLER, animation.ATTACK, animation.CAPTURE):
+        assert _near(legend, colour) >= 8, colour
+    texts = " | ".join(t.get_text() for t in scene.legend.get_texts())
+    for words in ("patroller", "attack under way", "capture", "value"):
+        assert words in texts
+    # The colour bar: in attack times, on the page's ticks.
+    assert "attack time" in scene.bar.get_title()
+    labels = [t.get_text() for t in scene.bar.get_xticklabels()]
+    assert labels[0] == "0" and labels[-1] == f"\u2265{cap:g}"
+    animation.plt.close(scene.fig)
 
 
 def test_a_200_vertex_replay(tmp_path, capsys):
