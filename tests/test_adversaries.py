@@ -50,6 +50,7 @@ def test_reset_stops_at_the_first_decision():
     assert int(jnp.argmax(obs[1:4])) == int(s.pos)  # the patroller's vertex, one-hot
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("ahead", [1, 2])
 def test_a_caught_attack_costs_one_capture_and_asks_again(ahead):
     game = game_for(triangle())  # attacks take 30: the cycle catches every one
@@ -81,6 +82,7 @@ def test_the_failure_penalty_is_the_attackers_reward():
     assert float(reward) == 3.0
 
 
+@pytest.mark.slow
 def test_truncation_is_not_a_failure():
     game = game_for(triangle(), horizon=4)
     _, _, carry = game.reset(jax.random.key(5))
@@ -111,6 +113,7 @@ def _mia_policy(policy, obs, allowed):
     return jnp.where(jnp.arange(k) == best, 0.0, -1e9)
 
 
+@pytest.mark.slow
 def test_a_learned_slot_plays_the_same_game_as_the_model_it_imitates():
     inst = generate_instance(8, 3)
     params = make_params(inst, "dr")
@@ -130,6 +133,7 @@ def test_a_learned_slot_plays_the_same_game_as_the_model_it_imitates():
     assert results[0].sum() > 0
 
 
+@pytest.mark.slow
 def test_a_learned_slot_without_a_policy_never_attacks_by_itself():
     params = make_params(triangle(attack_times=(5.0, 5.0, 5.0)), "dr", horizon=50)
     init, advance = make_episode_runner(stateless_apply(cycle), 16, 64)
@@ -146,6 +150,7 @@ def test_sight_masks():
         sight_mask(k, "x-ray")
 
 
+@pytest.mark.slow
 def test_training_writes_a_loadable_attacker_and_resumes(tmp_path):
     inst = generate_instance(5, 0)
     game = AttackerGame.create(make_params(inst, "dr"), stateless_apply(max_idleness_patroller))
@@ -165,6 +170,7 @@ def test_training_writes_a_loadable_attacker_and_resumes(tmp_path):
         train_attacker(cfg, game, tmp_path / "b", show_progress=False)
 
 
+@pytest.mark.slow
 def test_exploit_cli_json_keys_and_resume(tmp_path, capsys):
     out = tmp_path / "ex"
     args = ["exploit", "mip", "--vertices", "5", "--steps", "2048", "--episodes", "40"]
@@ -207,6 +213,7 @@ def test_sure_wins_on_a_hand_made_instance():
     assert inst.summary()["sure_win_vertices"] == pytest.approx(2 / 3)
 
 
+@pytest.mark.slow
 def test_a_watching_attacker_wins_every_game_where_it_has_a_sure_win_everywhere():
     inst = generate_instance(10, 0)
     assert inst.watched_value == 1.0
@@ -222,6 +229,7 @@ def test_a_watching_attacker_wins_every_game_where_it_has_a_sure_win_everywhere(
     assert bool(ended.failed.all()) and float(jnp.abs(reward).sum()) == 0.0
 
 
+@pytest.mark.slow
 def test_best_response_column_reads_a_row_back_and_retrains_a_changed_policy(tmp_path):
     from patrolrl.experiments.exploit import DIGEST, best_response_column
 

@@ -36,6 +36,7 @@ def users_file(tmp_path):
             unregister_attacker(name)
 
 
+@pytest.mark.slow
 def test_a_trained_patroller_plays_a_users_attackers(users_file, capsys):
     run = ROOT / "results/table1/runs/DR-PPO-belief"
     args = ["evaluate", "--patroller", str(run), "--episodes", "32", "--json", "--no-progress"]

@@ -9,11 +9,13 @@ import textwrap
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from patrolrl.game import make_params, reset, stack_params, step
 from patrolrl.instances import generate_instance
 
 
+@pytest.mark.slow
 def test_vmap_over_params_gives_each_game_its_own_attacker_and_instance():
     small, large = generate_instance(4, 0), generate_instance(7, 1)
     plist = [

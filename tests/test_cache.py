@@ -8,6 +8,8 @@ import os
 import subprocess
 import sys
 
+import pytest
+
 TIMING = {"wall_time", "sps"}
 
 
@@ -21,6 +23,7 @@ def _train(out, cache, *extra):
         return [{k: v for k, v in row.items() if k not in TIMING} for row in csv.DictReader(fh)]
 
 
+@pytest.mark.slow
 def test_second_process_hits_the_cache_and_gives_the_same_results(tmp_path):
     cache = tmp_path / "cache"
     first = _train(tmp_path / "a", cache)

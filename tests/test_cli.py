@@ -30,6 +30,7 @@ def test_instance_new_show_convert(tmp_path, capsys):
     assert code == 0 and load_instance_json(g).num_vertices == 25
 
 
+@pytest.mark.slow
 def test_evaluate_json_and_table(tmp_path, capsys):
     code, out, _ = run(
         capsys,
@@ -146,6 +147,7 @@ def test_bad_instance_file_is_one_line(tmp_path, capsys):
     assert code == 2 and str(bad) in err and "preference sums to 0.9" in err
 
 
+@pytest.mark.slow
 def test_train_evaluate_plot_from_the_command_line(tmp_path, capsys):
     cfg = tmp_path / "tiny.json"
     cfg.write_text(

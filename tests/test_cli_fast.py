@@ -11,6 +11,8 @@ import subprocess
 import sys
 import textwrap
 
+import pytest
+
 from patrolrl.cli.common import ATTACKER_MODELS, PATROLLER_NAMES
 from patrolrl.cli.main import COMMANDS, load_command, main
 from patrolrl.training.logger import Stage, TextProgress
@@ -113,6 +115,7 @@ def test_evaluate_names_every_patroller(capsys):
 TINY = {"num_envs": 8, "num_steps": 16, "num_minibatches": 2, "update_epochs": 1, "horizon": 40}
 
 
+@pytest.mark.slow
 def test_steps_round_up_to_whole_updates_and_progress_lines(tmp_path, capsys):
     cfg = tmp_path / "tiny.json"
     cfg.write_text(json.dumps(TINY))

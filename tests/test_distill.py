@@ -40,6 +40,7 @@ def test_kl_to_a_known_teacher():
     assert float(kl_to_teacher(teacher, teacher)[0]) == pytest.approx(0.0, abs=1e-7)
 
 
+@pytest.mark.slow
 def test_each_game_reads_its_own_models_teacher(specialists):
     root, inst = specialists
     cfg = TrainConfig(attacker="dr", last_capture=True, belief=True, **TINY)
@@ -72,6 +73,7 @@ def test_each_game_reads_its_own_models_teacher(specialists):
     )
 
 
+@pytest.mark.slow
 def test_teachers_must_fit_the_student(specialists, tmp_path):
     root, inst = specialists
     other = generate_instance(6, 2)
@@ -86,6 +88,7 @@ def test_teachers_must_fit_the_student(specialists, tmp_path):
         load_teachers([dr], inst, env_params_for(cfg, inst))
 
 
+@pytest.mark.slow
 def test_a_distilled_run_trains_and_logs_the_term(specialists, tmp_path):
     root, inst = specialists
     cfg = TrainConfig(

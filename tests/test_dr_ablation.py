@@ -35,6 +35,7 @@ def test_summary_sorts_by_min_normalized():
     assert a["mean_sd"] == pytest.approx(np.std([4.0, 6.0], ddof=1))
 
 
+@pytest.mark.slow
 def test_dr_ablation_cli(tmp_path, capsys):
     out = tmp_path / "abl"
     args = [

@@ -55,6 +55,7 @@ def _play(params, games, steps, seed):
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("model", SPEC_MODELS)
 def test_each_model_is_a_member_that_plays_its_game_draw_for_draw(model):
     inst = generate_instance(8, seed=3)
@@ -158,6 +159,7 @@ def test_the_prior_matches_the_spec():
     assert abs(np.log(beta).mean() - (math.log(0.5) + math.log(20)) / 2) < 0.02
 
 
+@pytest.mark.slow
 def test_family_games_each_face_their_own_member():
     inst = generate_instance(6, seed=0)
     params = make_params(inst, "family")
@@ -234,6 +236,7 @@ def test_engines_and_the_belief_refuse_what_they_cannot_play():
     assert params.known.names == SPEC_MODELS and params.num_models == 7
 
 
+@pytest.mark.slow
 def test_a_run_trains_over_the_family_and_names_it(tmp_path):
     from patrolrl.training.config import TrainConfig
     from patrolrl.training.policy import read_run

@@ -9,6 +9,7 @@ import math
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from patrolrl.cli.main import main
 from patrolrl.experiments.family_search import decode, member_evaluator, worst_member
@@ -32,6 +33,7 @@ def test_genomes_decode_to_members_of_the_family():
     assert tuple(float(x) for x in mia) == SIX["MIA"]
 
 
+@pytest.mark.slow
 def test_a_member_plays_as_its_named_model():
     """The evaluator's member games are the model's: MIA's point scores MIA's return."""
     inst = generate_instance(6, seed=1)
@@ -46,6 +48,7 @@ def test_a_member_plays_as_its_named_model():
     assert abs(ours.mean() - mia.mean_return) < 4 * math.hypot(mia.stderr, ours.std() / 14)
 
 
+@pytest.mark.slow
 def test_the_search_reports_the_worst_member_it_found(tmp_path):
     inst = generate_instance(6, seed=1)
     found = worst_member(
@@ -62,6 +65,7 @@ def test_the_search_reports_the_worst_member_it_found(tmp_path):
     assert found["episodes"] == 50 and np.isfinite(found["return"]) and found["return"] >= 0
 
 
+@pytest.mark.slow
 def test_exploit_within_family_from_the_command_line(tmp_path, capsys):
     out = tmp_path / "fam"
     args = ["exploit", "mip", "--vertices", "6", "--within", "family", "--out", str(out)]

@@ -64,6 +64,7 @@ def test_feature_names_follow_the_blocks():
         ObsConfig(layout="tree")
 
 
+@pytest.mark.slow
 def test_targets_are_each_models_pick():
     from patrolrl.game.attackers import attacker_names
 
@@ -103,6 +104,7 @@ def test_features_hold_the_state_in_units_of_m():
     assert np.allclose(w, inst.weights / m, rtol=1e-5)
 
 
+@pytest.mark.slow
 def test_features_do_not_depend_on_the_map_units():
     inst = generate_instance(9, 4)
     c = 37.5
@@ -147,6 +149,7 @@ def test_observation_is_permutation_equivariant():
     assert np.allclose(relabelled, _permuted(obs, perm, f), rtol=1e-5, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_logits_are_permutation_equivariant():
     obs, _ = _played(make_params(generate_instance(9, 5), obs=OBS))
     perm = np.random.default_rng(1).permutation(9)
@@ -157,6 +160,7 @@ def test_logits_are_permutation_equivariant():
     assert np.isclose(float(value), float(value2), atol=1e-5)
 
 
+@pytest.mark.slow
 def test_padding_changes_nothing():
     inst = generate_instance(7, 6)
     obs, _ = _played(make_params(inst, obs=OBS))
@@ -170,6 +174,7 @@ def test_padding_changes_nothing():
     assert np.isclose(float(value_p), float(value), atol=1e-5)
 
 
+@pytest.mark.slow
 def test_feature_statistics_are_per_feature_over_real_vertices():
     from patrolrl.training.normalization import ObsNormalizer
 
@@ -231,6 +236,7 @@ def test_instance_sets():
             parse_instance_set(bad)
 
 
+@pytest.mark.slow
 def test_games_on_a_stack_play_each_instance_exactly():
     cfg = TrainConfig(policy="gnn")
     members = [generate_instance(k, s) for k, s in ((6, 0), (8, 1), (7, 2))]
@@ -255,6 +261,7 @@ def test_games_on_a_stack_play_each_instance_exactly():
             assert np.allclose(obs2[e], o_ref, rtol=1e-6, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_training_across_sizes_needs_the_graph_network(tmp_path):
     small = dict(num_envs=16, num_steps=8, num_minibatches=2, update_epochs=1, total_steps=256)
     cfg = TrainConfig(instances="6-8:0", **small)
@@ -290,6 +297,7 @@ def test_training_across_sizes_needs_the_graph_network(tmp_path):
         train_run(mlp, generate_instance(6, 0), tmp_path / "bad", show_progress=False)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("policy", ["gnn", "mlp"])
 def test_a_jitted_update_compiles_once(policy):
     """The learner an update returns has the types of the one it took (a weakly typed count
@@ -349,6 +357,7 @@ def test_the_messages_gradient_is_the_transposed_product():
     assert np.allclose(aggregate(kernels, kernels_t, h), kernels @ h)
 
 
+@pytest.mark.slow
 def test_accumulated_gradients_train_as_one_pass():
     """A minibatch's gradient accumulated over parts (``grad_chunk``) trains as one pass
     over it does, up to rounding."""
@@ -395,6 +404,7 @@ def test_the_actor_head_is_a_dense_layer_over_the_vertex_and_the_graph_state():
     assert np.allclose(head.apply(variables, h, g), expected, atol=1e-5)
 
 
+@pytest.mark.slow
 def test_graph_networks_saved_before_normalization_play_as_they_were(tmp_path):
     small = dict(num_envs=16, num_steps=8, num_minibatches=2, update_epochs=1, total_steps=256)
     old = TrainConfig(policy="gnn", graph_norm=False, gnn_ego=False, **small, **DR_DEFAULTS)
@@ -425,6 +435,7 @@ def test_graph_networks_saved_before_normalization_play_as_they_were(tmp_path):
         train_run(bad, generate_instance(6, 0), tmp_path / "bad", show_progress=False)
 
 
+@pytest.mark.slow
 def test_generalize_cli(tmp_path, capsys):
     out = tmp_path / "gen"
     args = [
@@ -447,6 +458,7 @@ def test_generalize_cli(tmp_path, capsys):
     assert "sizes must be >= 3" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_generalize_takes_the_graph_networks_settings(tmp_path, capsys):
     from patrolrl.training.config import load_config_file
 
@@ -468,6 +480,7 @@ def test_generalize_takes_the_graph_networks_settings(tmp_path, capsys):
     assert "--config: unknown setting 'gnn_widht'" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_the_pretrained_patroller_plays_any_map_and_fine_tunes(tmp_path, capsys):
     from patrolrl.patrollers.pretrained import pretrained_dir
 

@@ -28,6 +28,7 @@ def net_and_params():
     return net, params
 
 
+@pytest.mark.slow
 def test_start_resets_the_memory(net_and_params):
     net, params = net_and_params
     obs = jax.random.normal(jax.random.key(1), (OBS,))
@@ -87,6 +88,7 @@ def gru_run(tmp_path_factory):
     return tmp / "run"
 
 
+@pytest.mark.slow
 def test_a_gru_run_trains_evaluates_and_plays_in_gymnasium(gru_run, capsys):
     capsys.readouterr()
     assert json.loads((gru_run / "config.json").read_text())["config"]["policy"] == "gru"

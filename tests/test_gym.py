@@ -68,6 +68,7 @@ def test_rgb_render():
     assert img.std() > 0  # not a blank frame
 
 
+@pytest.mark.slow
 def test_stable_baselines3_runs_unchanged():
     import stable_baselines3 as sb3
     from stable_baselines3.common.env_util import make_vec_env

@@ -179,6 +179,7 @@ def test_a_cached_program_trains_against_the_edited_model(tmp_path):
     assert len(os.listdir(tmp_path / "cache-exported")) == 4  # one module for each body
 
 
+@pytest.mark.slow
 def test_an_evaluation_plays_the_model_it_was_given():
     """Evaluations of two bodies under one name, in one process: each plays its own."""
     inst = generate_instance(6, seed=0)

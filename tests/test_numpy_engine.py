@@ -83,6 +83,7 @@ def test_shared_traces_replay_through_numpy(path):
             assert game.end == pytest.approx(expected["end"], abs=1e-6)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("attacker", attacker_names())
 def test_same_distribution_of_returns_as_jax(attacker):
     # MI-P on the Gymnasium env (numpy engine) and in the JAX evaluator, 400 games each.

@@ -42,6 +42,7 @@ def test_capture_count_is_capped():
     assert float(observation(g.state, g.params)[6]) == 50.0
 
 
+@pytest.mark.slow
 def test_blocks_hold_nothing_hidden():
     # The same patroller trajectory against two models gives the same observation while no
     # capture has happened: the blocks do not reveal the model or the attack under way.
@@ -132,6 +133,7 @@ def test_oracle_model_block_by_hand(mode):
     assert np.asarray(observation(g.state, g.params))[1:].tolist() == mia
 
 
+@pytest.mark.slow
 def test_oracle_runs_are_refused_outside_training(tmp_path, capsys):
     from patrolrl.cli.main import main
     from patrolrl.errors import PatrolError

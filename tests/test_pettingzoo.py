@@ -32,6 +32,7 @@ def mia_attacker(a_obs: np.ndarray, mask: np.ndarray, k: int) -> int:
     return int(np.argmax(np.where(mask > 0, idle, -np.inf)))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1])
 def test_same_game_as_the_engine_against_mia(seed):
     inst = generate_instance(7, 2)

@@ -99,6 +99,7 @@ def test_returns_over_decades_get_symlog_ticks_at_1_2_5(tmp_path):
         plt.close(fig)
 
 
+@pytest.mark.slow
 def test_dr_per_model_is_a_grid_not_a_strip(tmp_path):
     names = [f"DR-{i}" for i in range(6)]
     runs = [make_run(tmp_path / n, MODELS, 0.0, 0.8, seed=10 + i) for i, n in enumerate(names)]

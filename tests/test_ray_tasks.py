@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import os
 
+import pytest
+
 from patrolrl.cli.main import main
 from patrolrl.integrations.ray_tasks import map_tasks
 
@@ -16,6 +18,7 @@ def _square_or_die(x: int, marker: str) -> int:
     return x * x
 
 
+@pytest.mark.slow
 def test_tasks_return_in_order_and_a_lost_worker_is_retried(tmp_path):
     import sys
 

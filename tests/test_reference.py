@@ -95,6 +95,7 @@ def _compare(inst, attacker, seed, steps, horizon=1000, x64=True):
         return games
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("attacker", attacker_names() + ["dr"])
 def test_jax_matches_reference_on_generated_instances(attacker):
     for seed, (k, topo) in enumerate([(5, "delaunay"), (8, "complete"), (10, "delaunay")]):
@@ -103,6 +104,7 @@ def test_jax_matches_reference_on_generated_instances(attacker):
         assert games >= 2
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "attacker",
     [

@@ -169,6 +169,7 @@ def test_a_200_vertex_replay(tmp_path, capsys):
     assert out.stat().st_size < 2_000_000
 
 
+@pytest.mark.slow
 def test_gif_mp4_and_json_from_the_command_line(tmp_path, capsys):
     for name in ("g.gif", "g.mp4", "g.json"):
         out = tmp_path / name

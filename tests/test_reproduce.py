@@ -67,6 +67,7 @@ def test_normalized_table_divides_by_the_best_specialist_of_each_column():
     assert norm["MI-P"] == [2.0, 0.5, 0.5, 0.0, 2.0, 0.5]
 
 
+@pytest.mark.slow
 def test_ablation_quick_end_to_end(tmp_path):
     run = reproduce_ablation(
         tmp_path, vertices=5, quick=True, episodes=20, show_progress=False, command="test"
@@ -134,6 +135,7 @@ def test_multi_instance_summary_has_min_normalized_and_each_instance_worst_case(
     assert mean_csv[2] == "DR-PPO,6.5000,9.0000,9.0000,9.0000,9.0000,6.0000"
 
 
+@pytest.mark.slow
 def test_table1_skips_parts_and_resumes_its_evaluation_from_each_rows_cells(tmp_path):
     from patrolrl.errors import PatrolError
     from patrolrl.experiments.table1 import SKIPPABLE, reproduce_table1
@@ -186,6 +188,7 @@ def test_table1_refuses_an_unknown_part_to_skip(tmp_path):
     assert not any(tmp_path.iterdir())
 
 
+@pytest.mark.slow
 def test_cached_cells_evaluate_again_when_the_policy_changes(tmp_path):
     import shutil
 

@@ -71,6 +71,7 @@ def test_a_mixture_draws_its_member_once_per_game():
     assert np.mean(first == 2) == pytest.approx(0.75, abs=0.03)
 
 
+@pytest.mark.slow
 def test_robust_tiny_run_and_resume(tmp_path, capsys):
     out = tmp_path / "r"
     args = [

@@ -175,6 +175,7 @@ def test_metrics():
     assert metric_value("normalized/min", r, ref) == 0.25
 
 
+@pytest.mark.slow
 def test_an_interrupted_trial_resumes_from_its_checkpoint(tmp_path):
     sweep = parse_sweep({"base": {**TINY, "checkpoint_every_steps": 1024}, "episodes": 20})
     trial = Trial("t0", {}, 0)
@@ -193,6 +194,7 @@ def test_an_interrupted_trial_resumes_from_its_checkpoint(tmp_path):
     assert json.loads((tmp_path / trial.name / RESULT).read_text()) == result
 
 
+@pytest.mark.slow
 def test_a_paused_trial_goes_on_from_another_runs_snapshot_under_new_settings(tmp_path):
     """What PBT does: a trial pauses at every interval and hands over its run (here PBT stops
     it there); another trial continues that run under its own, new, settings."""
@@ -222,8 +224,9 @@ def test_a_paused_trial_goes_on_from_another_runs_snapshot_under_new_settings(tm
     assert result["settings"] == {"lr": 0.002} and result["status"] == "finished"
 
 
+@pytest.mark.slow
 def test_a_2x2_grid_on_a_local_ray_and_its_resume(tmp_path, capsys):
-    pytest.importorskip("ray.tune")
+    import ray.tune  # noqa: F401  (the dev extra brings it)
     spec = tmp_path / "sweep.yaml"
     spec.write_text(
         "base:\n"

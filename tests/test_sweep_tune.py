@@ -15,8 +15,6 @@ import pytest
 
 from patrolrl.cli.main import main
 
-pytest.importorskip("ray.tune")
-
 TINY = {
     "vertices": 5,
     "attacker": "MIA",
@@ -70,6 +68,7 @@ def test_tune_expands_the_grid_the_draws_and_the_seeds():
     assert search_space(optuna)["seed"] == 0 and optuna.trial_count() == 4
 
 
+@pytest.mark.slow
 def test_a_sweep_with_its_progress_bar_in_a_terminal(tmp_path):
     spec = _yaml(tmp_path / "s.yaml", "")
     out = tmp_path / "out"
@@ -105,8 +104,9 @@ def test_a_sweep_with_its_progress_bar_in_a_terminal(tmp_path):
     assert json.loads((out / "sweep.json").read_text())["trials"]
 
 
+@pytest.mark.slow
 def test_an_optuna_search(tmp_path, capsys):
-    pytest.importorskip("optuna")
+    import optuna  # noqa: F401  (the dev extra brings it)
     spec = _yaml(
         tmp_path / "s.yaml",
         "search: optuna\nrandom:\n  samples: 2\n  lr: {loguniform: [0.0001, 0.01]}\n"
@@ -124,6 +124,7 @@ def test_an_optuna_search(tmp_path, capsys):
     assert lines[0].startswith("trial,lr,clip_eps,seed,metric") and len(lines) == 3
 
 
+@pytest.mark.slow
 def test_a_population_based_training(tmp_path, capsys):
     spec = _yaml(
         tmp_path / "s.yaml",

@@ -143,6 +143,7 @@ def test_regret_weights_follow_the_normalized_return():
         cfg.replace(dr_reference=(1.0, 2.0)).validate()
 
 
+@pytest.mark.slow
 def test_checkpoint_round_trip(tmp_path):
     cfg = TrainConfig(attacker="dr", **TINY)
     params = env_params_for(cfg, generate_instance(5, 0))
@@ -168,6 +169,7 @@ def _rows(run_dir):
         ]
 
 
+@pytest.mark.slow
 def test_smoke_run_resume_and_determinism(tmp_path):
     cfg = TrainConfig(attacker="dr", **TINY)
     inst = generate_instance(6, 1)
@@ -194,6 +196,7 @@ def test_smoke_run_resume_and_determinism(tmp_path):
     assert read_run(tmp_path / "full")[0] == cfg.with_models()  # the run names its models
 
 
+@pytest.mark.slow
 def test_learned_patroller_plays(tmp_path):
     from patrolrl.experiments.evaluate import evaluate
     from patrolrl.game import make_params
@@ -239,6 +242,7 @@ def test_config_presets_and_validation(tmp_path):
     assert TrainConfig.from_dict(TrainConfig().to_dict()) == TrainConfig()
 
 
+@pytest.mark.slow
 def test_ctrl_c_saves_a_checkpoint_that_resumes(tmp_path):
     out = tmp_path / "run"
     cmd = [

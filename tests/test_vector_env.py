@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import gymnasium as gym
 import numpy as np
-import pytest
 from gymnasium.vector import AutoresetMode
 from gymnasium.wrappers.vector import RecordEpisodeStatistics
 
@@ -61,7 +60,6 @@ def test_seeding_is_deterministic_and_wrappers_accept_it():
 
 
 def test_sb3_adapter_conventions_and_ppo():
-    pytest.importorskip("stable_baselines3")
     from stable_baselines3 import PPO
 
     from patrolrl.integrations.sb3 import make_vec_env
@@ -90,7 +88,6 @@ def test_sb3_adapter_conventions_and_ppo():
 
 def test_sb3_adapter_logs_episode_statistics():
     """SB3's ``rollout/ep_rew_mean``: the adapter's ``VecMonitor`` adds ``info["episode"]``."""
-    pytest.importorskip("stable_baselines3")
     from stable_baselines3 import PPO
     from stable_baselines3.common.logger import KVWriter, Logger
     from stable_baselines3.common.vec_env import VecMonitor

@@ -10,6 +10,8 @@ import subprocess
 import sys
 import time
 
+import pytest
+
 TIMING = {"wall_time", "sps"}
 
 
@@ -34,6 +36,7 @@ def _metrics(run_dir):
 TRAIN = ["train", "--vertices", "5", "--steps", "131072", "--no-progress"]  # 8 updates
 
 
+@pytest.mark.slow
 def test_a_stalled_worker_is_restarted_and_finishes_the_same_run(tmp_path):
     # The worker hangs once after update 3 (checkpoints every update here), as a wedged XLA
     # call would; the watchdog notices within 40 s (a restarted worker must also start and
@@ -60,6 +63,7 @@ def test_a_stalled_worker_is_restarted_and_finishes_the_same_run(tmp_path):
     assert _metrics(tmp_path / "stalled") == _metrics(tmp_path / "ref")
 
 
+@pytest.mark.slow
 def test_ctrl_c_reaches_the_worker_through_the_watchdog(tmp_path):
     out = tmp_path / "run"
     env = dict(os.environ, PATROLRL_NO_CACHE="1")
