@@ -284,8 +284,10 @@ def train(
         # The source's network and observation, unless the config file or a flag says else.
         settings = {**init_settings(init), **settings}
     effective = spec if spec is not None else str(settings.get("attacker", "dr"))
-    if preset == "default" and effective.lower() in ("dr", "all"):
-        # The recommended DR variant (docs/dr.md), unless the config file or a flag says else.
+    randomized = effective.lower() in ("dr", "all", "family") or "+" in effective
+    if preset == "default" and randomized:
+        # The recommended DR variant (docs/dr.md), unless the config file or a flag says else:
+        # for DR over the six, over the family (family) and over both (dr+family).
         settings = {**DR_DEFAULTS, **settings}
     cfg = round_up_steps(resolve_config(preset, settings, **overrides), steps)
     if instances is not None:
