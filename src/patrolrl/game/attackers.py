@@ -364,13 +364,3 @@ def view_of_state(state: Any, params: Any) -> AttackerView:
         vertex_mask=params.vertex_mask,
         draw=jnp.zeros((), state.t.dtype),
     )
-
-
-def target_distributions(view: AttackerView) -> jax.Array:
-    """``(A, K)``: each registered model's probability of attacking each vertex now."""
-    return attacker_set().target_distributions(view)
-
-
-def pick_target(model: jax.Array, view: AttackerView) -> tuple[jax.Array, jax.Array]:
-    """Dispatch to the registered model with index ``model``."""
-    return attacker_set().pick(model, view)

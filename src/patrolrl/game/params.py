@@ -12,7 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 from scipy.sparse.csgraph import shortest_path
 
-from patrolrl.choices import split_attackers
+from patrolrl.choices import split_attackers as split_attackers  # re-exported
 from patrolrl.errors import PatrolError
 from patrolrl.game.attackers import AttackerSet, attacker_set, canonical_name
 from patrolrl.game.family import FAMILY, is_member_name
@@ -21,8 +21,6 @@ from patrolrl.instances import Instance
 
 AttackerSpec = str | Sequence[str] | Mapping[str, float] | np.ndarray
 ModelsSpec = Sequence[str] | AttackerSet | None
-
-__all__ = ["split_attackers"]  # with the functions below
 
 
 def _named(spec: AttackerSpec) -> list[str]:

@@ -16,9 +16,8 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from patrolrl.choices import LAYOUTS, ORACLE_MODES
-
-__all__ = ["LAYOUTS", "ORACLE_MODES"]  # with the classes below, re-exported for callers
+from patrolrl.choices import LAYOUTS as LAYOUTS  # re-exported for the game's callers
+from patrolrl.choices import ORACLE_MODES as ORACLE_MODES
 
 
 @dataclass(frozen=True)
