@@ -7,6 +7,7 @@ from __future__ import annotations
 # The game (patrolrl.game.types.ObsConfig)
 ORACLE_MODES = ("none", "always", "after-first-capture")
 LAYOUTS = ("flat", "graph")
+BELIEF_MODES = ("models", "particles")
 
 # The trainer (patrolrl.training.config.TrainConfig)
 DR_MODES = ("uniform", "balanced", "adaptive", "regret")

@@ -120,6 +120,17 @@ def train(
         help="The belief block: a Bayes filter's posterior over the known attacker models "
         "(model-aware: it assumes the attacker is one of them); on by default for --attacker dr.",
     ),
+    belief_mode: str | None = typer.Option(
+        None,
+        "--belief-mode",
+        help="models (the default: the belief weighs the known models, and the policy sees "
+        "its posterior over them) or particles (it also weighs a catch-all, a fixed target per "
+        "vertex and --particles members of the scoring family, and the policy sees only the "
+        "threat, time left and predicted target per vertex: a block that assumes no model).",
+    ),
+    particles: int | None = typer.Option(
+        None, "--particles", help="--belief-mode particles: the family members it weighs (64)."
+    ),
     targets: bool | None = typer.Option(
         None,
         "--targets/--no-targets",
@@ -268,6 +279,8 @@ def train(
         "last_capture": last_capture,
         "mean_idleness": mean_idleness,
         "belief": belief,
+        "belief_mode": belief_mode,
+        "particles": particles,
         "targets": targets,
         "oracle_model": oracle_model,
         "policy": policy,

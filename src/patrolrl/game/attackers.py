@@ -363,4 +363,7 @@ def view_of_state(state: Any, params: Any) -> AttackerView:
         preference=params.preference,
         vertex_mask=params.vertex_mask,
         draw=jnp.zeros((), state.t.dtype),
+        attack_times=params.attack_times,
+        dist=params.dist[state.pos],
+        theta=getattr(state, "theta", None),
     )

@@ -27,18 +27,42 @@ the current epoch's surviving hypotheses. It is exact while at most ``SLOTS`` at
 vertex from one (model, deadline) hypothesis are under way at once. Only a model whose waits
 re-draw (PA) can start a second one; beyond ``SLOTS``, a new attack's mass merges into the last
 slot and keeps that slot's end.
+
+**Two modes** (``ObsConfig.belief_mode``):
+
+- ``models`` weighs only the known models, and the block is the posterior over them and the
+  threat map (length ``A + K``): a model-aware block whose length is the number of models.
+- ``particles`` weighs a bank of hypotheses that does not assume the six
+  (:func:`hypothesis_names`): the known models, a *catch-all* that attacks a uniformly drawn
+  vertex, one *fixed-target* hypothesis per vertex (an intruder after one asset), and
+  ``ObsConfig.particles`` members of the scoring family drawn from its prior
+  (:func:`draw_particles`), half of them *hesitant* (at each chance they start with
+  probability ``1 - h``). Its block has a length that does not depend on the bank's size
+  (``3K + 2``): the threat map, the expected fraction of each threatened attack's time left,
+  the posterior's predicted target if an attack started now, the catch-all's posterior and
+  the posterior's normalized entropy. Its attacks under way are held per (hypothesis, vertex)
+  over all deadlines (attacks started together on a vertex end together), so it is exact
+  while at most ``SLOTS`` attacks from one hypothesis on one vertex, started at different
+  times, are under way at once. An attacker no hypothesis fits degrades into the
+  catch-all (whose threat is spread over the idle vertices) instead of into noise.
 """
 
 from __future__ import annotations
+
+import functools
 
 import jax
 import jax.numpy as jnp
 from flax import struct
 
 from patrolrl.game.attackers import AttackerView
+from patrolrl.game.family import PRIOR_DRAWS, THETA_SIZE, prior_theta
 
 SLOTS = 4
 _TINY = 1e-30
+_IMPOSSIBLE = -1e9  # the log prior of a hypothesis that cannot hold (a padding vertex's)
+# particles: theta (THETA_SIZE) and the hesitation h (the chance not to start at a chance)
+PARTICLE_SIZE = THETA_SIZE + 1
 
 
 @struct.dataclass
@@ -50,25 +74,159 @@ class BeliefState:
     wait: jax.Array  # (A, D) mass of "waiting"
     mass: jax.Array  # (A, D, K, SLOTS) mass of "attacking v, ending at end"
     end: jax.Array  # (A, D, K, SLOTS)
+    t: jax.Array  # () the time of the last update
+    # particles mode (empty otherwise): the next slot of each (hypothesis, vertex), a ring
+    # (its attacks end in the order they start), and the block, computed once per update
+    head: jax.Array  # (H, 1, K) int32
+    summary: jax.Array  # (3K + 2,) the block: threat, time left, target, catch-all, entropy
 
 
 def _deadline_mask(deadlines: jax.Array, num_deadlines: jax.Array) -> jax.Array:
     return jnp.arange(deadlines.shape[-1]) < num_deadlines
 
 
-def init_belief(params) -> BeliefState:
-    """The filter at reset: every (model, deadline) hypothesis waits since time 0."""
-    a, k = len(params.known), params.num_vertices
+@functools.lru_cache(maxsize=16)
+def draw_particles(n: int, seed: int = 0) -> jax.Array:
+    """``(n, PARTICLE_SIZE)``: ``n`` members of the scoring family drawn from its prior
+    (:func:`~patrolrl.game.family.prior_theta`) with ``seed``, each with a hesitation ``h``:
+    0 for the first half, ``U(0, 0.9)`` for the second."""
+    u = jax.random.uniform(jax.random.PRNGKey(seed), (n, PRIOR_DRAWS + 1))
+    theta = jax.vmap(prior_theta)(u[:, :PRIOR_DRAWS])
+    h = jnp.where(jnp.arange(n) >= n // 2, 0.9 * u[:, -1], 0.0)
+    return jnp.concatenate([theta, h[:, None]], axis=1)
+
+
+def hypothesis_names(params) -> list[str]:
+    """The names of the filter's hypotheses, in order (module docstring)."""
+    names = list(params.known.names)
+    if params.obs.belief_mode == "particles":
+        names += ["catch-all"] + [f"fixed/{v}" for v in range(params.num_vertices)]
+        names += [f"particle/{p}" for p in range(params.particles.shape[0])]
+    return names
+
+
+def _log_prior(params) -> jax.Array:
+    """Uniform over the hypotheses that can hold (a padding vertex's fixed target cannot)."""
+    fdt = params.dist.dtype
+    a = len(params.known)
+    if params.obs.belief_mode != "particles":
+        return jnp.zeros(a, fdt)
+    fixed = jnp.where(params.vertex_mask, 0.0, _IMPOSSIBLE).astype(fdt)
+    return jnp.concatenate(
+        [jnp.zeros(a + 1, fdt), fixed, jnp.zeros(params.particles.shape[0], fdt)]
+    )
+
+
+def hypothesis_distributions(view: AttackerView, params) -> jax.Array:
+    """``(H, K)``: each hypothesis's probability of starting an attack on each vertex now
+    (the rest of its mass waits)."""
+    probs = params.known.target_distributions(view)
+    if params.obs.belief_mode != "particles":
+        return probs
+    fdt = view.idle.dtype
+    allowed = view.allowed.astype(fdt)
+    catch_all = allowed / jnp.maximum(jnp.sum(allowed), 1.0)
+    fixed = jnp.diag(allowed)
+    members = particle_distributions(params.particles, view)
+    return jnp.concatenate([probs, catch_all[None], fixed, members.astype(fdt)])
+
+
+def particle_distributions(particles: jax.Array, view: AttackerView) -> jax.Array:
+    """``(P, K)``: :func:`~patrolrl.game.family.member_distribution` of every particle, times
+    ``1 - h``, computed for the whole bank at once in log space (one product of the weights
+    with the features' logs): a feature of 0 counts as a log of ``-1e4``, so under a
+    positive weight (all the prior draws) it scores next to nothing, as it does exactly."""
+    fdt = view.idle.dtype
+    k = view.vertex_mask.shape[-1]
+    feats = jnp.stack([view.idle, view.avg, view.values, view.preference])  # (4, K)
+    logf = jnp.where(feats > 0, jnp.log(jnp.where(feats > 0, feats, 1.0)), -1e4)
+    w = particles[:, :4].astype(fdt)
+    logs = jnp.sum(w[:, :, None] * logf[None], axis=1)  # (P, K)
+    occupied = jnp.arange(k) == view.pos
+    subset, beta, wait = particles[:, 4:5] > 0, particles[:, 5:6], particles[:, 6:7] > 0
+    cand = view.vertex_mask[None] & jnp.where(subset, view.subset_mask[None], True)
+    cand = cand & (wait | ~occupied[None])
+    masked = jnp.where(cand, logs, -jnp.inf)
+    top = jnp.max(masked, axis=-1, keepdims=True)
+    greedy = jax.nn.one_hot(jnp.argmax(masked, axis=-1), k, dtype=fdt)
+    finite = jnp.where(jnp.isfinite(beta), beta, 1.0)
+    odds = jnp.where(cand, jnp.exp(finite * (masked - jnp.where(jnp.isfinite(top), top, 0.0))), 0.0)
+    drawn = odds / jnp.maximum(jnp.sum(odds, axis=-1, keepdims=True), _TINY)
+    probs = jnp.where(jnp.isinf(beta), greedy, drawn) * jnp.any(cand, axis=-1, keepdims=True)
+    probs = jnp.where(occupied[None], 0.0, probs)
+    return probs * (1.0 - particles[:, THETA_SIZE:])
+
+
+def _posterior(b: BeliefState, params) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """``(posterior (H,), weight per unit of mass (H,), attacking mass (H, K))``."""
+    nd = params.num_deadlines.astype(b.mass.dtype)
+    attacking = jnp.sum(b.mass, axis=(1, 3)) / nd  # (H, K)
+    epoch = jnp.sum(b.wait, axis=-1) / nd + jnp.sum(attacking, axis=-1)  # (H,)
+    logp = b.log_evidence + jnp.log(jnp.maximum(epoch, _TINY))
+    posterior = jax.nn.softmax(logp)
+    return posterior, posterior / jnp.maximum(epoch, _TINY), attacking
+
+
+def _predicted_target(posterior: jax.Array, probs: jax.Array) -> jax.Array:
+    odds = jnp.sum(posterior[:, None] * probs, axis=0)
+    return odds / jnp.maximum(jnp.sum(odds), _TINY)
+
+
+def init_belief(params, view: AttackerView | None = None) -> BeliefState:
+    """The filter at reset: every (hypothesis, deadline) waits since time 0; ``view`` (the
+    attacker's view at reset) gives a particle block's predicted target, else it is zero."""
+    h, k = len(hypothesis_names(params)), params.num_vertices
     fdt = params.dist.dtype
     dmask = _deadline_mask(params.deadlines, params.num_deadlines).astype(fdt)
-    shape = (a, params.deadlines.shape[-1], k, SLOTS)
-    return BeliefState(
-        log_evidence=jnp.zeros(a, fdt),
+    particles = params.obs.belief_mode == "particles"
+    # particles: the attacks under way merge over deadlines (those started at one time on
+    # one vertex end together), so the bank's size costs no factor |D|
+    d = 1 if particles else params.deadlines.shape[-1]
+    shape = (h, d, k, SLOTS)
+    b = BeliefState(
+        log_evidence=_log_prior(params),
         spawn=jnp.zeros((), fdt),
-        wait=jnp.broadcast_to(dmask, (a, dmask.shape[0])),
+        wait=jnp.broadcast_to(dmask, (h, dmask.shape[0])),
         mass=jnp.zeros(shape, fdt),
         end=jnp.full(shape, jnp.inf, fdt),
+        t=jnp.zeros((), fdt),
+        head=jnp.zeros((h, 1, k) if particles else (0,), jnp.int32),
+        summary=jnp.zeros(3 * k + 2 if particles else 0, fdt),
     )
+    if not particles:
+        return b
+    probs = hypothesis_distributions(view, params) if view is not None else None
+    return b.replace(summary=_summary(b, params, probs))
+
+
+def _summary(b: BeliefState, params, probs: jax.Array | None) -> jax.Array:
+    """The particle block of ``b`` (module docstring); ``probs`` (hypothesis_distributions
+    now) gives the predicted target, zero without it."""
+    posterior, weight, attacking = _posterior(b, params)
+    real = params.vertex_mask
+    threat = jnp.where(real, jnp.sum(weight[:, None] * attacking, axis=0), 0.0)
+    nd = params.num_deadlines.astype(b.mass.dtype)
+    left = jnp.sum(jnp.where(b.mass > 0, b.mass * (b.end - b.t), 0.0), axis=(1, 3)) / nd
+    fraction = jnp.sum(weight[:, None] * left, axis=0) / jnp.maximum(threat, _TINY)
+    fraction = jnp.where(real & (threat > 0), jnp.clip(fraction / params.attack_times, 0, 1), 0)
+    target = jnp.zeros_like(threat) if probs is None else _predicted_target(posterior, probs)
+    possible = b.log_evidence > _IMPOSSIBLE / 2
+    logs = jnp.where(posterior > 0, jnp.log(jnp.maximum(posterior, _TINY)), 0.0)
+    entropy = -jnp.sum(posterior * logs) / jnp.log(jnp.maximum(jnp.sum(possible), 2.0))
+    fit = jnp.stack([posterior[len(params.known)], entropy])
+    return jnp.concatenate([threat, fraction, jnp.where(real, target, 0.0), fit])
+
+
+def _first_free(free: jax.Array) -> jax.Array:
+    """The first free slot along the last axis, or the last slot if none is free, as a mask
+    (elementwise, unrolled over the ``SLOTS`` slots: an argmax is a slow reduction on CPU)."""
+    taken = jnp.zeros(free.shape[:-1], bool)
+    first = []
+    for i in range(SLOTS):
+        first.append(free[..., i] & ~taken)
+        taken = taken | free[..., i]
+    first[-1] = first[-1] | ~taken
+    return jnp.stack(first, axis=-1)
 
 
 def update_belief(
@@ -80,41 +238,63 @@ def update_belief(
     dmask = _deadline_mask(params.deadlines, params.num_deadlines)
     nd = params.num_deadlines.astype(fdt)
 
-    # 1. Resolve the hypothetical attacks under way.
-    live = b.mass > 0
-    at_pos = (jnp.arange(k) == view.pos)[None, None, :, None]
-    cap = live & at_pos & (t <= b.end)
-    gone = cap | (live & (t > b.end))
-    likelihood = jnp.sum(jnp.where(cap, b.mass, 0.0), axis=(1, 2, 3)) / nd
+    # 1. Resolve the hypothetical attacks under way. The capture predictions are all at the
+    # patroller's vertex: their mass is that column's.
+    m_pos, e_pos = b.mass[:, :, view.pos, :], b.end[:, :, view.pos, :]
+    likelihood = jnp.sum(jnp.where((m_pos > 0) & (t <= e_pos), m_pos, 0.0), axis=(1, 2)) / nd
     log_evidence = jnp.where(
         captured, b.log_evidence + jnp.log(jnp.maximum(likelihood, _TINY)), b.log_evidence
     )
-    mass = jnp.where(captured | gone, 0.0, b.mass)
-    end = jnp.where(captured | gone, jnp.inf, b.end)
+    # (a barrier: fused with the sum above, XLA's CPU loops over the slots run ~3x slower)
+    mass, end, log_evidence = jax.lax.optimization_barrier((b.mass, b.end, log_evidence))
+    live = mass > 0
+    at_pos = (jnp.arange(k) == view.pos)[None, None, :, None]
+    cap = live & at_pos & (t <= end)
+    gone = cap | (live & (t > end))
+    mass = jnp.where(captured | gone, 0.0, mass)
+    end = jnp.where(captured | gone, jnp.inf, end)
     wait = jnp.where(captured, jnp.broadcast_to(dmask.astype(fdt), b.wait.shape), b.wait)
     spawn = jnp.where(captured, t, b.spawn)
 
     # 2. Start attacks where the deadline has passed.
+    mass, end = jax.lax.optimization_barrier((mass, end))
     eligible = (t >= spawn + params.deadlines) & dmask  # (D,)
-    probs = params.known.target_distributions(view)  # (A, K)
+    probs = hypothesis_distributions(view, params)  # (H, K)
     moving = jnp.where(eligible[None, :], wait, 0.0)  # (A, D)
     wait = wait - moving * jnp.sum(probs, axis=-1)[:, None]
     new = moving[:, :, None] * probs[:, None, :]  # (A, D, K)
+    if mass.shape[1] != new.shape[1]:  # particles: one set of slots over the deadlines
+        new = jnp.sum(new, axis=1, keepdims=True)
     free = mass == 0
-    slot = jnp.where(jnp.any(free, -1), jnp.argmax(free, -1), SLOTS - 1)
-    put = (jax.nn.one_hot(slot, SLOTS, dtype=bool)) & (new > 0)[..., None]
+    head = b.head
+    if params.obs.belief_mode == "particles":  # the ring's next slot (BeliefState.head)
+        put = jnp.arange(SLOTS) == (head % SLOTS)[..., None]
+        head = head + (new > 0)
+    else:
+        put = _first_free(free)
+    put = put & (new > 0)[..., None]
     new_end = (t + params.attack_times)[None, None, :, None]
     end = jnp.where(put & free, new_end, end)
     mass = mass + jnp.where(put, new[..., None], 0.0)
-    return BeliefState(log_evidence, spawn, wait, mass, end)
+    b = BeliefState(log_evidence, spawn, wait, mass, end, t, head, b.summary)
+    if params.obs.belief_mode != "particles":
+        return b
+    b, probs = jax.lax.optimization_barrier((b, probs))
+    return b.replace(summary=_summary(b, params, probs))
 
 
 def belief_posterior(b: BeliefState, params) -> tuple[jax.Array, jax.Array]:
-    """``(posterior over the A models, P(an attack is under way at each vertex))``."""
-    nd = params.num_deadlines.astype(b.mass.dtype)
-    attacking = jnp.sum(b.mass, axis=(1, 3)) / nd  # (A, K)
-    epoch = jnp.sum(b.wait, axis=-1) / nd + jnp.sum(attacking, axis=-1)  # (A,)
-    logp = b.log_evidence + jnp.log(jnp.maximum(epoch, _TINY))
-    posterior = jax.nn.softmax(logp)
-    threat = posterior @ (attacking / jnp.maximum(epoch, _TINY)[:, None])
+    """``(posterior over the H hypotheses, P(an attack is under way at each vertex))``."""
+    posterior, weight, attacking = _posterior(b, params)
+    threat = jnp.sum(weight[:, None] * attacking, axis=0)
     return posterior, jnp.where(params.vertex_mask, threat, 0.0)
+
+
+def belief_block(b: BeliefState, params) -> list[jax.Array]:
+    """The observation's belief block, in order (module docstring): ``[posterior, threat]``
+    (``models``), or ``[threat, time left, predicted target, (catch-all, entropy)]``
+    (``particles``)."""
+    if params.obs.belief_mode == "particles":
+        k = params.num_vertices
+        return [b.summary[:k], b.summary[k : 2 * k], b.summary[2 * k : 3 * k], b.summary[3 * k :]]
+    return list(belief_posterior(b, params))

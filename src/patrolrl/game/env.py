@@ -18,8 +18,8 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from patrolrl.game.attackers import AttackerView
-from patrolrl.game.belief import belief_posterior, init_belief, update_belief
+from patrolrl.game.attackers import AttackerView, view_of_state
+from patrolrl.game.belief import belief_block, init_belief, update_belief
 from patrolrl.game.family import PRIOR_DRAWS, prior_theta
 from patrolrl.game.graph_obs import graph_observation
 from patrolrl.game.learned_attackers import attacker_observation, learned_pick
@@ -87,7 +87,7 @@ def observation(state: EnvState, params: EnvParams) -> jax.Array:
     if cfg.mean_idleness:
         parts.append(jnp.where(params.vertex_mask, state.avg, 0.0))
     if cfg.belief:
-        parts.extend(belief_posterior(state.belief, params))
+        parts.extend(belief_block(state.belief, params))
     if cfg.oracle_model != "none":  # an ablation's upper bound (ObsConfig): the model itself
         shown = jnp.asarray(True) if cfg.oracle_model == "always" else state.captures > 0
         model = jax.nn.one_hot(state.attacker, params.num_models, dtype=state.t.dtype)
@@ -103,7 +103,7 @@ def reset_from_draws(draws: ResetDraws, params: EnvParams) -> EnvState:
     num_real = jnp.sum(params.vertex_mask).astype(jnp.int32)
     pos = index_from_uniform(draws.pos, num_real)
     first = params.deadlines[index_from_uniform(draws.deadline, params.num_deadlines)]
-    return EnvState(
+    state = EnvState(
         t=jnp.zeros((), fdt),
         pos=pos,
         last=jnp.zeros(k, fdt),
@@ -120,9 +120,11 @@ def reset_from_draws(draws: ResetDraws, params: EnvParams) -> EnvState:
         # The start vertex's draw leaves a fraction that is uniform and independent of the
         # vertex: the game's coin costs no extra draw, so every random stream stays as it was.
         coin=jnp.mod(draws.pos * num_real, 1.0).astype(fdt),
-        belief=init_belief(params) if params.obs.belief else None,
         theta=_reset_theta(draws, params),
     )
+    if not params.obs.belief:
+        return state
+    return state.replace(belief=init_belief(params, view_of_state(state, params)))
 
 
 def _reset_theta(draws: ResetDraws, params: EnvParams) -> jax.Array | None:

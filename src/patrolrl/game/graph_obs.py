@@ -32,7 +32,7 @@ import jax
 import jax.numpy as jnp
 
 from patrolrl.game.attackers import attacker_names, view_of_state
-from patrolrl.game.belief import belief_posterior
+from patrolrl.game.belief import belief_block
 from patrolrl.game.types import BASE_FEATURES, EnvParams, EnvState, ObsConfig
 from patrolrl.game.types import graph_feature_names as feature_names
 
@@ -44,6 +44,7 @@ __all__ = [
     "mean_distance",
     "split_graph_observation",
 ]
+
 
 def graph_feature_names(cfg: ObsConfig, models: Sequence[str] | None = None) -> tuple[str, ...]:
     """The names of the per-vertex features, in order, in a game of ``models`` (by default
@@ -94,9 +95,13 @@ def graph_observation(state: EnvState, params: EnvParams) -> jax.Array:
             each(count),
         ]
     if cfg.belief:
-        posterior, threat = belief_posterior(state.belief, params)
-        cols.append(threat)
-        cols += [each(p) for p in posterior]
+        block = belief_block(state.belief, params)
+        if cfg.belief_mode == "particles":
+            cols += block[:3] + [each(x) for x in block[3]]
+        else:
+            posterior, threat = block
+            cols.append(threat)
+            cols += [each(p) for p in posterior]
     if cfg.targets:
         cols += list(params.known.target_distributions(view_of_state(state, params)))
     if cfg.oracle_model != "none":

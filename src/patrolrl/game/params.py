@@ -15,6 +15,7 @@ from scipy.sparse.csgraph import shortest_path
 from patrolrl.choices import split_attackers as split_attackers  # re-exported
 from patrolrl.errors import PatrolError
 from patrolrl.game.attackers import AttackerSet, attacker_set, canonical_name
+from patrolrl.game.belief import draw_particles
 from patrolrl.game.family import FAMILY, is_member_name
 from patrolrl.game.types import EnvParams, ObsConfig
 from patrolrl.instances import Instance
@@ -168,6 +169,9 @@ def make_params(
         pass_through=pass_through,
         models=models,
         known=known,
+        particles=draw_particles(obs.particles)
+        if obs.belief and obs.belief_mode == "particles"
+        else None,
     )
 
 

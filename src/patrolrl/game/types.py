@@ -16,7 +16,8 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from patrolrl.choices import LAYOUTS as LAYOUTS  # re-exported for the game's callers
+from patrolrl.choices import BELIEF_MODES as BELIEF_MODES  # re-exported for the game's callers
+from patrolrl.choices import LAYOUTS as LAYOUTS
 from patrolrl.choices import ORACLE_MODES as ORACLE_MODES
 
 
@@ -35,7 +36,11 @@ class ObsConfig:
     - ``belief`` (beyond the SPEC, length ``A + K``): the posterior over the ``A`` known
       attacker models given everything the patroller has seen, and the posterior probability
       that an attack is under way at each vertex (:mod:`patrolrl.game.belief`). It is
-      *model-aware*: it assumes the attacker is one of the known models.
+      *model-aware*: it assumes the attacker is one of the known models. With
+      ``belief_mode="particles"`` the filter also weighs a catch-all, a fixed target per
+      vertex and ``particles`` members of the scoring family, and the block (length
+      ``3K + 2``) no longer depends on the number of hypotheses
+      (:mod:`patrolrl.game.belief`).
 
     ``known`` names the models the model-aware blocks (``belief``, ``targets``) weigh, in
     order; None means the models the game draws from (``EnvParams.models``). A trained
@@ -69,6 +74,8 @@ class ObsConfig:
     layout: str = "flat"  # flat (SPEC section 4's vector) or graph (graph_obs)
     targets: bool = False  # graph layout: each known model's odds of attacking each vertex now
     known: tuple[str, ...] | None = None  # the model-aware blocks' models; None: the game's
+    belief_mode: str = "models"  # models (A + K: the posterior) or particles (3K + 2)
+    particles: int = 64  # particles mode: members of the scoring family the filter weighs
 
     def __post_init__(self) -> None:
         if self.known is not None:
@@ -81,6 +88,16 @@ class ObsConfig:
             from patrolrl.errors import PatrolError
 
             raise PatrolError("targets: a block of the graph layout (layout='graph')")
+        if self.belief_mode not in BELIEF_MODES:
+            from patrolrl.errors import PatrolError
+
+            raise PatrolError(
+                f"belief_mode: {self.belief_mode!r} is not one of {', '.join(BELIEF_MODES)}"
+            )
+        if self.particles < 0:
+            from patrolrl.errors import PatrolError
+
+            raise PatrolError(f"particles: must be >= 0, got {self.particles}")
         if self.oracle_model not in ORACLE_MODES:
             from patrolrl.errors import PatrolError
 
@@ -97,7 +114,8 @@ class ObsConfig:
         m = self.history_length or num_vertices
         hist = m * (num_vertices if self.one_hot_history else 1)
         known = len(self.known) if self.known is not None else num_models
-        belief = known + num_vertices if self.belief else 0
+        block = 3 * num_vertices + 2 if self.belief_mode == "particles" else known + num_vertices
+        belief = block if self.belief else 0
         oracle = num_models if self.oracle_model != "none" else 0
         return (
             int(self.include_time)
@@ -132,7 +150,9 @@ def graph_feature_names(cfg: ObsConfig, models: Sequence[str]) -> tuple[str, ...
         names.append("mean_idleness")
     if cfg.last_capture:
         names += ["last_capture", "since_capture", "captures"]
-    if cfg.belief:
+    if cfg.belief and cfg.belief_mode == "particles":
+        names += ["threat", "time_left", "predicted_target", "catch_all", "entropy"]
+    elif cfg.belief:
         names += ["threat"] + [f"posterior/{m}" for m in known]
     if cfg.targets:
         names += [f"target/{m}" for m in known]
@@ -165,6 +185,9 @@ class EnvParams:
         horizon: H, the number of transitions after which a game is truncated.
         obs: the observation layout (static).
         pass_through: whether vertices on a shortest path count as visited (static).
+        particles: ``(P, THETA_SIZE + 1)`` the members of the scoring family (and their
+            hesitations) a ``particles`` belief weighs (:mod:`patrolrl.game.belief`); None
+            otherwise.
         attacker_policy_params: the parameters of the learned attackers (SPEC section 3),
             stacked along a leading axis, one per learned slot; None without any.
         attacker_policy: the learned attackers' shared ``logits(policy, obs, allowed)``
@@ -190,6 +213,7 @@ class EnvParams:
     stay_scale: jax.Array
     horizon: jax.Array
     attacker_policy_params: Any = None
+    particles: Any = None  # (P, PARTICLE_SIZE) the belief's family members (game.belief)
     obs: ObsConfig = struct.field(pytree_node=False, default=ObsConfig())
     pass_through: bool = struct.field(pytree_node=False, default=False)
     attacker_policy: Any = struct.field(pytree_node=False, default=None)

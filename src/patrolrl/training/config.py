@@ -15,6 +15,7 @@ from typing import Any, Literal
 
 from patrolrl.choices import (
     ACTIVATIONS,
+    BELIEF_MODES,
     DISTILL_WHEN,
     DR_MODES,
     ORACLE_MODES,
@@ -84,6 +85,10 @@ class TrainConfig:
     last_capture: bool = False
     mean_idleness: bool = False
     belief: bool = False
+    # the belief's hypotheses and block: models (the known models; A + K) or particles (a
+    # bank that does not assume them, game.belief; 3K + 2), with this many family members
+    belief_mode: str = "models"
+    particles: int = 64
     targets: bool = False  # graph layout (--policy gnn): each model's odds of attacking now
     oracle_model: str = "none"  # an ablation's upper bound: the actor sees the model
     instances: str = ""  # a set of instances to train across (instances.sets); "" = one
@@ -204,6 +209,9 @@ class TrainConfig:
         if self.policy == "gru" and self.memory_size < 1:
             raise PatrolError("config: memory_size must be >= 1")
         check_choice(self.oracle_model, ORACLE_MODES, "config: oracle_model")
+        check_choice(self.belief_mode, BELIEF_MODES, "config: belief_mode")
+        if self.particles < 0:
+            raise PatrolError(f"config: particles must be >= 0, got {self.particles}")
         if self.distill_when == "belief" and self.teachers and not self.belief:
             raise PatrolError("config: distill_when 'belief' needs the belief block (--belief)")
         check_choice(self.lr_schedule, SCHEDULES, "config: lr_schedule")

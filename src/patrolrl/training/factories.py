@@ -40,6 +40,8 @@ def obs_config(config: TrainConfig) -> ObsConfig:
         last_capture=config.last_capture,
         mean_idleness=config.mean_idleness,
         belief=config.belief,
+        belief_mode=config.belief_mode,
+        particles=config.particles,
         oracle_model=config.oracle_model,
         layout="graph" if config.policy == "gnn" else "flat",
         targets=config.targets,

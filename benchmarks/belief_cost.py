@@ -1,0 +1,86 @@
+"""What the belief block costs the JAX game: env steps per second of N games of a 10-vertex
+instance under DR over the six, played by MI-P (its move made to read the observation) with
+auto-reset, with no belief, today's belief over the known models, and the particle belief at
+several bank sizes, all in one run so that the ratios compare like with like.
+
+    python benchmarks/belief_cost.py [--envs 1024] [--steps 300] [--particles 16 64] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import jax
+
+from patrolrl.experiments.rollout import make_stream
+from patrolrl.game import make_params
+from patrolrl.game.types import ObsConfig
+from patrolrl.instances import generate_instance
+from patrolrl.patrollers import max_idleness_patroller
+from patrolrl.provenance import git_commit, machine_info
+
+
+def _reading(patroller):
+    """MI-P's move, made to depend on the whole observation (else XLA drops the unused
+    belief from the loop and every setting times the same)."""
+
+    def act(key, obs, state, params):
+        move = patroller(key, obs, state, params)
+        return jax.numpy.where(jax.numpy.sum(obs) == -1.2345, 0, move)
+
+    return act
+
+
+def rate(obs: ObsConfig, vertices: int, envs: int, steps: int, repeats: int) -> float:
+    """The best of ``repeats`` timed runs' steps per second (after one compiling run)."""
+    params = make_params(generate_instance(vertices, 0), "dr", obs=obs)
+    run = make_stream(_reading(max_idleness_patroller), params, envs, steps)
+    jax.block_until_ready(run(jax.random.key(0)))
+    rates = []
+    for r in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(run(jax.random.key(r + 1)))
+        rates.append(envs * steps / (time.perf_counter() - t0))
+    return max(rates)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--envs", type=int, default=1024, help="games stepped at once")
+    ap.add_argument("--steps", type=int, default=300, help="transitions per game per repeat")
+    ap.add_argument("--vertices", type=int, default=10)
+    ap.add_argument("--particles", type=int, nargs="+", default=[16, 64])
+    ap.add_argument("--repeats", type=int, default=3, help="timed runs after compilation")
+    ap.add_argument("--json", action="store_true", help="print JSON only")
+    args = ap.parse_args()
+
+    settings = {"no belief": ObsConfig(), "models": ObsConfig(belief=True)}
+    for n in args.particles:
+        settings[f"particles={n}"] = ObsConfig(belief=True, belief_mode="particles", particles=n)
+    rates = {
+        name: rate(obs, args.vertices, args.envs, args.steps, args.repeats)
+        for name, obs in settings.items()
+    }
+    result = {
+        "benchmark": "belief_cost",
+        "envs": args.envs,
+        "steps_per_env": args.steps,
+        "vertices": args.vertices,
+        "attacker": "dr (six models, uniform)",
+        "patroller": "MI-P",
+        "steps_per_second": rates,
+        "ratio_to_models_belief": {k: v / rates["models"] for k, v in rates.items()},
+        "commit": git_commit(),
+        "machine": machine_info(),
+    }
+    if args.json:
+        print(json.dumps(result, indent=1))
+    else:
+        for name, r in rates.items():
+            print(f"{name:>14}: {r:12,.0f} steps/s  ({r / rates['models']:.2f}x the models belief)")
+
+
+if __name__ == "__main__":
+    main()
