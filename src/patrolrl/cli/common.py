@@ -187,6 +187,13 @@ def refuse_oracle(obs: Any, where: str) -> None:
 _ARGV: list[str] = []
 
 
+def command_line() -> str:
+    """The command being run, as a user would type it again (``patrolrl ...``)."""
+    import shlex
+
+    return "patrolrl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+
+
 def set_argv(argv: list[str]) -> None:
     _ARGV[:] = list(argv)
 

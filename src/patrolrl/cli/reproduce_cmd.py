@@ -1,9 +1,8 @@
-"""`patrolrl reproduce table1|ablation`: the paper's experiments, one command each."""
+"""`patrolrl reproduce table1|ablation|dr-ablation|generalization`: the paper's experiments and
+the project's own, one command each."""
 
 from __future__ import annotations
 
-import shlex
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -13,10 +12,12 @@ from patrolrl.cli.common import (
     PROGRESS_EVERY_HELP,
     WATCHDOG_HELP,
     check_positive,
+    command_line,
     stderr,
     text_progress,
     watch,
 )
+from patrolrl.cli.generalization_cmd import generalization
 from patrolrl.errors import PatrolError
 
 app = typer.Typer(help="Reproduce the paper's tables and figures.", no_args_is_help=True)
@@ -32,10 +33,6 @@ def _seeds(text: str, option: str = "--instance-seeds") -> list[int]:
     if not seeds or len(set(seeds)) != len(seeds):
         raise PatrolError(f"{option}: give distinct seeds, e.g. 0,1,2")
     return seeds
-
-
-def _command() -> str:
-    return "patrolrl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
 
 
 def _run_steps(base: Any, total: int) -> int:
@@ -216,7 +213,7 @@ def table1(
                 quick,
                 seed,
                 show_progress=progress,
-                command=_command(),
+                command=command_line(),
                 br_steps=br_steps,
                 map_calls=map_calls,
                 skip=sorted(parts),
@@ -275,7 +272,7 @@ def ablation(
                 quick=quick,
                 seed=seed,
                 show_progress=progress,
-                command=_command(),
+                command=command_line(),
             )
     except KeyboardInterrupt:
         stderr("interrupted: finished trainings are kept; rerun the same command to continue")
@@ -335,13 +332,16 @@ def dr_ablation(
     try:
         with lines as reporter:
             _plan(reporter, dr_ablation_stages(cfg, out))
-            run = run_dr_ablation(cfg, out, show_progress=progress, command=_command())
+            run = run_dr_ablation(cfg, out, show_progress=progress, command=command_line())
     except KeyboardInterrupt:
         stderr("interrupted: finished trainings are kept; rerun the same command to continue")
         raise typer.Exit(130) from None
     typer.echo((out / "dr_ablation.md").read_text())
     stderr(f"best variant that does not see the model: {run['best']}")
     stderr(f"wrote {out} in {run['wall_seconds']:.0f} s")
+
+
+app.command("generalization")(generalization)
 
 
 def register(root: typer.Typer) -> None:

@@ -102,12 +102,18 @@ def base_config(quick: bool, seed: int, base: TrainConfig | None) -> TrainConfig
     return cfg.replace(**QUICK_CONFIG) if quick else cfg
 
 
-def run_game(run_dir: Path | None, instance: Instance, config: TrainConfig) -> tuple[Any, Any]:
-    """``(patroller, game params)`` of a run (MI-P for None) on ``instance``."""
+def run_game(
+    run_dir: Path | None,
+    instance: Instance,
+    config: TrainConfig,
+    models: Sequence[str] | None = None,
+) -> tuple[Any, Any]:
+    """``(patroller, game params)`` of a run (MI-P for None) on ``instance``, a game of
+    ``models`` (by default the registered ones)."""
     if run_dir is None:
-        return max_idleness_patroller, game_params(instance, config)
+        return max_idleness_patroller, game_params(instance, config, models=models)
     spec = get_patroller(run_dir)
-    return spec, game_params(instance, config, obs=spec.obs)  # the run's own layout
+    return spec, game_params(instance, config, obs=spec.obs, models=models)  # its own layout
 
 
 def policy_digest(run_dir: Path | None) -> str:
@@ -126,10 +132,11 @@ def cached_cells(
     seed: int,
     show_progress: bool,
     models: Sequence[str] = MODELS,
+    game_models: Sequence[str] | None = None,
 ) -> list[dict[str, Any]]:
     """The cells of ``run_dir`` (MI-P for None) against ``models`` on ``instance``, as
     dicts, read from ``path`` where an earlier run of the stage left them, else evaluated
-    and written there.
+    and written there, in a game of ``game_models`` (by default the registered ones).
 
     The file holds the digest of the policy it evaluated: a run trained again (its policy
     changed) is evaluated again. Files of an older format, a bare list of cells, are read
@@ -148,7 +155,7 @@ def cached_cells(
             and all(r["episodes"] == episodes for r in rows)
         ):
             return rows
-    spec, params = run_game(run_dir, instance, config)
+    spec, params = run_game(run_dir, instance, config, game_models)
     name = run_dir.name if run_dir is not None else "MI-P"
     cells = evaluate(
         spec, params, list(models), episodes, seed, name=name, show_progress=show_progress

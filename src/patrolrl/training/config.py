@@ -229,7 +229,7 @@ class TrainConfig:
         from patrolrl.game.attackers import attacker_names, canonical_name
         from patrolrl.game.family import is_member_name
 
-        names = list(self.models) if self.models else attacker_names()
+        names = [canonical_name(n) for n in self.models] if self.models else attacker_names()
         named = [p for part in self.attacker.split("+") for p in split_attackers(part)]
         extra = [canonical_name(n) for n in named if is_member_name(n)]
         return names + [n for n in dict.fromkeys(extra) if n not in names]
@@ -284,7 +284,9 @@ class TrainConfig:
                 data["models"] = [m for m in data["models"].split(",") if m.strip()]
             if not isinstance(data["models"], list | tuple):
                 raise PatrolError(f"{source}: models must be a list of attacker model names")
-            data["models"] = tuple(str(m).strip().upper() for m in data["models"])
+            from patrolrl.game.attackers import canonical_name
+
+            data["models"] = tuple(canonical_name(str(m)) for m in data["models"])
         for key in ("attacker_weights", "dr_reference"):
             if data.get(key) is not None:
                 data[key] = tuple(float(w) for w in data[key])

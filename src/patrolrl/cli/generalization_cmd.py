@@ -1,0 +1,109 @@
+"""`patrolrl reproduce generalization`: rows of patrollers against the six and the unseen
+suite, each column normalized by a specialist on its attacker
+(:mod:`patrolrl.experiments.generalization`)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from patrolrl.cli.common import (
+    PROGRESS_EVERY_HELP,
+    WATCHDOG_HELP,
+    check_positive,
+    command_line,
+    stderr,
+    text_progress,
+    watch,
+)
+from patrolrl.errors import PatrolError
+
+ROW_NAMES = "paper-DR, DR-PPO, DR-particles, DR-family-particles, GRU-family"
+
+
+def _runs(items: list[str]) -> dict[str, Path]:
+    runs = {}
+    for item in items:
+        name, sep, path = item.partition("=")
+        if not sep or not name.strip() or not path.strip():
+            raise PatrolError(f"--run: expected NAME=RUN_DIR, got {item!r}")
+        if not (Path(path) / "config.json").exists():
+            raise PatrolError(f"--run: {path} is not a run directory (no config.json)")
+        runs[name.strip()] = Path(path)
+    return runs
+
+
+def generalization(
+    out: Path = typer.Option(..., "--out", help="Directory for the tables, runs and cells."),
+    vertices: int = typer.Option(10, "--vertices", help="Vertices of the generated instance."),
+    instance_seed: int = typer.Option(0, "--instance-seed", help="Seed of the instance."),
+    rows: str = typer.Option(
+        "DR-PPO,DR-family-particles",
+        "--rows",
+        help=f"The DR variants to train, a comma list of {ROW_NAMES}; 'none' for none.",
+    ),
+    run: list[str] = typer.Option(
+        [], "--run", help="NAME=RUN_DIR: a row from a run trained elsewhere (repeatable)."
+    ),
+    attackers: str | None = typer.Option(
+        None,
+        "--attackers",
+        help="A comma list of the columns (default: the six and the unseen suite).",
+    ),
+    dr_steps: int | None = typer.Option(
+        None, "--dr-steps", help="Env steps of each row's run (default 24M)."
+    ),
+    steps: int | None = typer.Option(
+        None, "--specialist-steps", help="Env steps of each specialist (default 4M)."
+    ),
+    episodes: int | None = typer.Option(None, "--episodes", help="Games per cell (default 5000)."),
+    seed: int = typer.Option(0, "--seed", help="Seed of training and evaluation."),
+    quick: bool = typer.Option(False, "--quick", help="A tiny budget: a smoke test."),
+    progress: bool = typer.Option(True, "--progress/--no-progress", help="Show progress bars."),
+    progress_every: float = typer.Option(30.0, "--progress-every", help=PROGRESS_EVERY_HELP),
+    watchdog: float | None = typer.Option(None, "--watchdog", help=WATCHDOG_HELP),
+) -> None:
+    """Generalization: DR variants, runs of your own and MI-P against the six models and the
+    suite of unseen attackers, each column normalized by a specialist trained on its attacker
+    (with the last-capture block and a belief that knows its rule). Writes
+    generalization.csv, generalization_normalized.csv, generalization.md and summary.json;
+    running it again resumes."""
+    for value, name in ((dr_steps, "--dr-steps"), (steps, "--specialist-steps")):
+        if value is not None:
+            check_positive(value, name)
+    if episodes is not None:
+        check_positive(episodes, "--episodes")
+    names = [] if rows.strip().lower() == "none" else [r.strip() for r in rows.split(",") if r]
+    runs = _runs(run)
+    lines = text_progress(progress, progress_every)
+    watch(watchdog)  # a restart reruns the same command, which resumes
+    from patrolrl.experiments.generalization import reproduce_generalization
+
+    columns = None
+    if attackers:
+        from patrolrl.choices import split_attackers
+
+        columns = split_attackers(attackers)
+    try:
+        with lines:
+            record = reproduce_generalization(
+                out,
+                vertices,
+                instance_seed,
+                rows=names,
+                runs=runs,
+                columns=columns,
+                quick=quick,
+                seed=seed,
+                steps=steps,
+                dr_steps=dr_steps,
+                episodes=episodes,
+                show_progress=progress,
+                command=command_line(),
+            )
+    except KeyboardInterrupt:
+        stderr("interrupted: finished trainings are kept; rerun the same command to continue")
+        raise typer.Exit(130) from None
+    typer.echo((out / "generalization.md").read_text())
+    stderr(f"wrote {out} in {record['wall_seconds']:.0f} s")

@@ -1,0 +1,192 @@
+"""Generalization to attackers a patroller never trained against (``patrolrl reproduce
+generalization``): rows of patrollers, columns of the six models and of the unseen suite
+(:mod:`patrolrl.adversaries.zoo`), each cell normalized by a specialist trained on its
+column's attacker.
+
+A specialist is the strongest single-attacker patroller this project knows how to train:
+the last-capture and belief blocks, with a belief that knows that attacker's rule (its only
+model), for ``specialist_steps``. Rows are DR variants trained here (:data:`ROWS`), runs
+trained elsewhere (``runs``), and MI-P. Its stages run on :mod:`.stages`: a rerun skips the
+trainings and evaluations already done, and resumes an interrupted training.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from patrolrl.adversaries.zoo import zoo
+from patrolrl.experiments.stages import (
+    Stages,
+    base_config,
+    cached_cells,
+    make_budget,
+    train_single,
+)
+from patrolrl.experiments.tables import MODELS, table_csv, table_md
+from patrolrl.fileio import atomic_write_text
+from patrolrl.game.attackers import attacker_set
+from patrolrl.instances import generate_instance
+from patrolrl.training.config import DR_DEFAULTS, TrainConfig
+
+# The DR variants a run trains (each against the six, the family or both).
+ROWS: dict[str, dict[str, Any]] = {
+    "paper-DR": {"attacker": "dr"},  # uniform DR on the paper's state
+    "DR-PPO": {"attacker": "dr", **DR_DEFAULTS},  # the belief over the six's rules
+    "DR-particles": {"attacker": "dr", **DR_DEFAULTS, "belief_mode": "particles"},
+    "DR-family-particles": {"attacker": "dr+family", **DR_DEFAULTS, "belief_mode": "particles"},
+    "GRU-family": {  # a black box that assumes no rule: a recurrent core, no belief
+        "attacker": "dr+family",
+        **{**DR_DEFAULTS, "belief": False},
+        "policy": "gru",
+    },
+}
+DEFAULT_ROWS = ("DR-PPO", "DR-family-particles")
+
+
+def specialist_config(base: TrainConfig, attacker: str, steps: int) -> TrainConfig:
+    """The specialist of ``attacker``: its only model, the last-capture block, and a belief
+    that knows its rule."""
+    return base.replace(
+        models=(attacker,),
+        attacker=attacker,
+        last_capture=True,
+        belief=True,
+        per_model_advantages=False,
+        dr_mode="uniform",
+        total_steps=steps,
+    )
+
+
+def _summary(row: Sequence[float], columns: Sequence[str]) -> dict[str, float]:
+    six = [v for v, c in zip(row, columns, strict=True) if c in MODELS]
+    unseen = [v for v, c in zip(row, columns, strict=True) if c not in MODELS]
+    out = {}
+    for label, vals in (("six", six), ("unseen", unseen)):
+        if vals:
+            out[f"mean {label}"] = float(np.mean(vals))
+            out[f"min {label}"] = float(np.min(vals))
+    return out
+
+
+def reproduce_generalization(
+    out: str | Path,
+    vertices: int = 10,
+    instance_seed: int = 0,
+    rows: Sequence[str] = DEFAULT_ROWS,
+    runs: Mapping[str, str | Path] | None = None,
+    columns: Sequence[str] | None = None,
+    quick: bool = False,
+    seed: int = 0,
+    steps: int | None = None,
+    dr_steps: int | None = None,
+    episodes: int | None = None,
+    show_progress: bool = True,
+    command: str | None = None,
+) -> dict[str, Any]:
+    """Train the rows and the specialists, evaluate every cell (``columns``: by default the
+    six and the unseen suite), and write
+    ``generalization.csv`` (mean returns), ``generalization_normalized.csv`` and
+    ``generalization.md``; returns the ``run.json`` record."""
+    out = Path(out)
+    unknown = [r for r in rows if r not in ROWS]
+    if unknown:
+        from patrolrl.errors import PatrolError
+
+        raise PatrolError(f"rows: unknown row {unknown[0]!r} (choose from {', '.join(ROWS)})")
+    budget = make_budget(quick, steps, dr_steps, episodes)
+    if dr_steps is None and not quick:
+        budget["dr_steps"] = budget["beyond_paper_steps"]
+    base = base_config(quick, seed, None)
+    inst = generate_instance(vertices, instance_seed)
+    suite = zoo()  # registers the unseen attackers
+    columns = list(attacker_set(columns).names) if columns else [*MODELS, *suite]
+    runner = Stages(command)
+    patrollers: dict[str, Path | None] = {}
+    for name in rows:
+        cfg = base.replace(**ROWS[name], total_steps=budget["dr_steps"])
+        with runner.stage(f"train_{name}"):
+            train_single(cfg, inst, out / "runs" / name, show_progress, runner.command)
+        patrollers[name] = out / "runs" / name
+    for name, path in (runs or {}).items():
+        patrollers[name] = Path(path)
+    patrollers["MI-P"] = None
+    specialists: dict[str, Path] = {}
+    for i, col in enumerate(columns):
+        cfg = specialist_config(base, col, budget["specialist_steps"])
+        run_dir = out / "specialists" / f"{i:02d}-{col.replace(':', '_').replace(',', '_')}"
+        with runner.stage("train_specialists"):
+            train_single(cfg, inst, run_dir, show_progress, runner.command)
+        specialists[col] = run_dir
+
+    means: dict[str, list[float]] = {}
+    errs: dict[str, list[float]] = {}
+    with runner.stage("evaluate"):
+        for name, run_dir in patrollers.items():
+            cells = cached_cells(
+                out / "cells" / f"{name}.json",
+                run_dir,
+                inst,
+                base,
+                budget["episodes"],
+                seed,
+                show_progress,
+                columns,
+                columns,
+            )
+            means[name] = [c["mean_return"] for c in cells]
+            errs[name] = [c["stderr"] for c in cells]
+        ceiling, ceiling_err = [], []
+        for i, (col, run_dir) in enumerate(specialists.items()):
+            (cell,) = cached_cells(
+                out / "cells" / "specialists" / f"{i:02d}.json",
+                run_dir,
+                inst,
+                base,
+                budget["episodes"],
+                seed,
+                show_progress,
+                [col],
+                columns,
+            )
+            ceiling.append(cell["mean_return"])
+            ceiling_err.append(cell["stderr"])
+    means["specialist"], errs["specialist"] = ceiling, ceiling_err
+    best = np.maximum(np.asarray(ceiling), 1e-9)
+    normalized = {n: (np.asarray(v) / best).tolist() for n, v in means.items()}
+    atomic_write_text(out / "generalization.csv", table_csv(means, columns=columns))
+    atomic_write_text(out / "generalization_normalized.csv", table_csv(normalized, columns=columns))
+    summary = {n: _summary(v, columns) for n, v in normalized.items() if n != "specialist"}
+    atomic_write_text(out / "summary.json", json.dumps(summary, indent=1) + "\n")
+    md = [
+        f"# Generalization on {inst.name}: mean return over {budget['episodes']} games",
+        "",
+        table_md(means, errs, columns=columns),
+        "",
+        "## Normalized by each column's specialist",
+        "",
+        table_md(normalized, digits=2, columns=columns),
+        "",
+        "## Summary (normalized)",
+        "",
+        "| patroller | mean six | min six | mean unseen | min unseen |",
+        "|---|---|---|---|---|",
+    ]
+    for name, s in summary.items():
+        vals = [
+            s.get(k, float("nan")) for k in ("mean six", "min six", "mean unseen", "min unseen")
+        ]
+        md.append(f"| {name} | " + " | ".join(f"{v:.2f}" for v in vals) + " |")
+    atomic_write_text(out / "generalization.md", "\n".join(md) + "\n")
+    return runner.record(
+        out,
+        instance=inst.name,
+        budget=budget,
+        rows=list(patrollers),
+        columns=columns,
+        config=base.to_dict(),
+    )

@@ -1,0 +1,58 @@
+"""`patrolrl reproduce generalization`: rows, specialists, normalized cells, and a rerun that
+resumes instead of training again."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import pytest
+
+from patrolrl.cli.main import main
+
+
+def _table(path):
+    with open(path) as f:
+        return {r["patroller"]: r for r in csv.DictReader(f)}
+
+
+@pytest.mark.slow
+def test_generalization_quick_writes_normalized_cells_and_resumes(tmp_path, capsys):
+    out = tmp_path / "gen"
+    argv = [
+        "reproduce", "generalization", "--out", str(out), "--quick", "--vertices", "5",
+        "--rows", "DR-family-particles", "--attackers", "MIA,Z-SECOND", "--episodes", "32",
+        "--no-progress",
+    ]  # fmt: skip
+    assert main(argv) == 0
+    capsys.readouterr()
+    means = _table(out / "generalization.csv")
+    normalized = _table(out / "generalization_normalized.csv")
+    assert set(means) == {"DR-family-particles", "MI-P", "specialist"}
+    for row in means:
+        for col in ("MIA", "Z-SECOND"):
+            spec = max(float(means["specialist"][col]), 1e-9)
+            ratio = float(means[row][col]) / spec  # of the rounded means in the CSV
+            assert float(normalized[row][col]) == pytest.approx(ratio, rel=1e-3, abs=1e-3)
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["MI-P"]) == {"mean six", "min six", "mean unseen", "min unseen"}
+    assert (out / "specialists" / "01-Z-SECOND" / "policy.msgpack").exists()
+    record = json.loads((out / "run.json").read_text())
+    assert record["columns"] == ["MIA", "Z-SECOND"]
+
+    assert main(argv) == 0  # everything is on disk: nothing trains or plays again
+    again = json.loads((out / "run.json").read_text())
+    assert again["stage_seconds"]["train_specialists"] < 5
+    assert _table(out / "generalization.csv") == means
+
+
+def test_generalization_bad_input_is_one_line(tmp_path, capsys):
+    for argv, needle in (
+        (["--run", "foo"], "--run"),
+        (["--run", f"a={tmp_path}"], "not a run directory"),
+        (["--rows", "bogus"], "unknown row"),
+        (["--rows", "none", "--attackers", "MIA,NOPE"], "unknown attacker"),
+    ):
+        code = main(["reproduce", "generalization", "--out", str(tmp_path / "o"), *argv])
+        err = capsys.readouterr().err
+        assert code != 0 and needle in err and "Traceback" not in err
