@@ -42,9 +42,10 @@ slot and keeps that slot's end.
   the posterior's predicted target if an attack started now, the catch-all's posterior and
   the posterior's normalized entropy. Its attacks under way are held per (hypothesis, vertex)
   over all deadlines (attacks started together on a vertex end together), so it is exact
-  while at most ``SLOTS`` attacks from one hypothesis on one vertex, started at different
-  times, are under way at once. An attacker no hypothesis fits degrades into the
-  catch-all (whose threat is spread over the idle vertices) instead of into noise.
+  while at most ``PARTICLE_SLOTS`` attacks from one hypothesis on one vertex, started at
+  different times, are under way at once (a ring: a further one merges into the oldest). An
+  attacker no hypothesis fits degrades into the catch-all (whose threat is spread over the
+  idle vertices) instead of into noise.
 """
 
 from __future__ import annotations
@@ -59,6 +60,9 @@ from patrolrl.game.attackers import AttackerView
 from patrolrl.game.family import PRIOR_DRAWS, THETA_SIZE, prior_theta
 
 SLOTS = 4
+# particles: slots per (hypothesis, vertex) over all deadlines. Attacks of one deadline set
+# rarely overlap on a vertex; a hesitant hypothesis starts some every step, beyond any count.
+PARTICLE_SLOTS = 2
 _TINY = 1e-30
 _IMPOSSIBLE = -1e9  # the log prior of a hypothesis that cannot hold (a padding vertex's)
 # particles: theta (THETA_SIZE) and the hesitation h (the chance not to start at a chance)
@@ -182,7 +186,7 @@ def init_belief(params, view: AttackerView | None = None) -> BeliefState:
     # particles: the attacks under way merge over deadlines (those started at one time on
     # one vertex end together), so the bank's size costs no factor |D|
     d = 1 if particles else params.deadlines.shape[-1]
-    shape = (h, d, k, SLOTS)
+    shape = (h, d, k, PARTICLE_SLOTS if particles else SLOTS)
     b = BeliefState(
         log_evidence=_log_prior(params),
         spawn=jnp.zeros((), fdt),
@@ -262,13 +266,14 @@ def update_belief(
     probs = hypothesis_distributions(view, params)  # (H, K)
     moving = jnp.where(eligible[None, :], wait, 0.0)  # (A, D)
     wait = wait - moving * jnp.sum(probs, axis=-1)[:, None]
-    new = moving[:, :, None] * probs[:, None, :]  # (A, D, K)
-    if mass.shape[1] != new.shape[1]:  # particles: one set of slots over the deadlines
-        new = jnp.sum(new, axis=1, keepdims=True)
+    if mass.shape[1] == 1:  # particles: one set of slots over the deadlines
+        new = (jnp.sum(moving, axis=1)[:, None] * probs)[:, None, :]  # (H, 1, K)
+    else:
+        new = moving[:, :, None] * probs[:, None, :]  # (A, D, K)
     free = mass == 0
     head = b.head
     if params.obs.belief_mode == "particles":  # the ring's next slot (BeliefState.head)
-        put = jnp.arange(SLOTS) == (head % SLOTS)[..., None]
+        put = jnp.arange(PARTICLE_SLOTS) == (head % PARTICLE_SLOTS)[..., None]
         head = head + (new > 0)
     else:
         put = _first_free(free)
