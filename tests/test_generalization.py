@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 
 import pytest
 
 from patrolrl.cli.main import main
+from patrolrl.experiments.generalization import MIN_CEILING
 
 
 def _table(path):
@@ -31,11 +33,15 @@ def test_generalization_quick_writes_normalized_cells_and_resumes(tmp_path, caps
     assert set(means) == {"DR-family-particles", "MI-P", "specialist"}
     for row in means:
         for col in ("MIA", "Z-SECOND"):
-            spec = max(float(means["specialist"][col]), 1e-9)
+            spec = float(means["specialist"][col])
+            if spec < MIN_CEILING:  # no reference: the column is left out
+                assert math.isnan(float(normalized[row][col]))
+                continue
             ratio = float(means[row][col]) / spec  # of the rounded means in the CSV
             assert float(normalized[row][col]) == pytest.approx(ratio, rel=1e-3, abs=1e-3)
     summary = json.loads((out / "summary.json").read_text())
-    assert set(summary["MI-P"]) == {"mean six", "min six", "mean unseen", "min unseen"}
+    kept = [c for c in ("MIA", "Z-SECOND") if float(means["specialist"][c]) >= MIN_CEILING]
+    assert summary["MI-P"]["columns"] == len(kept)
     assert (out / "specialists" / "01-Z-SECOND" / "policy.msgpack").exists()
     record = json.loads((out / "run.json").read_text())
     assert record["columns"] == ["MIA", "Z-SECOND"]

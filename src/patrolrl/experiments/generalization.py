@@ -62,14 +62,21 @@ def specialist_config(base: TrainConfig, attacker: str, steps: int) -> TrainConf
     )
 
 
+# A column whose specialist scores less than this per game (a fifth of a capture) gives no
+# reference: its normalized cells are NaN and left out of the summary.
+MIN_CEILING = 1.0
+
+
 def _summary(row: Sequence[float], columns: Sequence[str]) -> dict[str, float]:
-    six = [v for v, c in zip(row, columns, strict=True) if c in MODELS]
-    unseen = [v for v, c in zip(row, columns, strict=True) if c not in MODELS]
+    pairs = [(v, c) for v, c in zip(row, columns, strict=True) if np.isfinite(v)]
+    six = [v for v, c in pairs if c in MODELS]
+    unseen = [v for v, c in pairs if c not in MODELS]
     out = {}
     for label, vals in (("six", six), ("unseen", unseen)):
         if vals:
             out[f"mean {label}"] = float(np.mean(vals))
             out[f"min {label}"] = float(np.min(vals))
+    out["columns"] = len(pairs)
     return out
 
 
@@ -156,7 +163,7 @@ def reproduce_generalization(
             ceiling.append(cell["mean_return"])
             ceiling_err.append(cell["stderr"])
     means["specialist"], errs["specialist"] = ceiling, ceiling_err
-    best = np.maximum(np.asarray(ceiling), 1e-9)
+    best = np.where(np.asarray(ceiling) >= MIN_CEILING, np.asarray(ceiling), np.nan)
     normalized = {n: (np.asarray(v) / best).tolist() for n, v in means.items()}
     atomic_write_text(out / "generalization.csv", table_csv(means, columns=columns))
     atomic_write_text(out / "generalization_normalized.csv", table_csv(normalized, columns=columns))
@@ -168,6 +175,9 @@ def reproduce_generalization(
         table_md(means, errs, columns=columns),
         "",
         "## Normalized by each column's specialist",
+        "",
+        f"(nan: the specialist scores under {MIN_CEILING:g} per game, so the column gives no "
+        "reference; such columns are left out of the summary.)",
         "",
         table_md(normalized, digits=2, columns=columns),
         "",
