@@ -11,6 +11,7 @@ from typing import Any
 import typer
 
 from patrolrl import choices
+from patrolrl.choices import split_attackers
 from patrolrl.cli.common import (
     ATTACKER_MODELS,
     DEADLINES_HELP,
@@ -109,7 +110,8 @@ def train(
     last_capture: bool | None = typer.Option(
         None,
         "--last-capture/--no-last-capture",
-        help="The last-capture block in the state (SPEC 4); on by default for --attacker dr.",
+        help="The last-capture block in the state (SPEC 4); on by default for DR (dr, a list "
+        "of models, family).",
     ),
     mean_idleness: bool | None = typer.Option(
         None, "--mean-idleness/--no-mean-idleness", help="The mean-idleness block (SPEC 4)."
@@ -118,7 +120,8 @@ def train(
         None,
         "--belief/--no-belief",
         help="The belief block: a Bayes filter's posterior over the known attacker models "
-        "(model-aware: it assumes the attacker is one of them); on by default for --attacker dr.",
+        "(model-aware: it assumes the attacker is one of them); on by default for DR (dr, a "
+        "list of models, family).",
     ),
     belief_mode: str | None = typer.Option(
         None,
@@ -297,10 +300,15 @@ def train(
         # The source's network and observation, unless the config file or a flag says else.
         settings = {**init_settings(init), **settings}
     effective = spec if spec is not None else str(settings.get("attacker", "dr"))
-    randomized = effective.lower() in ("dr", "all", "family") or "+" in effective
+    # DR over several models: dr, all, family, a union (dr+family) or a list (--attackers)
+    randomized = (
+        effective.lower() in ("dr", "all", "family")
+        or "+" in effective
+        or len(split_attackers(effective)) > 1
+    )
     if preset == "default" and randomized:
         # The recommended DR variant (docs/dr.md), unless the config file or a flag says else:
-        # for DR over the six, over the family (family) and over both (dr+family).
+        # for DR over the six, a list of models, the family (family) and both (dr+family).
         settings = {**DR_DEFAULTS, **settings}
     cfg = round_up_steps(resolve_config(preset, settings, **overrides), steps)
     if instances is not None:
