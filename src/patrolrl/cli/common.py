@@ -187,6 +187,12 @@ def refuse_oracle(obs: Any, where: str) -> None:
 _ARGV: list[str] = []
 
 
+def interrupted() -> typer.Exit:
+    """Say that an interrupted experiment keeps its finished work; the exit to raise."""
+    stderr("interrupted: finished trainings are kept; rerun the same command to continue")
+    return typer.Exit(130)
+
+
 def command_line() -> str:
     """The command being run, as a user would type it again (``patrolrl ...``)."""
     import shlex

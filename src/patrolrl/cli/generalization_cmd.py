@@ -13,6 +13,7 @@ from patrolrl.cli.common import (
     WATCHDOG_HELP,
     check_positive,
     command_line,
+    interrupted,
     stderr,
     text_progress,
     watch,
@@ -103,7 +104,6 @@ def generalization(
                 command=command_line(),
             )
     except KeyboardInterrupt:
-        stderr("interrupted: finished trainings are kept; rerun the same command to continue")
-        raise typer.Exit(130) from None
+        raise interrupted() from None
     typer.echo((out / "generalization.md").read_text())
     stderr(f"wrote {out} in {record['wall_seconds']:.0f} s")

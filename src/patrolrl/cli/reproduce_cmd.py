@@ -13,6 +13,7 @@ from patrolrl.cli.common import (
     WATCHDOG_HELP,
     check_positive,
     command_line,
+    interrupted,
     stderr,
     text_progress,
     watch,
@@ -220,8 +221,7 @@ def table1(
                 specialist_obs=specialist_obs,
             )
     except KeyboardInterrupt:
-        stderr("interrupted: finished trainings are kept; rerun the same command to continue")
-        raise typer.Exit(130) from None
+        raise interrupted() from None
     first = out if len(seeds) == 1 else out / f"instance_seed_{seeds[0]}"
     typer.echo((first / "table1.md").read_text())
     typer.echo((first / "table2.md").read_text())
@@ -275,8 +275,7 @@ def ablation(
                 command=command_line(),
             )
     except KeyboardInterrupt:
-        stderr("interrupted: finished trainings are kept; rerun the same command to continue")
-        raise typer.Exit(130) from None
+        raise interrupted() from None
     typer.echo((out / "ablation.csv").read_text())
     stderr(f"wrote {out} in {run['wall_seconds']:.0f} s")
 
@@ -334,8 +333,7 @@ def dr_ablation(
             _plan(reporter, dr_ablation_stages(cfg, out))
             run = run_dr_ablation(cfg, out, show_progress=progress, command=command_line())
     except KeyboardInterrupt:
-        stderr("interrupted: finished trainings are kept; rerun the same command to continue")
-        raise typer.Exit(130) from None
+        raise interrupted() from None
     typer.echo((out / "dr_ablation.md").read_text())
     stderr(f"best variant that does not see the model: {run['best']}")
     stderr(f"wrote {out} in {run['wall_seconds']:.0f} s")

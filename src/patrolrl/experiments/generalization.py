@@ -132,34 +132,20 @@ def reproduce_generalization(
 
     means: dict[str, list[float]] = {}
     errs: dict[str, list[float]] = {}
+
+    def cells(path: Path, run_dir: Path | None, attackers: Sequence[str]) -> list[dict]:
+        return cached_cells(
+            path, run_dir, inst, base, budget["episodes"], seed, show_progress, attackers, columns
+        )
+
     with runner.stage("evaluate"):
         for name, run_dir in patrollers.items():
-            cells = cached_cells(
-                out / "cells" / f"{name}.json",
-                run_dir,
-                inst,
-                base,
-                budget["episodes"],
-                seed,
-                show_progress,
-                columns,
-                columns,
-            )
-            means[name] = [c["mean_return"] for c in cells]
-            errs[name] = [c["stderr"] for c in cells]
+            row = cells(out / "cells" / f"{name}.json", run_dir, columns)
+            means[name] = [c["mean_return"] for c in row]
+            errs[name] = [c["stderr"] for c in row]
         ceiling, ceiling_err = [], []
         for i, (col, run_dir) in enumerate(specialists.items()):
-            (cell,) = cached_cells(
-                out / "cells" / "specialists" / f"{i:02d}.json",
-                run_dir,
-                inst,
-                base,
-                budget["episodes"],
-                seed,
-                show_progress,
-                [col],
-                columns,
-            )
+            (cell,) = cells(out / "cells" / "specialists" / f"{i:02d}.json", run_dir, [col])
             ceiling.append(cell["mean_return"])
             ceiling_err.append(cell["stderr"])
     means["specialist"], errs["specialist"] = ceiling, ceiling_err
