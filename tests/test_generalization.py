@@ -62,3 +62,11 @@ def test_generalization_bad_input_is_one_line(tmp_path, capsys):
         code = main(["reproduce", "generalization", "--out", str(tmp_path / "o"), *argv])
         err = capsys.readouterr().err
         assert code != 0 and needle in err and "Traceback" not in err
+
+
+def test_table_csv_quotes_a_family_member_s_name():
+    from patrolrl.experiments.tables import table_csv
+
+    text = table_csv({"DR-PPO": [1.0, 2.5]}, columns=["MIA", "score:idle=2,value=-1,beta=3"])
+    (row,) = list(csv.DictReader(text.splitlines()))
+    assert row == {"patroller": "DR-PPO", "MIA": "1.0000", "score:idle=2,value=-1,beta=3": "2.5000"}

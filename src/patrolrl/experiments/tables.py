@@ -4,6 +4,8 @@ vs BR)."""
 
 from __future__ import annotations
 
+import csv
+import io
 from collections.abc import Sequence
 
 import numpy as np
@@ -19,10 +21,13 @@ WITH_BR = (*MODELS, "BR")
 def table_csv(
     rows: dict[str, list[float]], header: str = "patroller", columns: Sequence[str] = MODELS
 ) -> str:
-    lines = [",".join([header, *columns])]
+    """A CSV table (a name with a comma, such as a family member's, is quoted)."""
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow([header, *columns])
     for name, vals in rows.items():
-        lines.append(",".join([name] + [f"{v:.4f}" for v in vals]))
-    return "\n".join(lines) + "\n"
+        writer.writerow([name] + [f"{v:.4f}" for v in vals])
+    return buf.getvalue()
 
 
 def normalize_by_specialists(means: dict[str, list[float]]) -> dict[str, list[float]]:
