@@ -239,6 +239,7 @@ def update_belief(
     """One transition of the filter; ``view`` is the attacker's view after the move."""
     fdt = b.mass.dtype
     k = b.mass.shape[2]
+    particles = params.obs.belief_mode == "particles"
     dmask = _deadline_mask(params.deadlines, params.num_deadlines)
     nd = params.num_deadlines.astype(fdt)
 
@@ -261,18 +262,17 @@ def update_belief(
     spawn = jnp.where(captured, t, b.spawn)
 
     # 2. Start attacks where the deadline has passed.
-    mass, end = jax.lax.optimization_barrier((mass, end))
     eligible = (t >= spawn + params.deadlines) & dmask  # (D,)
     probs = hypothesis_distributions(view, params)  # (H, K)
     moving = jnp.where(eligible[None, :], wait, 0.0)  # (A, D)
     wait = wait - moving * jnp.sum(probs, axis=-1)[:, None]
-    if mass.shape[1] == 1:  # particles: one set of slots over the deadlines
+    if particles:  # one set of slots over the deadlines
         new = (jnp.sum(moving, axis=1)[:, None] * probs)[:, None, :]  # (H, 1, K)
     else:
         new = moving[:, :, None] * probs[:, None, :]  # (A, D, K)
     free = mass == 0
     head = b.head
-    if params.obs.belief_mode == "particles":  # the ring's next slot (BeliefState.head)
+    if particles:  # the ring's next slot (BeliefState.head)
         put = jnp.arange(PARTICLE_SLOTS) == (head % PARTICLE_SLOTS)[..., None]
         head = head + (new > 0)
     else:
@@ -282,10 +282,7 @@ def update_belief(
     end = jnp.where(put & free, new_end, end)
     mass = mass + jnp.where(put, new[..., None], 0.0)
     b = BeliefState(log_evidence, spawn, wait, mass, end, t, head, b.summary)
-    if params.obs.belief_mode != "particles":
-        return b
-    b, probs = jax.lax.optimization_barrier((b, probs))
-    return b.replace(summary=_summary(b, params, probs))
+    return b.replace(summary=_summary(b, params, probs)) if particles else b
 
 
 def belief_posterior(b: BeliefState, params) -> tuple[jax.Array, jax.Array]:
