@@ -197,7 +197,7 @@ def command_line() -> str:
     """The command being run, as a user would type it again (``patrolrl ...``)."""
     import shlex
 
-    return "patrolrl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    return "patrolrl " + " ".join(shlex.quote(a) for a in current_argv())
 
 
 def set_argv(argv: list[str]) -> None:

@@ -15,7 +15,7 @@ from patrolrl.cli.common import (
     INSTANCE_SEED_HELP,
     VERTICES_HELP,
     check_positive,
-    current_argv,
+    command_line,
     print_json,
     resolve_instance,
     stderr,
@@ -85,7 +85,6 @@ def robust(
     acfg = AttackerConfig(total_steps=attacker_steps, sees=sees)
     if quick:
         acfg = AttackerConfig(total_steps=attacker_steps, sees=sees, num_envs=32, num_steps=8)
-    argv = current_argv()
     watch_resuming(watchdog)
     result = Robust(
         inst,
@@ -94,7 +93,7 @@ def robust(
         patroller_config(steps_per_round, quick),
         acfg.validate(),
         show_progress=progress,
-        command="patrolrl " + " ".join(argv),
+        command=command_line(),
     ).run()
     if as_json:
         print_json(result)

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import math
-import shlex
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +21,7 @@ from patrolrl.cli.common import (
     check_attackers,
     check_instance_args,
     check_positive,
+    command_line,
     resolve_instance,
     stderr,
     text_progress,
@@ -190,7 +189,7 @@ def train(
     watchdog: float | None = typer.Option(None, "--watchdog", help=WATCHDOG_HELP),
 ) -> None:
     """Train a patroller with Clipped PPO; Ctrl-C saves a checkpoint, --resume continues."""
-    command = "patrolrl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    command = command_line()
     lines = text_progress(progress, progress_every)  # checks --progress-every
     if resume is not None:
         if out is not None and Path(out) != resume:
