@@ -15,6 +15,8 @@ SCHEDULES = ("linear", "exponential", "constant")
 POLICIES = ("mlp", "gru", "gnn")
 DISTILL_WHEN = ("after-first-capture", "belief", "always")
 ACTIVATIONS = ("tanh", "relu")
+# what the learner is paid per transition: the sampled capture, or the belief's expected one
+REWARD_SIGNALS = ("sampled", "expected")
 
 
 def check_choice(value: str, choices: tuple[str, ...], option: str) -> str:

@@ -283,3 +283,25 @@ def output_path(path: Path, option: str) -> Path:
 
 def stderr(msg: str) -> None:
     print(msg, file=sys.stderr)
+
+
+def parse_seeds(text: str, option: str = "--instance-seeds") -> list[int]:
+    """Distinct integer seeds from a comma list whose items may be ranges (``100-119``, both
+    ends included), else a one-line error naming ``option``."""
+    seeds: list[int] = []
+    try:
+        for item in (s.strip() for s in text.split(",")):
+            if not item:
+                continue
+            first, sep, last = item.partition("-")
+            if sep and first.strip():
+                seeds.extend(range(int(first), int(last) + 1))
+            else:
+                seeds.append(int(item))
+    except ValueError:
+        raise PatrolError(
+            f"{option}: expected integers or ranges (100-119) separated by commas, got {text!r}"
+        ) from None
+    if not seeds or len(set(seeds)) != len(seeds):
+        raise PatrolError(f"{option}: give distinct seeds, e.g. 0,1,2 or 100-119")
+    return seeds

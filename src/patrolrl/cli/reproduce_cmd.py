@@ -1,4 +1,4 @@
-"""`patrolrl reproduce table1|ablation|dr-ablation|generalization`: the paper's experiments and
+"""`patrolrl reproduce table1|ablation|dr-ablation|generalization|robustness`: the paper's experiments and
 the project's own, one command each."""
 
 from __future__ import annotations
@@ -14,26 +14,16 @@ from patrolrl.cli.common import (
     check_positive,
     command_line,
     interrupted,
+    parse_seeds,
     stderr,
     text_progress,
     watch,
 )
 from patrolrl.cli.generalization_cmd import generalization
+from patrolrl.cli.robustness_cmd import robustness
 from patrolrl.errors import PatrolError
 
 app = typer.Typer(help="Reproduce the paper's tables and figures.", no_args_is_help=True)
-
-
-def _seeds(text: str, option: str = "--instance-seeds") -> list[int]:
-    try:
-        seeds = [int(s) for s in text.split(",") if s.strip()]
-    except ValueError:
-        raise PatrolError(
-            f"{option}: expected integers separated by commas, got {text!r}"
-        ) from None
-    if not seeds or len(set(seeds)) != len(seeds):
-        raise PatrolError(f"{option}: give distinct seeds, e.g. 0,1,2")
-    return seeds
 
 
 def _run_steps(base: Any, total: int) -> int:
@@ -174,7 +164,7 @@ def table1(
     ):
         if value is not None:
             check_positive(value, name)
-    seeds = _seeds(instance_seeds) if instance_seeds is not None else [instance_seed]
+    seeds = parse_seeds(instance_seeds) if instance_seeds is not None else [instance_seed]
     if address is not None and not use_ray:
         raise PatrolError("--address: only with --ray")
     if specialist_obs not in ("dr", "paper"):
@@ -318,8 +308,8 @@ def dr_ablation(
     from patrolrl.experiments.dr_ablation import AblationConfig, run_dr_ablation
 
     cfg = AblationConfig(
-        instance_seeds=tuple(_seeds(instance_seeds)),
-        seeds=tuple(_seeds(seeds, "--seeds")),
+        instance_seeds=tuple(parse_seeds(instance_seeds)),
+        seeds=tuple(parse_seeds(seeds, "--seeds")),
         steps=steps,
         specialist_steps=specialist_steps,
         episodes=episodes,
@@ -340,6 +330,7 @@ def dr_ablation(
 
 
 app.command("generalization")(generalization)
+app.command("robustness")(robustness)
 
 
 def register(root: typer.Typer) -> None:

@@ -133,6 +133,13 @@ def train(
     particles: int | None = typer.Option(
         None, "--particles", help="--belief-mode particles: the family members it weighs (64)."
     ),
+    reward_signal: str | None = typer.Option(
+        None,
+        "--reward-signal",
+        help="What the learner is paid: sampled (the captures that happen) or expected (5 "
+        "times the belief's chance that each arrival captures: the same expectation with less "
+        "noise; needs --belief). Returns and evaluation always count the captures.",
+    ),
     targets: bool | None = typer.Option(
         None,
         "--targets/--no-targets",
@@ -283,6 +290,7 @@ def train(
         "belief": belief,
         "belief_mode": belief_mode,
         "particles": particles,
+        "reward_signal": reward_signal,
         "targets": targets,
         "oracle_model": oracle_model,
         "policy": policy,

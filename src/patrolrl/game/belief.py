@@ -285,6 +285,20 @@ def update_belief(
     return b.replace(summary=_summary(b, params, probs)) if particles else b
 
 
+def capture_odds(b: BeliefState, t: jax.Array, pos: jax.Array, params) -> jax.Array:
+    """The filter's chance that arriving at ``pos`` at time ``t`` captures an attack, from
+    ``b`` before this transition's update: the posterior-weighted mass of the attacks under
+    way at ``pos`` that end no earlier than ``t``. Under domain randomization over the known
+    models this is the expected capture given what the patroller has seen (exact while the
+    filter is), so ``capture_reward`` times it is an unbiased, lower-variance stand-in for
+    the sampled reward (``TrainConfig.reward_signal``)."""
+    _, weight, _ = _posterior(b, params)
+    m_pos, e_pos = b.mass[:, :, pos, :], b.end[:, :, pos, :]
+    nd = params.num_deadlines.astype(b.mass.dtype)
+    hit = jnp.sum(jnp.where((m_pos > 0) & (t <= e_pos), m_pos, 0.0), axis=(1, 2)) / nd
+    return jnp.clip(jnp.sum(weight * hit), 0.0, 1.0)
+
+
 def belief_posterior(b: BeliefState, params) -> tuple[jax.Array, jax.Array]:
     """``(posterior over the H hypotheses, P(an attack is under way at each vertex))``."""
     posterior, weight, attacking = _posterior(b, params)

@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 
 from patrolrl.game.attackers import AttackerView, view_of_state
-from patrolrl.game.belief import belief_block, init_belief, update_belief
+from patrolrl.game.belief import belief_block, capture_odds, init_belief, update_belief
 from patrolrl.game.family import PRIOR_DRAWS, prior_theta
 from patrolrl.game.graph_obs import graph_observation
 from patrolrl.game.learned_attackers import attacker_observation, learned_pick
@@ -217,7 +217,9 @@ def transition(
     )
     history = jnp.concatenate([state.history[1:], j[None]])
     belief = None
+    odds = captured.astype(t.dtype)  # without a belief, the capture itself
     if params.obs.belief:
+        odds = capture_odds(state.belief, t, j, params)
         belief = update_belief(state.belief, t, view, captured, params)
     new_state = EnvState(
         t=t,
@@ -243,6 +245,8 @@ def transition(
         "attacker": state.attacker,
         "captures": new_state.captures,
         "length": n,
+        # the belief's chance that this arrival captures (game.belief.capture_odds)
+        "capture_odds": odds,
     }
     return new_state, reward.astype(t.dtype), terminated, truncated, info
 

@@ -20,6 +20,7 @@ from patrolrl.choices import (
     DR_MODES,
     ORACLE_MODES,
     POLICIES,
+    REWARD_SIGNALS,
     SCHEDULES,
     check_choice,
     split_attackers,
@@ -78,6 +79,10 @@ class TrainConfig:
     horizon: int = 1000
     capture_reward: float = 5.0
     failure_penalty: float = 0.0
+    # sampled: the learner is paid the captures that happen; expected: capture_reward times
+    # the belief's chance that the arrival captures (game.belief.capture_odds), which needs
+    # the belief. Returns, metrics and evaluation always count the captures that happen.
+    reward_signal: str = "sampled"
     include_time: bool = True
     include_history: bool = True
     include_idleness: bool = True
@@ -210,6 +215,9 @@ class TrainConfig:
             raise PatrolError("config: memory_size must be >= 1")
         check_choice(self.oracle_model, ORACLE_MODES, "config: oracle_model")
         check_choice(self.belief_mode, BELIEF_MODES, "config: belief_mode")
+        check_choice(self.reward_signal, REWARD_SIGNALS, "config: reward_signal")
+        if self.reward_signal == "expected" and not self.belief:
+            raise PatrolError("config: reward_signal 'expected' needs the belief block (--belief)")
         if self.particles < 0:
             raise PatrolError(f"config: particles must be >= 0, got {self.particles}")
         if self.distill_when == "belief" and self.teachers and not self.belief:

@@ -60,11 +60,14 @@ def game_step(
     env_params: EnvParams,
     teachers: Teachers | None,
     distill_when: str,
+    reward_signal: str = "sampled",
 ) -> Step:
     """One step of every game (the attacker models drawn by ``weights`` where a game starts
-    afresh), and what the update keeps of it: the reward, how the game ended, its final
-    observation, its model and running length and captures; and, with ``teachers``, the
-    log-probabilities of the teacher of each game's model and the weight of its term."""
+    afresh), and what the update keeps of it: the learner's reward (``reward_signal``: the
+    sampled one, or the belief's expected capture), the sampled one (``score``), how the game
+    ended, its final observation, its model and running length and captures; and, with
+    ``teachers``, the log-probabilities of the teacher of each game's model and the weight
+    of its term."""
 
     def step(key: jax.Array, state: EnvState, instance: jax.Array, action: jax.Array):
         n = action.shape[0]
@@ -77,8 +80,13 @@ def game_step(
         next_obs, state, instance, reward, term, trunc, info = games.step(
             key, state, instance, action, weights
         )
+        paid = reward
+        if reward_signal == "expected":  # the failure penalty stays as it happened
+            paid = reward - jnp.where(info["captured"], env_params.capture_reward, 0.0)
+            paid = paid + env_params.capture_reward * info["capture_odds"]
         out = {
-            "reward": reward,
+            "reward": paid,
+            "score": reward,
             "terminated": term,
             "truncated": trunc,
             "done": term | trunc,
@@ -101,7 +109,7 @@ def flatten_steps(x: jax.Array) -> jax.Array:
 
 def _recorded(seg: Segment, out: Batch, action, logp, value) -> tuple[jax.Array, Batch]:
     """The games' running returns after a step, and the step's record."""
-    ep_return = seg.ep_return + out["reward"]
+    ep_return = seg.ep_return + out["score"]
     out.update(
         obs=seg.obs, action=action, logp=logp, value=value, ep_return=ep_return, start=seg.start
     )

@@ -1,0 +1,99 @@
+"""`patrolrl reproduce robustness`: the recommended DR patroller on new generated instances,
+beside MI-P, normalized by specialists on a sample of them
+(:mod:`patrolrl.experiments.robustness`)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from patrolrl.cli.common import (
+    PROGRESS_EVERY_HELP,
+    WATCHDOG_HELP,
+    check_positive,
+    command_line,
+    interrupted,
+    parse_seeds,
+    stderr,
+    text_progress,
+    watch,
+)
+from patrolrl.errors import PatrolError
+
+
+def robustness(
+    out: Path = typer.Option(..., "--out", help="Directory for the tables, runs and cells."),
+    instance_seeds: str = typer.Option(
+        "100-119",
+        "--instance-seeds",
+        help="Seeds of the generated instances, a comma list of seeds or ranges.",
+    ),
+    vertices: int = typer.Option(10, "--vertices", help="Vertices of each instance."),
+    sample: int = typer.Option(
+        4, "--sample", help="How many instances (the first seeds) get a specialist per model."
+    ),
+    reward_signal: str | None = typer.Option(
+        None,
+        "--reward-signal",
+        help="The DR patroller's reward signal (sampled or expected; default: train's).",
+    ),
+    dr_steps: int | None = typer.Option(
+        None, "--dr-steps", help="Env steps of each DR run (default: train --attacker dr's)."
+    ),
+    steps: int | None = typer.Option(
+        None, "--specialist-steps", help="Env steps of each specialist (default 4M)."
+    ),
+    episodes: int | None = typer.Option(None, "--episodes", help="Games per cell (default 5000)."),
+    seed: int = typer.Option(0, "--seed", help="Seed of training and evaluation."),
+    quick: bool = typer.Option(False, "--quick", help="A tiny budget: a smoke test."),
+    progress: bool = typer.Option(True, "--progress/--no-progress", help="Show progress bars."),
+    progress_every: float = typer.Option(30.0, "--progress-every", help=PROGRESS_EVERY_HELP),
+    watchdog: float | None = typer.Option(None, "--watchdog", help=WATCHDOG_HELP),
+) -> None:
+    """The recommended DR patroller (train --attacker dr) on generated instances no default
+    was chosen on, against the six models, beside MI-P; each column normalized by a
+    specialist on a sample of the instances. Writes robustness.csv, mip.csv,
+    specialists.csv, robustness_normalized.csv, robustness.md and summary.json; running it
+    again resumes."""
+    for value, name in (
+        (dr_steps, "--dr-steps"),
+        (steps, "--specialist-steps"),
+        (episodes, "--episodes"),
+    ):
+        if value is not None:
+            check_positive(value, name)
+    if vertices < 2:
+        raise PatrolError(f"--vertices: must be >= 2, got {vertices}")
+    if sample < 0:
+        raise PatrolError(f"--sample: must be >= 0, got {sample}")
+    settings = {}
+    if reward_signal is not None:
+        from patrolrl.choices import REWARD_SIGNALS, check_choice
+
+        settings["reward_signal"] = check_choice(reward_signal, REWARD_SIGNALS, "--reward-signal")
+    seeds = parse_seeds(instance_seeds)
+    lines = text_progress(progress, progress_every)
+    watch(watchdog)  # a restart reruns the same command, which resumes
+    from patrolrl.experiments.robustness import reproduce_robustness
+
+    try:
+        with lines:
+            record = reproduce_robustness(
+                out,
+                seeds,
+                vertices,
+                sample=sample,
+                settings=settings,
+                quick=quick,
+                seed=seed,
+                dr_steps=dr_steps,
+                specialist_steps=steps,
+                episodes=episodes,
+                show_progress=progress,
+                command=command_line(),
+            )
+    except KeyboardInterrupt:
+        raise interrupted() from None
+    typer.echo((out / "robustness.md").read_text())
+    stderr(f"wrote {out} in {record['wall_seconds']:.0f} s")

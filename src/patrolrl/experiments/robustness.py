@@ -1,0 +1,164 @@
+"""The recommended DR patroller on instances no default was chosen on (``patrolrl reproduce
+robustness``): one DR run per generated instance at the default budget, against the six
+models, beside MI-P, with each column normalized by a specialist on a sample of the
+instances.
+
+A specialist is :func:`.generalization.specialist_config`'s (the last-capture block and a
+belief that knows its model's rule). The summary gives, over the sampled instances, each
+instance's smallest normalized column, their median, and the columns under
+:data:`FLOOR` of their specialist. Its stages run on :mod:`.stages`: a rerun skips the
+trainings and evaluations already done and resumes an interrupted training.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from patrolrl.experiments.generalization import MIN_CEILING, specialist_config
+from patrolrl.experiments.stages import Stages, base_config, cached_cells, make_budget, train_single
+from patrolrl.experiments.tables import MODELS, table_csv, table_md
+from patrolrl.fileio import atomic_write_text
+from patrolrl.instances import generate_instance
+from patrolrl.training.config import DR_DEFAULTS
+
+DEFAULT_SEEDS = tuple(range(100, 120))  # no default of this project was chosen on these
+SAMPLE = 4  # instances (the first of the seeds) whose columns get specialists
+FLOOR = 0.1  # the issue's bar: no column under this share of its specialist
+
+
+def dr_settings(settings: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The recommended DR patroller's settings (``patrolrl train --attacker dr``), with
+    ``settings`` over them."""
+    return {"attacker": "dr", **DR_DEFAULTS, **(settings or {})}
+
+
+def _summary(normalized: dict[str, list[float]]) -> dict[str, Any]:
+    """Per instance, its smallest normalized column; their median and minimum; the columns
+    under FLOOR."""
+    mins = {name: float(np.nanmin(row)) for name, row in normalized.items()}
+    below = [
+        f"{name}/{col}"
+        for name, row in normalized.items()
+        for col, v in zip(MODELS, row, strict=True)
+        if np.isfinite(v) and v < FLOOR
+    ]
+    return {
+        "min normalized": mins,
+        "median min normalized": float(np.median(list(mins.values()))) if mins else float("nan"),
+        "worst": float(min(mins.values())) if mins else float("nan"),
+        f"columns under {FLOOR:g}": below,
+    }
+
+
+def reproduce_robustness(
+    out: str | Path,
+    seeds: Sequence[int] = DEFAULT_SEEDS,
+    vertices: int = 10,
+    sample: int = SAMPLE,
+    settings: dict[str, Any] | None = None,
+    quick: bool = False,
+    seed: int = 0,
+    dr_steps: int | None = None,
+    specialist_steps: int | None = None,
+    episodes: int | None = None,
+    show_progress: bool = True,
+    command: str | None = None,
+) -> dict[str, Any]:
+    """Train and evaluate; write ``robustness.csv`` (the DR patroller's mean return, one row
+    per instance), ``mip.csv``, ``specialists.csv`` and ``robustness_normalized.csv`` (the
+    sampled instances), ``robustness.md`` and ``summary.json``; returns the ``run.json``
+    record. ``dr_steps`` defaults to the DR patroller's own default budget."""
+    out = Path(out)
+    budget = make_budget(quick, specialist_steps, dr_steps, episodes)
+    base = base_config(quick, seed, None)
+    dr = base.replace(**dr_settings(settings))
+    if dr_steps is None and not quick:
+        budget["dr_steps"] = dr.total_steps
+    dr = dr.replace(total_steps=budget["dr_steps"])
+    runner = Stages(command)
+    instances = {s: generate_instance(vertices, s) for s in seeds}
+    sampled = list(seeds)[:sample]
+    for s, inst in instances.items():
+        with runner.stage("train_dr"):
+            train_single(dr, inst, out / "runs" / inst.name, show_progress, runner.command)
+    for s in sampled:
+        for m in MODELS:
+            cfg = specialist_config(base, m, budget["specialist_steps"])
+            run_dir = out / "specialists" / instances[s].name / m
+            with runner.stage("train_specialists"):
+                train_single(cfg, instances[s], run_dir, show_progress, runner.command)
+
+    def cells(name: str, run_dir: Path | None, s: int, models: Sequence[str]) -> list[dict]:
+        path = out / "cells" / instances[s].name / f"{name}.json"
+        inst = instances[s]
+        return cached_cells(
+            path, run_dir, inst, base, budget["episodes"], seed, show_progress, models, MODELS
+        )
+
+    means: dict[str, dict[str, list[float]]] = {"DR": {}, "MI-P": {}, "specialist": {}}
+    errs: dict[str, dict[str, list[float]]] = {"DR": {}, "MI-P": {}, "specialist": {}}
+    with runner.stage("evaluate"):
+        for s, inst in instances.items():
+            for row, run_dir in (("DR", out / "runs" / inst.name), ("MI-P", None)):
+                got = cells(row, run_dir, s, MODELS)
+                means[row][inst.name] = [c["mean_return"] for c in got]
+                errs[row][inst.name] = [c["stderr"] for c in got]
+        for s in sampled:
+            name = instances[s].name
+            got = [
+                cells(f"specialist-{m}", out / "specialists" / name / m, s, [m])[0]
+                for m in MODELS
+            ]
+            means["specialist"][name] = [c["mean_return"] for c in got]
+            errs["specialist"][name] = [c["stderr"] for c in got]
+    normalized = {}
+    for name, ceiling in means["specialist"].items():
+        best = np.where(np.asarray(ceiling) >= MIN_CEILING, np.asarray(ceiling), np.nan)
+        normalized[name] = (np.asarray(means["DR"][name]) / best).tolist()
+    for stem, table in (("robustness", means["DR"]), ("mip", means["MI-P"])):
+        atomic_write_text(out / f"{stem}.csv", table_csv(table))
+    atomic_write_text(out / "specialists.csv", table_csv(means["specialist"]))
+    atomic_write_text(out / "robustness_normalized.csv", table_csv(normalized))
+    summary = _summary(normalized)
+    raw_min = {n: float(min(r)) for n, r in means["DR"].items()}
+    summary["instances"] = len(instances)
+    summary["DR mean over the six, per instance"] = {
+        n: float(np.mean(r)) for n, r in means["DR"].items()
+    }
+    summary["DR min over the six, per instance"] = raw_min
+    atomic_write_text(out / "summary.json", json.dumps(summary, indent=1) + "\n")
+    md = [
+        f"# The DR patroller on {len(instances)} new instances ({vertices} vertices, seeds "
+        f"{', '.join(map(str, seeds))}): mean return over {budget['episodes']} games",
+        "",
+        table_md(means["DR"], errs["DR"]),
+        "",
+        "## MI-P",
+        "",
+        table_md(means["MI-P"], errs["MI-P"]),
+        "",
+        f"## Specialists on {len(sampled)} of them",
+        "",
+        table_md(means["specialist"], errs["specialist"]),
+        "",
+        "## The DR patroller normalized by the specialists",
+        "",
+        table_md(normalized, digits=2),
+        "",
+        f"Median of each instance's smallest normalized column: "
+        f"{summary['median min normalized']:.2f}; worst: {summary['worst']:.2f}; columns under "
+        f"{FLOOR:g}: {', '.join(summary[f'columns under {FLOOR:g}']) or 'none'}.",
+    ]
+    atomic_write_text(out / "robustness.md", "\n".join(md) + "\n")
+    return runner.record(
+        out,
+        seeds=list(seeds),
+        sampled=sampled,
+        budget=budget,
+        dr_config=dr.to_dict(),
+    )
