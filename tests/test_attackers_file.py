@@ -13,7 +13,7 @@ from patrolrl.game import attacker_names, unregister_attacker
 from patrolrl.game.attackers import load_attacker_file
 
 ROOT = Path(__file__).resolve().parents[1]
-USERS = '''
+USERS = """
 from patrolrl.game import argmax_allowed, register_attacker
 
 @register_attacker("LVA", "Least Value: the least valuable vertex")
@@ -23,7 +23,7 @@ def least_value(view):
 @register_attacker("FAR", "the vertex farthest from the patroller, the slowest to reach")
 def farthest(view):
     return argmax_allowed(view.dist - view.attack_times, view.allowed)
-'''
+"""
 
 
 @pytest.fixture

@@ -111,7 +111,7 @@ def test_a_distilled_run_trains_and_logs_the_term(specialists, tmp_path):
 
 def test_distill_when_belief_needs_the_belief_block():
     with pytest.raises(PatrolError, match="needs the belief block"):
-        TrainConfig(teachers=("x",), distill_when="belief").validate()
+        TrainConfig(teachers=("x",), distill_when="belief", belief=False).validate()
     with pytest.raises(PatrolError, match="distill_when"):
         TrainConfig(distill_when="sometimes").validate()
     assert make_params(generate_instance(4, 0)).observation_size == 9
@@ -123,7 +123,7 @@ def test_distill_when_belief_needs_the_belief_block():
         ([], True, True, "balanced"),  # the recommended DR variant: --attacker dr's default
         (["--attacker", "dr", "--no-belief"], False, True, "balanced"),
         (["--attacker", "dr", "--dr-mode", "uniform"], True, True, "uniform"),
-        (["--attacker", "MIA"], False, False, "uniform"),
+        (["--attacker", "MIA"], True, True, "balanced"),  # TrainConfig()'s, for any attacker
         (["--preset", "paper"], False, False, "uniform"),
     ],
 )
@@ -153,3 +153,6 @@ def test_train_defaults_for_dr(tmp_path, capsys, monkeypatch, flags, belief, las
     assert code == 0, err
     cfg = seen["cfg"]
     assert (cfg.belief, cfg.last_capture, cfg.dr_mode) == (belief, last_capture, dr_mode)
+    if not flags:  # the command's defaults are TrainConfig's: the recommended DR patroller
+        assert cfg == TrainConfig().replace(total_steps=cfg.total_steps)
+        assert cfg.total_steps >= TrainConfig().total_steps == 8_000_000

@@ -65,7 +65,7 @@ def test_capture_odds_match_the_captures_on_average():
 
 def test_expected_reward_needs_the_belief():
     with pytest.raises(PatrolError, match="reward_signal 'expected' needs the belief"):
-        TrainConfig(reward_signal="expected").validate()
+        TrainConfig(reward_signal="expected", belief=False).validate()
     with pytest.raises(PatrolError, match="reward_signal: unknown value"):
         TrainConfig(reward_signal="dense", belief=True).validate()
 

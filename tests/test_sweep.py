@@ -227,6 +227,7 @@ def test_a_paused_trial_goes_on_from_another_runs_snapshot_under_new_settings(tm
 @pytest.mark.slow
 def test_a_2x2_grid_on_a_local_ray_and_its_resume(tmp_path, capsys):
     import ray.tune  # noqa: F401  (the dev extra brings it)
+
     spec = tmp_path / "sweep.yaml"
     spec.write_text(
         "base:\n"

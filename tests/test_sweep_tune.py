@@ -107,6 +107,7 @@ def test_a_sweep_with_its_progress_bar_in_a_terminal(tmp_path):
 @pytest.mark.slow
 def test_an_optuna_search(tmp_path, capsys):
     import optuna  # noqa: F401  (the dev extra brings it)
+
     spec = _yaml(
         tmp_path / "s.yaml",
         "search: optuna\nrandom:\n  samples: 2\n  lr: {loguniform: [0.0001, 0.01]}\n"

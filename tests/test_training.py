@@ -106,7 +106,7 @@ def test_sampling_weights_balance_steps():
     # Games against MVA are 100 times longer, so they are drawn 100 times less often.
     assert w[0] / w[4] == pytest.approx(100.0) and w.sum() == pytest.approx(1.0)
     assert np.all(w[[1, 2, 3, 5]] == 0)
-    uniform = DRSetting.from_config(TrainConfig(attacker="MIA,MVA"))
+    uniform = DRSetting.from_config(TrainConfig(attacker="MIA,MVA", dr_mode="uniform"))
     np.testing.assert_allclose(sampling_weights(uniform, stats), [0.5, 0, 0, 0, 0.5, 0])
     adaptive = DRSetting.from_config(
         TrainConfig(attacker="MIA,MVA", dr_mode="adaptive", adaptive_floor=0.0)

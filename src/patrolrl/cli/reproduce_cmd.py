@@ -1,5 +1,5 @@
-"""`patrolrl reproduce table1|ablation|dr-ablation|generalization|robustness`: the paper's experiments and
-the project's own, one command each."""
+"""`patrolrl reproduce table1|ablation|dr-ablation|generalization|robustness`: the paper's
+experiments and the project's own, one command each."""
 
 from __future__ import annotations
 

@@ -9,7 +9,6 @@ from typing import Any
 import typer
 
 from patrolrl import choices
-from patrolrl.choices import split_attackers
 from patrolrl.cli.common import (
     ATTACKER_MODELS,
     DEADLINES_HELP,
@@ -29,7 +28,6 @@ from patrolrl.cli.common import (
 )
 from patrolrl.errors import PatrolError
 from patrolrl.training.config import (  # no JAX: the settings' defaults and the file reader
-    DR_DEFAULTS,
     PRESETS,
     load_config_file,
     reference_from_table,
@@ -87,7 +85,8 @@ def train(
         None,
         "--steps",
         help="Total environment steps, rounded up to a whole number of updates "
-        "(num_envs x num_steps each).",
+        "(num_envs x num_steps each). Default 8M: what the recommended DR patroller needs on "
+        "a 10-vertex instance (about 3-5 minutes on 2 cores).",
     ),
     seed: int | None = typer.Option(None, "--seed", help="Training seed."),
     out: Path | None = typer.Option(None, "--out", help="Run directory to create."),
@@ -109,8 +108,7 @@ def train(
     last_capture: bool | None = typer.Option(
         None,
         "--last-capture/--no-last-capture",
-        help="The last-capture block in the state (SPEC 4); on by default for DR (dr, a list "
-        "of models, family).",
+        help="The last-capture block in the state (SPEC 4); on by default (--preset paper: off).",
     ),
     mean_idleness: bool | None = typer.Option(
         None, "--mean-idleness/--no-mean-idleness", help="The mean-idleness block (SPEC 4)."
@@ -119,8 +117,8 @@ def train(
         None,
         "--belief/--no-belief",
         help="The belief block: a Bayes filter's posterior over the known attacker models "
-        "(model-aware: it assumes the attacker is one of them); on by default for DR (dr, a "
-        "list of models, family).",
+        "(model-aware: it assumes the attacker is one of them); on by default (--preset "
+        "paper: off).",
     ),
     belief_mode: str | None = typer.Option(
         None,
@@ -306,17 +304,6 @@ def train(
 
         # The source's network and observation, unless the config file or a flag says else.
         settings = {**init_settings(init), **settings}
-    effective = spec if spec is not None else str(settings.get("attacker", "dr"))
-    # DR over several models: dr, all, family, a union (dr+family) or a list (--attackers)
-    randomized = (
-        effective.lower() in ("dr", "all", "family")
-        or "+" in effective
-        or len(split_attackers(effective)) > 1
-    )
-    if preset == "default" and randomized:
-        # The recommended DR variant (docs/dr.md), unless the config file or a flag says else:
-        # for DR over the six, a list of models, the family (family) and both (dr+family).
-        settings = {**DR_DEFAULTS, **settings}
     cfg = round_up_steps(resolve_config(preset, settings, **overrides), steps)
     if instances is not None:
         from patrolrl.instances.sets import parse_instance_set

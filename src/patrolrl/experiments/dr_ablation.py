@@ -28,7 +28,7 @@ from patrolrl.experiments.stages import QUICK_CONFIG, Stages, cached_cells, trai
 from patrolrl.experiments.tables import MODELS
 from patrolrl.fileio import atomic_write_csv, atomic_write_text
 from patrolrl.instances import Instance, generate_instance
-from patrolrl.training.config import DR_DEFAULTS, TrainConfig
+from patrolrl.training.config import DR_DEFAULTS, PAPER_SETTINGS, TrainConfig
 from patrolrl.training.group import train_group
 
 _BALANCED = {"dr_mode": "balanced", "per_model_advantages": True}
@@ -95,7 +95,7 @@ class AblationConfig:
             )
 
     def base(self) -> TrainConfig:
-        cfg = TrainConfig()
+        cfg = TrainConfig(**PAPER_SETTINGS)  # each variant's settings go over the paper's
         return cfg.replace(**QUICK_CONFIG) if self.quick else cfg
 
 

@@ -28,7 +28,7 @@ from patrolrl.experiments.tables import MODELS
 from patrolrl.fileio import atomic_write_csv, atomic_write_text
 from patrolrl.instances import Instance
 from patrolrl.instances.sets import parse_instance_set
-from patrolrl.training.config import DR_DEFAULTS, TrainConfig
+from patrolrl.training.config import PAPER_SETTINGS, TrainConfig
 
 PATROLLERS = ("gnn", "mip", "mlp")
 LABELS = {"gnn": "GNN (zero-shot)", "mip": "MI-P", "mlp": "MLP (this instance)"}
@@ -57,7 +57,7 @@ class GeneralizeConfig:
         return inst.num_vertices <= self.mlp_max_vertices
 
     def network_config(self, policy: str, instances: str = "") -> TrainConfig:
-        cfg = TrainConfig(**DR_DEFAULTS).replace(
+        cfg = TrainConfig().replace(
             policy=policy,
             instances=instances,
             total_steps=self.steps,
@@ -78,7 +78,8 @@ def _evaluate(
     show_progress: bool,
 ) -> list[dict[str, Any]]:
     path = out / "cells" / f"{patroller}--{inst.name}.json"
-    config = TrainConfig() if run_dir is None else cfg.network_config(patroller)
+    # MI-P plays the paper's game (no belief to compute)
+    config = TrainConfig(**PAPER_SETTINGS) if run_dir is None else cfg.network_config(patroller)
     return cached_cells(path, run_dir, inst, config, cfg.episodes, cfg.seed, show_progress)
 
 

@@ -42,7 +42,7 @@ from patrolrl.instances import Instance
 from patrolrl.patrollers import get_patroller
 from patrolrl.patrollers.mixture import load_mixture, write_mixture
 from patrolrl.provenance import git_commit, machine_info
-from patrolrl.training.config import DR_DEFAULTS, TrainConfig
+from patrolrl.training.config import TrainConfig
 from patrolrl.training.ppo import DR_MODES, DRSetting, env_params_for
 
 
@@ -286,7 +286,7 @@ class Robust:
 
 def patroller_config(steps: int, quick: bool = False) -> TrainConfig:
     """The patrollers' training: the recommended DR settings (docs/dr.md) at ``steps``."""
-    cfg = TrainConfig().replace(**DR_DEFAULTS, total_steps=steps)
+    cfg = TrainConfig(total_steps=steps)
     if quick:
         cfg = cfg.replace(num_envs=32, num_steps=32, num_minibatches=2, update_epochs=2)
     if DR_MODES[cfg.dr_mode] == DR_MODES["regret"]:

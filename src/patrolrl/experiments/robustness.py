@@ -83,7 +83,7 @@ def reproduce_robustness(
     runner = Stages(command)
     instances = {s: generate_instance(vertices, s) for s in seeds}
     sampled = list(seeds)[:sample]
-    for s, inst in instances.items():
+    for inst in instances.values():
         with runner.stage("train_dr"):
             train_single(dr, inst, out / "runs" / inst.name, show_progress, runner.command)
     for s in sampled:
@@ -111,8 +111,7 @@ def reproduce_robustness(
         for s in sampled:
             name = instances[s].name
             got = [
-                cells(f"specialist-{m}", out / "specialists" / name / m, s, [m])[0]
-                for m in MODELS
+                cells(f"specialist-{m}", out / "specialists" / name / m, s, [m])[0] for m in MODELS
             ]
             means["specialist"][name] = [c["mean_return"] for c in got]
             errs["specialist"][name] = [c["stderr"] for c in got]

@@ -25,7 +25,7 @@ from patrolrl.fileio import atomic_write_text
 from patrolrl.instances import Instance
 from patrolrl.patrollers import get_patroller, max_idleness_patroller
 from patrolrl.provenance import git_commit, machine_info
-from patrolrl.training.config import TrainConfig
+from patrolrl.training.config import PAPER_SETTINGS, TrainConfig
 from patrolrl.training.factories import game_params
 from patrolrl.training.policy import POLICY, check_same_run
 
@@ -97,7 +97,7 @@ def make_budget(
 
 
 def base_config(quick: bool, seed: int, base: TrainConfig | None) -> TrainConfig:
-    cfg = base or TrainConfig()
+    cfg = base or TrainConfig(**PAPER_SETTINGS)  # the experiments start from the paper's
     cfg = cfg.replace(seed=seed)
     return cfg.replace(**QUICK_CONFIG) if quick else cfg
 

@@ -34,7 +34,7 @@ from patrolrl.errors import PatrolError
 from patrolrl.fileio import atomic_write_text
 from patrolrl.game.attackers import attacker_names
 from patrolrl.instances import Instance, check_deadline_mode, generate_instance, load_instance
-from patrolrl.training.config import DR_DEFAULTS, TrainConfig
+from patrolrl.training.config import TrainConfig
 
 INSTANCE_KEYS = {"vertices", "instance_seed", "instance", "deadlines", "topology"}
 ALIASES = {"steps": "total_steps"}
@@ -132,8 +132,6 @@ def trial_config(sweep: Sweep, trial: Trial, source: str = "sweep") -> tuple[Tra
     merged = {**sweep.base, **trial.settings}
     settings = {ALIASES.get(k, k): v for k, v in merged.items() if k not in INSTANCE_KEYS}
     instance = {k: v for k, v in merged.items() if k in INSTANCE_KEYS}
-    if str(settings.get("attacker", "dr")).lower() in ("dr", "all"):
-        settings = {**DR_DEFAULTS, **settings}  # as `patrolrl train --attacker dr` does
     settings["seed"] = trial.seed
     return TrainConfig.from_dict(settings, source=f"{source}: {trial.group}"), instance
 

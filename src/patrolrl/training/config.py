@@ -33,7 +33,9 @@ Schedule = Literal["linear", "exponential", "constant"]
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """Settings of a PPO training run.
+    """Settings of a PPO training run. The defaults are the recommended DR patroller
+    (``patrolrl train`` at its defaults: docs/dr.md); :data:`PAPER_SETTINGS` over them give
+    the paper's.
 
     Game: ``models`` are the attacker models the game holds (by default every registered
     model, named in ``config.json`` when the run starts: see :meth:`with_models`); the belief
@@ -50,15 +52,13 @@ class TrainConfig:
       a ``table1.csv``) or, without it, the best return seen against that model so far.
       ``adaptive_temperature`` and ``adaptive_floor`` set the tilt and the floor.
 
-    ``per_model_advantages`` normalizes advantages within each model's samples.
+    ``per_model_advantages`` normalizes advantages within each model's samples. Observation:
+    ``last_capture``, ``mean_idleness`` (SPEC section 4) and ``belief`` (a model-aware Bayes
+    filter over the attacker models) add blocks to the paper's state.
 
-    Observation: ``last_capture``, ``mean_idleness`` (SPEC section 4) and ``belief`` (a
-    model-aware Bayes filter over the attacker models) add blocks to the paper's state.
-
-    Instances: ``instances`` (``patrolrl train --instances``) trains across a set of
-    instances (:mod:`patrolrl.instances.sets`), each game drawing its own; instances of
-    several sizes need the graph network (``policy="gnn"``). ``init`` starts the networks
-    from another run's policy, for fine-tuning.
+    Instances: ``instances`` (``train --instances``) trains across a set of instances
+    (:mod:`patrolrl.instances.sets`), each game drawing its own; several sizes need the
+    graph network (``policy="gnn"``). ``init`` starts from another run's policy.
 
     Distillation: ``teachers`` names specialist runs (or a folder of them); the student then
     also minimizes ``distill_coef`` times the KL from the teacher of each game's model,
@@ -71,25 +71,24 @@ class TrainConfig:
     models: tuple[str, ...] = ()
     attacker: str = "dr"
     attacker_weights: tuple[float, ...] | None = None
-    dr_mode: DRMode = "uniform"
-    per_model_advantages: bool = False
+    dr_mode: DRMode = "balanced"
+    per_model_advantages: bool = True
     adaptive_temperature: float = 1.0
     adaptive_floor: float = 0.05
     dr_reference: tuple[float, ...] | None = None
     horizon: int = 1000
     capture_reward: float = 5.0
     failure_penalty: float = 0.0
-    # sampled: the learner is paid the captures that happen; expected: capture_reward times
-    # the belief's chance that the arrival captures (game.belief.capture_odds), which needs
-    # the belief. Returns, metrics and evaluation always count the captures that happen.
+    # what the learner is paid: the captures (sampled) or the belief's expected capture
+    # (expected: game.belief.capture_odds); returns and evaluation count the captures
     reward_signal: str = "sampled"
     include_time: bool = True
     include_history: bool = True
     include_idleness: bool = True
     one_hot_history: bool = False
-    last_capture: bool = False
+    last_capture: bool = True
     mean_idleness: bool = False
-    belief: bool = False
+    belief: bool = True
     # the belief's hypotheses and block: models (the known models; A + K) or particles (a
     # bank that does not assume them, game.belief; 3K + 2), with this many family members
     belief_mode: str = "models"
@@ -103,7 +102,7 @@ class TrainConfig:
     distill_coef: float = 1.0
     distill_when: str = "after-first-capture"
     # PPO
-    total_steps: int = 2_000_000
+    total_steps: int = 8_000_000  # what the recommended DR patroller needs (docs/dr.md)
     num_envs: int = 256
     num_steps: int = 64
     update_epochs: int = 4
@@ -313,14 +312,18 @@ class TrainConfig:
             raise PatrolError(f"{source}: {exc}") from None
 
 
-# What `patrolrl train --attacker dr` uses unless told otherwise (the default preset only):
-# the best DR variant of docs/dr.md, which never sees the model.
-DR_DEFAULTS: dict[str, Any] = {
-    "dr_mode": "balanced",
-    "per_model_advantages": True,
-    "last_capture": True,
-    "belief": True,
+# The paper's DR patroller (uniform DR on the paper's state): TrainConfig's defaults before
+# they became the recommended patroller's. The experiments start from it (stages.base_config),
+# and it fills what an older run's config.json lacks (training.policy.read_run).
+PAPER_SETTINGS: dict[str, Any] = {
+    "dr_mode": "uniform",
+    "per_model_advantages": False,
+    "last_capture": False,
+    "belief": False,
 }
+# The recommended DR settings that differ from the paper's: TrainConfig's own defaults
+# (docs/dr.md), for callers that start from the paper's settings.
+DR_DEFAULTS: dict[str, Any] = {k: getattr(TrainConfig(), k) for k in PAPER_SETTINGS}
 
 PRESETS: dict[str, dict[str, Any]] = {
     # Tuned on this project's 2-core machine: see docs/training.md.
@@ -337,6 +340,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "update_epochs": 10,
         "ent_coef": 0.0,
         "normalize_reward": False,
+        **PAPER_SETTINGS,
     },
 }
 
@@ -354,7 +358,7 @@ def load_config_file(path: str | Path) -> dict[str, Any]:
     if not isinstance(data, dict):
         raise PatrolError(f"--config: {path}: expected a JSON object of settings")
     if isinstance(data.get("config"), dict):  # a run's config.json: its settings
-        data = dict(data["config"])
+        data = {**PAPER_SETTINGS, **data["config"]}  # (an older run's lack the new defaults)
     data.pop("instance", None)
     return data
 

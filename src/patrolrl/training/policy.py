@@ -23,7 +23,7 @@ from patrolrl.game.attackers import SPEC_MODELS, attacker_names
 from patrolrl.game.types import EnvParams
 from patrolrl.instances import Instance, load_instance_json
 from patrolrl.training.checkpoint import CHECKPOINT, load_tree
-from patrolrl.training.config import TrainConfig
+from patrolrl.training.config import PAPER_SETTINGS, TrainConfig
 from patrolrl.training.curriculum import DRSetting
 from patrolrl.training.distill import Teachers
 from patrolrl.training.factories import env_params_for, policy_logits
@@ -64,7 +64,9 @@ def read_run(run_dir: str | Path) -> tuple[TrainConfig, Instance]:
         data = json.loads(cfg_path.read_text())
     except json.JSONDecodeError as exc:
         raise PatrolError(f"{cfg_path}: not valid JSON ({exc.msg})") from None
-    settings = dict(data.get("config", {}))
+    # Runs saved before TrainConfig's defaults became the recommended DR patroller's had the
+    # paper's: a setting such a run does not name is the paper's.
+    settings = {**PAPER_SETTINGS, **data.get("config", {})}
     # Runs saved before the config named its models played the six of SPEC section 3.
     if not settings.get("models"):
         settings["models"] = list(SPEC_MODELS)
