@@ -83,38 +83,41 @@ def reproduce_robustness(
     runner = Stages(command)
     instances = {s: generate_instance(vertices, s) for s in seeds}
     sampled = list(seeds)[:sample]
-    for inst in instances.values():
+    means: dict[str, dict[str, list[float]]] = {"DR": {}, "MI-P": {}, "specialist": {}}
+    errs: dict[str, dict[str, list[float]]] = {"DR": {}, "MI-P": {}, "specialist": {}}
+
+    def play(row: str, name: str, run_dir: Path | None, s: int, models: Sequence[str]) -> None:
+        """Evaluate (or read back) one row of cells of instance ``s``."""
+        got = cached_cells(
+            out / "cells" / instances[s].name / f"{name}.json",
+            run_dir,
+            instances[s],
+            base,
+            budget["episodes"],
+            seed,
+            show_progress,
+            models,
+            MODELS,
+        )
+        means[row].setdefault(instances[s].name, []).extend(c["mean_return"] for c in got)
+        errs[row].setdefault(instances[s].name, []).extend(c["stderr"] for c in got)
+
+    # Each instance's DR run and its cells first, so that an interrupted run has whole rows.
+    for s, inst in instances.items():
+        run_dir = out / "runs" / inst.name
         with runner.stage("train_dr"):
-            train_single(dr, inst, out / "runs" / inst.name, show_progress, runner.command)
+            train_single(dr, inst, run_dir, show_progress, runner.command)
+        with runner.stage("evaluate"):
+            play("DR", "DR", run_dir, s, MODELS)
+            play("MI-P", "MI-P", None, s, MODELS)
     for s in sampled:
         for m in MODELS:
             cfg = specialist_config(base, m, budget["specialist_steps"])
             run_dir = out / "specialists" / instances[s].name / m
             with runner.stage("train_specialists"):
                 train_single(cfg, instances[s], run_dir, show_progress, runner.command)
-
-    def cells(name: str, run_dir: Path | None, s: int, models: Sequence[str]) -> list[dict]:
-        path = out / "cells" / instances[s].name / f"{name}.json"
-        inst = instances[s]
-        return cached_cells(
-            path, run_dir, inst, base, budget["episodes"], seed, show_progress, models, MODELS
-        )
-
-    means: dict[str, dict[str, list[float]]] = {"DR": {}, "MI-P": {}, "specialist": {}}
-    errs: dict[str, dict[str, list[float]]] = {"DR": {}, "MI-P": {}, "specialist": {}}
-    with runner.stage("evaluate"):
-        for s, inst in instances.items():
-            for row, run_dir in (("DR", out / "runs" / inst.name), ("MI-P", None)):
-                got = cells(row, run_dir, s, MODELS)
-                means[row][inst.name] = [c["mean_return"] for c in got]
-                errs[row][inst.name] = [c["stderr"] for c in got]
-        for s in sampled:
-            name = instances[s].name
-            got = [
-                cells(f"specialist-{m}", out / "specialists" / name / m, s, [m])[0] for m in MODELS
-            ]
-            means["specialist"][name] = [c["mean_return"] for c in got]
-            errs["specialist"][name] = [c["stderr"] for c in got]
+            with runner.stage("evaluate"):
+                play("specialist", f"specialist-{m}", run_dir, s, [m])
     normalized = {}
     for name, ceiling in means["specialist"].items():
         best = np.where(np.asarray(ceiling) >= MIN_CEILING, np.asarray(ceiling), np.nan)
