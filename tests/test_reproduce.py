@@ -92,6 +92,11 @@ def test_ablation_quick_end_to_end(tmp_path):
     # A second call finds the trainings done and only re-evaluates.
     again = reproduce_ablation(tmp_path, vertices=5, quick=True, episodes=20, show_progress=False)
     assert again["stage_seconds"]["train_full"] < run["stage_seconds"]["train_full"]
+    # run.json keeps the first call's time beside the second's, added up
+    assert again["invocations"] == 2
+    assert again["all_runs_wall_seconds"] == pytest.approx(
+        run["wall_seconds"] + again["wall_seconds"]
+    )
     with open(tmp_path / "ablation.csv") as fh:
         assert list(csv.DictReader(fh)) == rows
 

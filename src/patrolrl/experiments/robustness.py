@@ -102,7 +102,8 @@ def reproduce_robustness(
         means[row].setdefault(instances[s].name, []).extend(c["mean_return"] for c in got)
         errs[row].setdefault(instances[s].name, []).extend(c["stderr"] for c in got)
 
-    # Each instance's DR run and its cells first, so that an interrupted run has whole rows.
+    # Instance by instance, the DR run and its cells, then a sampled instance's specialists:
+    # an interrupted run holds whole rows, the normalized ones first.
     for s, inst in instances.items():
         run_dir = out / "runs" / inst.name
         with runner.stage("train_dr"):
@@ -110,14 +111,13 @@ def reproduce_robustness(
         with runner.stage("evaluate"):
             play("DR", "DR", run_dir, s, MODELS)
             play("MI-P", "MI-P", None, s, MODELS)
-    for s in sampled:
-        for m in MODELS:
+        for m in MODELS if s in sampled else ():
             cfg = specialist_config(base, m, budget["specialist_steps"])
-            run_dir = out / "specialists" / instances[s].name / m
+            spec_dir = out / "specialists" / inst.name / m
             with runner.stage("train_specialists"):
-                train_single(cfg, instances[s], run_dir, show_progress, runner.command)
+                train_single(cfg, inst, spec_dir, show_progress, runner.command)
             with runner.stage("evaluate"):
-                play("specialist", f"specialist-{m}", run_dir, s, [m])
+                play("specialist", f"specialist-{m}", spec_dir, s, [m])
     normalized = {}
     for name, ceiling in means["specialist"].items():
         best = np.where(np.asarray(ceiling) >= MIN_CEILING, np.asarray(ceiling), np.nan)

@@ -46,7 +46,19 @@ class Stages:
             self.seconds[name] = self.seconds.get(name, 0.0) + time.perf_counter() - t0
 
     def record(self, out: Path, **fields: Any) -> dict[str, Any]:
-        """Write ``out/run.json``: command, commit, ``fields``, machine and stage times."""
+        """Write ``out/run.json``: command, commit, ``fields``, machine and this invocation's
+        stage times; ``all_runs_stage_seconds`` adds them up over every invocation that wrote
+        there (an interrupted run and its resumes, or a rerun that found its work cached)."""
+        total = dict(self.seconds)
+        invocations = 1
+        try:
+            earlier = json.loads((out / "run.json").read_text())
+            past = earlier.get("all_runs_stage_seconds", earlier.get("stage_seconds", {}))
+            for name, value in past.items():
+                total[name] = total.get(name, 0.0) + float(value)
+            invocations += int(earlier.get("invocations", 1))
+        except (OSError, ValueError, TypeError, AttributeError):
+            pass  # none yet, or unreadable: this invocation's alone
         run = {
             "command": self.command,
             "commit": git_commit(),
@@ -54,6 +66,9 @@ class Stages:
             "machine": machine_info(),
             "stage_seconds": dict(self.seconds),
             "wall_seconds": sum(self.seconds.values()),
+            "all_runs_stage_seconds": total,
+            "all_runs_wall_seconds": sum(total.values()),
+            "invocations": invocations,
         }
         atomic_write_text(out / "run.json", json.dumps(run, indent=1) + "\n")
         return run
