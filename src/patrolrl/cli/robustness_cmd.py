@@ -33,6 +33,9 @@ def robustness(
     sample: int = typer.Option(
         4, "--sample", help="How many instances (the first seeds) get a specialist per model."
     ),
+    dr_mode: str | None = typer.Option(
+        None, "--dr-mode", help="The DR patroller's --dr-mode (default: train's)."
+    ),
     reward_signal: str | None = typer.Option(
         None,
         "--reward-signal",
@@ -67,10 +70,12 @@ def robustness(
         raise PatrolError(f"--vertices: must be >= 2, got {vertices}")
     if sample < 0:
         raise PatrolError(f"--sample: must be >= 0, got {sample}")
-    settings = {}
-    if reward_signal is not None:
-        from patrolrl.choices import REWARD_SIGNALS, check_choice
+    from patrolrl.choices import DR_MODES, REWARD_SIGNALS, check_choice
 
+    settings = {}
+    if dr_mode is not None:
+        settings["dr_mode"] = check_choice(dr_mode, DR_MODES, "--dr-mode")
+    if reward_signal is not None:
         settings["reward_signal"] = check_choice(reward_signal, REWARD_SIGNALS, "--reward-signal")
     seeds = parse_seeds(instance_seeds)
     lines = text_progress(progress, progress_every)

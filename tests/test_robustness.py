@@ -1,0 +1,91 @@
+"""`patrolrl reproduce robustness`: the DR patroller on new instances, MI-P beside it,
+specialists on a sample, the normalized summary, and a rerun that resumes."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+
+import pytest
+
+from patrolrl.cli.common import parse_seeds
+from patrolrl.cli.main import main
+from patrolrl.errors import PatrolError
+from patrolrl.experiments.generalization import MIN_CEILING
+from patrolrl.experiments.robustness import FLOOR, _summary
+
+
+def _table(path):
+    with open(path) as f:
+        return {r["patroller"]: r for r in csv.DictReader(f)}
+
+
+def test_seeds_take_ranges_and_say_what_is_wrong():
+    assert parse_seeds("100-103,7") == [100, 101, 102, 103, 7]
+    assert parse_seeds("-1,2") == [-1, 2]
+    for bad, needle in (("a", "expected integers"), ("1,1", "distinct"), ("", "distinct")):
+        with pytest.raises(PatrolError, match=needle):
+            parse_seeds(bad)
+
+
+def test_summary_by_hand():
+    rows = {"a": [1.0, 0.5, 0.05, 1, 1, 1], "b": [0.2, 0.4, math.nan, 1, 1, 1]}
+    s = _summary(rows)
+    assert s["min normalized"] == {"a": 0.05, "b": 0.2}  # a nan column is left out
+    assert s["median min normalized"] == pytest.approx(0.125)
+    assert s["worst"] == 0.05
+    assert s[f"columns under {FLOOR:g}"] == ["a/MISA"]
+
+
+def test_robustness_bad_input_is_one_line(tmp_path, capsys):
+    for argv, needle in (
+        (["--instance-seeds", "x"], "--instance-seeds"),
+        (["--sample", "-1"], "--sample"),
+        (["--vertices", "1"], "--vertices"),
+        (["--reward-signal", "dense"], "--reward-signal"),
+        (["--dr-mode", "greedy"], "--dr-mode"),
+        (["--episodes", "0"], "--episodes"),
+    ):
+        code = main(["reproduce", "robustness", "--out", str(tmp_path / "o"), *argv])
+        err = capsys.readouterr().err
+        assert code != 0 and needle in err and "Traceback" not in err
+        assert len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "o").exists()  # nothing was written
+
+
+@pytest.mark.slow
+def test_robustness_quick_normalizes_the_sample_and_resumes(tmp_path, capsys):
+    out = tmp_path / "rob"
+    argv = [
+        "reproduce", "robustness", "--out", str(out), "--quick", "--vertices", "5",
+        "--instance-seeds", "100,101", "--sample", "1", "--episodes", "32", "--no-progress",
+    ]  # fmt: skip
+    assert main(argv) == 0
+    capsys.readouterr()
+    dr, mip, spec = (_table(out / f"{n}.csv") for n in ("robustness", "mip", "specialists"))
+    names = ["delaunay-5-seed100", "delaunay-5-seed101"]
+    assert list(dr) == names and list(mip) == names and list(spec) == names[:1]
+    normalized = _table(out / "robustness_normalized.csv")
+    assert list(normalized) == names[:1]
+    for col, value in normalized[names[0]].items():
+        if col == "patroller":
+            continue
+        ceiling = float(spec[names[0]][col])
+        if ceiling < MIN_CEILING:
+            assert math.isnan(float(value))
+        else:
+            ratio = float(dr[names[0]][col]) / ceiling
+            assert float(value) == pytest.approx(ratio, rel=1e-3, abs=1e-3)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["instances"] == 2 and set(summary["DR min over the six, per instance"]) == set(
+        names
+    )
+    record = json.loads((out / "run.json").read_text())
+    assert record["sampled"] == [100] and record["dr_config"]["belief"]  # the recommended DR
+    assert (out / "specialists" / names[0] / "PA" / "policy.msgpack").exists()
+
+    assert main(argv) == 0  # everything is on disk: nothing trains or plays again
+    again = json.loads((out / "run.json").read_text())
+    assert again["stage_seconds"]["train_dr"] < 5 and again["invocations"] == 2
+    assert _table(out / "robustness.csv") == dr
