@@ -120,10 +120,10 @@ def test_distill_when_belief_needs_the_belief_block():
 @pytest.mark.parametrize(
     "flags, belief, last_capture, dr_mode",
     [
-        ([], True, True, "balanced"),  # the recommended DR variant: --attacker dr's default
-        (["--attacker", "dr", "--no-belief"], False, True, "balanced"),
+        ([], True, True, "adaptive"),  # the recommended DR variant: --attacker dr's default
+        (["--attacker", "dr", "--no-belief"], False, True, "adaptive"),
         (["--attacker", "dr", "--dr-mode", "uniform"], True, True, "uniform"),
-        (["--attacker", "MIA"], True, True, "balanced"),  # TrainConfig()'s, for any attacker
+        (["--attacker", "MIA"], True, True, "adaptive"),  # TrainConfig()'s, for any attacker
         (["--preset", "paper"], False, False, "uniform"),
     ],
 )

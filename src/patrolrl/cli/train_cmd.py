@@ -62,7 +62,8 @@ def train(
         None,
         "--dr-mode",
         help="uniform (per game, the paper's), balanced (equal steps per model), "
-        "adaptive (towards the weakest) or regret (towards the lowest return / reference).",
+        "adaptive (balanced, tilted towards the model of lowest return: the default) or "
+        "regret (towards the lowest return / reference).",
     ),
     dr_reference: Path | None = typer.Option(
         None,

@@ -62,8 +62,8 @@ DR_VARIANTS: dict[str, dict[str, Any]] = {
 
 # DR patrollers beyond the paper, each one run (docs/dr.md has the variants they were chosen
 # from). The recommended one, the DR-PPO row: PPO with the last-capture and belief blocks,
-# equal steps per model and per-model advantages (``RECOMMENDED_DR_SETTINGS``, also the
-# default of `patrolrl train --attacker dr`). The distilled one adds the six specialists as
+# adaptive weights and per-model advantages (``RECOMMENDED_DR_SETTINGS``: TrainConfig's
+# defaults, what `patrolrl train` trains). The distilled one adds the six specialists as
 # teachers after each game's first capture (``"teachers": True`` stands for them).
 RECOMMENDED_DR_SETTINGS: dict[str, Any] = DR_DEFAULTS
 

@@ -71,7 +71,7 @@ class TrainConfig:
     models: tuple[str, ...] = ()
     attacker: str = "dr"
     attacker_weights: tuple[float, ...] | None = None
-    dr_mode: DRMode = "balanced"
+    dr_mode: DRMode = "adaptive"
     per_model_advantages: bool = True
     adaptive_temperature: float = 1.0
     adaptive_floor: float = 0.05
