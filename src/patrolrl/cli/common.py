@@ -305,3 +305,21 @@ def parse_seeds(text: str, option: str = "--instance-seeds") -> list[int]:
     if not seeds or len(set(seeds)) != len(seeds):
         raise PatrolError(f"{option}: give distinct seeds, e.g. 0,1,2 or 100-119")
     return seeds
+
+
+# The options every experiment command of `patrolrl reproduce` takes alike.
+SPECIALIST_STEPS_OPTION = typer.Option(
+    None, "--specialist-steps", help="Env steps of each specialist (default 4M)."
+)
+EPISODES_OPTION = typer.Option(None, "--episodes", help="Games per cell (default 5000).")
+SEED_OPTION = typer.Option(0, "--seed", help="Seed of training and evaluation.")
+QUICK_OPTION = typer.Option(False, "--quick", help="A tiny budget: a smoke test.")
+PROGRESS_OPTION = typer.Option(True, "--progress/--no-progress", help="Show progress bars.")
+PROGRESS_EVERY_OPTION = typer.Option(30.0, "--progress-every", help=PROGRESS_EVERY_HELP)
+WATCHDOG_OPTION = typer.Option(None, "--watchdog", help=WATCHDOG_HELP)
+
+
+def report(table: Path, record: dict[str, Any]) -> None:
+    """An experiment's end: its table on stdout, where it wrote and how long it took."""
+    typer.echo(table.read_text())
+    stderr(f"wrote {table.parent} in {record['wall_seconds']:.0f} s")

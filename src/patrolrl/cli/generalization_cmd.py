@@ -9,12 +9,17 @@ from pathlib import Path
 import typer
 
 from patrolrl.cli.common import (
-    PROGRESS_EVERY_HELP,
-    WATCHDOG_HELP,
+    EPISODES_OPTION,
+    PROGRESS_EVERY_OPTION,
+    PROGRESS_OPTION,
+    QUICK_OPTION,
+    SEED_OPTION,
+    SPECIALIST_STEPS_OPTION,
+    WATCHDOG_OPTION,
     check_positive,
     command_line,
     interrupted,
-    stderr,
+    report,
     text_progress,
     watch,
 )
@@ -55,15 +60,13 @@ def generalization(
     dr_steps: int | None = typer.Option(
         None, "--dr-steps", help="Env steps of each row's run (default 24M)."
     ),
-    steps: int | None = typer.Option(
-        None, "--specialist-steps", help="Env steps of each specialist (default 4M)."
-    ),
-    episodes: int | None = typer.Option(None, "--episodes", help="Games per cell (default 5000)."),
-    seed: int = typer.Option(0, "--seed", help="Seed of training and evaluation."),
-    quick: bool = typer.Option(False, "--quick", help="A tiny budget: a smoke test."),
-    progress: bool = typer.Option(True, "--progress/--no-progress", help="Show progress bars."),
-    progress_every: float = typer.Option(30.0, "--progress-every", help=PROGRESS_EVERY_HELP),
-    watchdog: float | None = typer.Option(None, "--watchdog", help=WATCHDOG_HELP),
+    steps: int | None = SPECIALIST_STEPS_OPTION,
+    episodes: int | None = EPISODES_OPTION,
+    seed: int = SEED_OPTION,
+    quick: bool = QUICK_OPTION,
+    progress: bool = PROGRESS_OPTION,
+    progress_every: float = PROGRESS_EVERY_OPTION,
+    watchdog: float | None = WATCHDOG_OPTION,
 ) -> None:
     """Generalization: DR variants, runs of your own and MI-P against the six models and the
     suite of unseen attackers, each column normalized by a specialist trained on its attacker
@@ -105,5 +108,4 @@ def generalization(
             )
     except KeyboardInterrupt:
         raise interrupted() from None
-    typer.echo((out / "generalization.md").read_text())
-    stderr(f"wrote {out} in {record['wall_seconds']:.0f} s")
+    report(out / "generalization.md", record)

@@ -9,13 +9,18 @@ from pathlib import Path
 import typer
 
 from patrolrl.cli.common import (
-    PROGRESS_EVERY_HELP,
-    WATCHDOG_HELP,
+    EPISODES_OPTION,
+    PROGRESS_EVERY_OPTION,
+    PROGRESS_OPTION,
+    QUICK_OPTION,
+    SEED_OPTION,
+    SPECIALIST_STEPS_OPTION,
+    WATCHDOG_OPTION,
     check_positive,
     command_line,
     interrupted,
     parse_seeds,
-    stderr,
+    report,
     text_progress,
     watch,
 )
@@ -44,15 +49,13 @@ def robustness(
     dr_steps: int | None = typer.Option(
         None, "--dr-steps", help="Env steps of each DR run (default: train --attacker dr's)."
     ),
-    steps: int | None = typer.Option(
-        None, "--specialist-steps", help="Env steps of each specialist (default 4M)."
-    ),
-    episodes: int | None = typer.Option(None, "--episodes", help="Games per cell (default 5000)."),
-    seed: int = typer.Option(0, "--seed", help="Seed of training and evaluation."),
-    quick: bool = typer.Option(False, "--quick", help="A tiny budget: a smoke test."),
-    progress: bool = typer.Option(True, "--progress/--no-progress", help="Show progress bars."),
-    progress_every: float = typer.Option(30.0, "--progress-every", help=PROGRESS_EVERY_HELP),
-    watchdog: float | None = typer.Option(None, "--watchdog", help=WATCHDOG_HELP),
+    steps: int | None = SPECIALIST_STEPS_OPTION,
+    episodes: int | None = EPISODES_OPTION,
+    seed: int = SEED_OPTION,
+    quick: bool = QUICK_OPTION,
+    progress: bool = PROGRESS_OPTION,
+    progress_every: float = PROGRESS_EVERY_OPTION,
+    watchdog: float | None = WATCHDOG_OPTION,
 ) -> None:
     """The recommended DR patroller (train --attacker dr) on generated instances no default
     was chosen on, against the six models, beside MI-P; each column normalized by a
@@ -100,5 +103,4 @@ def robustness(
             )
     except KeyboardInterrupt:
         raise interrupted() from None
-    typer.echo((out / "robustness.md").read_text())
-    stderr(f"wrote {out} in {record['wall_seconds']:.0f} s")
+    report(out / "robustness.md", record)
