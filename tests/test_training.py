@@ -215,8 +215,18 @@ def test_learned_patroller_plays(tmp_path):
     assert g1 == evaluate(greedy.act, params, ["MVA"], episodes=20, seed=1, show_progress=False)
     import gymnasium as gym
 
-    env = gym.make("patrolrl/Patrol-v0", instance=inst, attacker="MVA", horizon=50)
     policy = load_policy(tmp_path / "run")
+    paper = gym.make("patrolrl/Patrol-v0", instance=inst, attacker="MVA", horizon=50)
+    with pytest.raises(PatrolError, match="make the env with obs=policy.obs"):
+        policy(paper.reset(seed=0)[0])  # the paper's state: not the run's layout
+    env = gym.make(
+        "patrolrl/Patrol-v0",
+        instance=inst,
+        attacker="MVA",
+        horizon=50,
+        obs=policy.obs,
+        backend="auto",
+    )
     obs, _ = env.reset(seed=0)
     action = policy(obs)
     assert 0 <= action < inst.num_vertices

@@ -130,12 +130,14 @@ class RecurrentPolicy:
         self._zero = jnp.zeros(p.config.memory_size)
         self.memory = self._zero
         self._start = True
+        self.obs = p.env_params.obs  # the layout it reads: make an env with obs=policy.obs
+        self._check = _obs_check(run_dir, p.env_params.observation_size)
 
     def reset(self) -> None:
         self.memory, self._start = self._zero, True
 
     def __call__(self, obs: Any) -> int:
-        obs = jnp.asarray(obs, jnp.float32)
+        obs = jnp.asarray(self._check(obs), jnp.float32)
         start = self._start or (self.reads_time and float(obs[0]) == 0.0)
         self.memory, logits = self._step(self.memory, obs, jnp.asarray(start))
         self._start = False
@@ -159,12 +161,31 @@ def load_policy(
 
     if read_run(run_dir)[0].policy == "gru":
         return RecurrentPolicy(run_dir, greedy, seed)
-    _, _, _, tree, logits_fn = _load(run_dir)
+    _, _, env_params, tree, logits_fn = _load(run_dir)
     fn = jax.jit(lambda obs: logits_fn(tree["params"], tree["obs_stats"], obs))
     rng = np.random.default_rng(seed)
+    check = _obs_check(run_dir, env_params.observation_size)
 
     def policy(obs: Any) -> int:
-        logits = np.asarray(fn(jnp.asarray(obs, jnp.float32)), dtype=np.float64)
+        logits = np.asarray(fn(jnp.asarray(check(obs), jnp.float32)), dtype=np.float64)
         return _choose(logits, greedy, rng)
 
+    policy.obs = env_params.obs  # type: ignore[attr-defined]  # make an env with obs=policy.obs
     return policy
+
+
+def _obs_check(run_dir: str | os.PathLike[str], size: int) -> Callable[[Any], np.ndarray]:
+    """A check that an observation has the length the run's policy reads, with a one-line
+    error that says how to make a matching env."""
+
+    def check(obs: Any) -> np.ndarray:
+        obs = np.asarray(obs)
+        if obs.shape[-1:] != (size,):
+            raise PatrolError(
+                f"{run_dir}: the policy reads observations of length {size}, got "
+                f"{obs.shape[-1] if obs.ndim else 0}: make the env with obs=policy.obs "
+                "(the run's observation layout)"
+            )
+        return obs
+
+    return check
