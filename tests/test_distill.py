@@ -14,7 +14,7 @@ from patrolrl.errors import PatrolError
 from patrolrl.game import make_params, observation, reset
 from patrolrl.game.attackers import attacker_index
 from patrolrl.instances import generate_instance
-from patrolrl.training.config import TrainConfig
+from patrolrl.training.config import PAPER_SETTINGS, TrainConfig
 from patrolrl.training.distill import distill_weight, kl_to_teacher, teacher_log_probs
 from patrolrl.training.policy import load_teachers
 from patrolrl.training.ppo import env_params_for
@@ -23,11 +23,12 @@ from patrolrl.training.run import train_run
 
 @pytest.fixture(scope="module")
 def specialists(tmp_path_factory):
-    """Two tiny specialist runs (MIA, PA) on the 6-vertex instance of seed 1."""
+    """Two tiny specialist runs (MIA, PA) on the paper's state, on the 6-vertex instance of
+    seed 1."""
     root = tmp_path_factory.mktemp("teachers")
     inst = generate_instance(6, 1)
     for model in ("MIA", "PA"):
-        cfg = TrainConfig(attacker=model, **TINY)
+        cfg = TrainConfig(attacker=model, **PAPER_SETTINGS, **TINY)
         train_run(cfg, inst, root / f"PPO-{model}", show_progress=False)
     return root, inst
 
