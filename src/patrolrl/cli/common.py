@@ -269,6 +269,13 @@ def check_positive(value: int, option: str) -> int:
     return value
 
 
+def check_given_positive(*options: tuple[int | None, str]) -> None:
+    """:func:`check_positive` on each ``(value, option)`` that was given (not None)."""
+    for value, option in options:
+        if value is not None:
+            check_positive(value, option)
+
+
 def print_json(data: Any) -> None:
     typer.echo(json.dumps(data, indent=1))
 

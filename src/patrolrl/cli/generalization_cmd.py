@@ -16,7 +16,7 @@ from patrolrl.cli.common import (
     SEED_OPTION,
     SPECIALIST_STEPS_OPTION,
     WATCHDOG_OPTION,
-    check_positive,
+    check_given_positive,
     command_line,
     interrupted,
     report,
@@ -73,11 +73,9 @@ def generalization(
     (with the last-capture block and a belief that knows its rule). Writes
     generalization.csv, generalization_normalized.csv, generalization.md and summary.json;
     running it again resumes."""
-    for value, name in ((dr_steps, "--dr-steps"), (steps, "--specialist-steps")):
-        if value is not None:
-            check_positive(value, name)
-    if episodes is not None:
-        check_positive(episodes, "--episodes")
+    check_given_positive(
+        (dr_steps, "--dr-steps"), (steps, "--specialist-steps"), (episodes, "--episodes")
+    )
     names = [] if rows.strip().lower() == "none" else [r.strip() for r in rows.split(",") if r]
     runs = _runs(run)
     lines = text_progress(progress, progress_every)

@@ -15,6 +15,7 @@ from patrolrl.cli.common import (
     command_line,
     interrupted,
     parse_seeds,
+    report,
     stderr,
     text_progress,
     watch,
@@ -266,8 +267,7 @@ def ablation(
             )
     except KeyboardInterrupt:
         raise interrupted() from None
-    typer.echo((out / "ablation.csv").read_text())
-    stderr(f"wrote {out} in {run['wall_seconds']:.0f} s")
+    report(out / "ablation.csv", run)
 
 
 @app.command("dr-ablation")

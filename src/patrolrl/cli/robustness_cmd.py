@@ -16,7 +16,7 @@ from patrolrl.cli.common import (
     SEED_OPTION,
     SPECIALIST_STEPS_OPTION,
     WATCHDOG_OPTION,
-    check_positive,
+    check_given_positive,
     command_line,
     interrupted,
     parse_seeds,
@@ -62,13 +62,9 @@ def robustness(
     specialist on a sample of the instances. Writes robustness.csv, mip.csv,
     specialists.csv, robustness_normalized.csv, robustness.md and summary.json; running it
     again resumes."""
-    for value, name in (
-        (dr_steps, "--dr-steps"),
-        (steps, "--specialist-steps"),
-        (episodes, "--episodes"),
-    ):
-        if value is not None:
-            check_positive(value, name)
+    check_given_positive(
+        (dr_steps, "--dr-steps"), (steps, "--specialist-steps"), (episodes, "--episodes")
+    )
     if vertices < 2:
         raise PatrolError(f"--vertices: must be >= 2, got {vertices}")
     if sample < 0:

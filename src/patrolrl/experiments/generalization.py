@@ -67,6 +67,13 @@ def specialist_config(base: TrainConfig, attacker: str, steps: int) -> TrainConf
 MIN_CEILING = 1.0
 
 
+def over_ceiling(values: Sequence[float], ceiling: Sequence[float]) -> list[float]:
+    """``values`` divided column by column by the specialists' ``ceiling``, NaN where the
+    specialist scores under :data:`MIN_CEILING`."""
+    best = np.where(np.asarray(ceiling) >= MIN_CEILING, np.asarray(ceiling), np.nan)
+    return (np.asarray(values) / best).tolist()
+
+
 def _summary(row: Sequence[float], columns: Sequence[str]) -> dict[str, float]:
     pairs = [(v, c) for v, c in zip(row, columns, strict=True) if np.isfinite(v)]
     six = [v for v, c in pairs if c in MODELS]
@@ -149,8 +156,7 @@ def reproduce_generalization(
             ceiling.append(cell["mean_return"])
             ceiling_err.append(cell["stderr"])
     means["specialist"], errs["specialist"] = ceiling, ceiling_err
-    best = np.where(np.asarray(ceiling) >= MIN_CEILING, np.asarray(ceiling), np.nan)
-    normalized = {n: (np.asarray(v) / best).tolist() for n, v in means.items()}
+    normalized = {n: over_ceiling(v, ceiling) for n, v in means.items()}
     atomic_write_text(out / "generalization.csv", table_csv(means, columns=columns))
     atomic_write_text(out / "generalization_normalized.csv", table_csv(normalized, columns=columns))
     summary = {n: _summary(v, columns) for n, v in normalized.items() if n != "specialist"}

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from patrolrl.experiments.generalization import MIN_CEILING, specialist_config
+from patrolrl.experiments.generalization import over_ceiling, specialist_config
 from patrolrl.experiments.stages import Stages, base_config, cached_cells, make_budget, train_single
 from patrolrl.experiments.tables import MODELS, table_csv, table_md
 from patrolrl.fileio import atomic_write_text
@@ -118,10 +118,7 @@ def reproduce_robustness(
                 train_single(cfg, inst, spec_dir, show_progress, runner.command)
             with runner.stage("evaluate"):
                 play("specialist", f"specialist-{m}", spec_dir, s, [m])
-    normalized = {}
-    for name, ceiling in means["specialist"].items():
-        best = np.where(np.asarray(ceiling) >= MIN_CEILING, np.asarray(ceiling), np.nan)
-        normalized[name] = (np.asarray(means["DR"][name]) / best).tolist()
+    normalized = {n: over_ceiling(means["DR"][n], c) for n, c in means["specialist"].items()}
     for stem, table in (("robustness", means["DR"]), ("mip", means["MI-P"])):
         atomic_write_text(out / f"{stem}.csv", table_csv(table))
     atomic_write_text(out / "specialists.csv", table_csv(means["specialist"]))
