@@ -54,11 +54,20 @@ class AttackerView(NamedTuple):
     attack_times: jax.Array | None = None  # (K,) how long an attack on each vertex takes
     dist: jax.Array | None = None  # (K,) shortest-path distances from the occupied vertex
     theta: jax.Array | None = None  # the game's member of the scoring family (game.family)
+    occupied: jax.Array | None = None  # (K,) a team's occupied vertices (None: just ``pos``)
+
+    @property
+    def occupied_mask(self) -> jax.Array:
+        """``(K,)`` True on the occupied vertices: every patroller's vertex in a team game
+        (SPEC section 7), else ``pos``."""
+        if self.occupied is not None:
+            return self.occupied
+        return jnp.arange(self.vertex_mask.shape[-1]) == self.pos
 
     @property
     def allowed(self) -> jax.Array:
-        """Real vertices other than the occupied one."""
-        return self.vertex_mask & (jnp.arange(self.vertex_mask.shape[-1]) != self.pos)
+        """Real vertices that no patroller occupies."""
+        return self.vertex_mask & ~self.occupied_mask
 
 
 AttackerFn = Callable[[AttackerView], tuple[jax.Array, jax.Array]]
@@ -334,7 +343,7 @@ def scaled_idleness(view: AttackerView):
 @register_attacker("MVA", "Max Value: the most valuable vertex; waits while it is occupied")
 def max_value(view: AttackerView):
     best, _ = argmax_allowed(view.values, view.vertex_mask)
-    return best, best != view.pos
+    return best, ~view.occupied_mask[best]
 
 
 def _preference_distribution(view: AttackerView) -> jax.Array:
@@ -349,7 +358,7 @@ def _preference_distribution(view: AttackerView) -> jax.Array:
 )
 def preference(view: AttackerView):
     target = categorical_from_uniform(view.draw, jnp.where(view.vertex_mask, view.preference, 0.0))
-    return target, target != view.pos
+    return target, ~view.occupied_mask[target]
 
 
 def view_of_state(state: Any, params: Any) -> AttackerView:

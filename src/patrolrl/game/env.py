@@ -18,11 +18,11 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from patrolrl.game.attackers import AttackerView, view_of_state
-from patrolrl.game.belief import belief_block, capture_odds, init_belief, update_belief
+from patrolrl.game.attackers import view_of_state
+from patrolrl.game.belief import belief_block, init_belief
+from patrolrl.game.dynamics import arrive, move_time
 from patrolrl.game.family import PRIOR_DRAWS, prior_theta
 from patrolrl.game.graph_obs import graph_observation
-from patrolrl.game.learned_attackers import attacker_observation, learned_pick
 from patrolrl.game.params import (  # re-exported: the game's parameters
     AttackerSpec,
     ModelsSpec,
@@ -33,6 +33,7 @@ from patrolrl.game.params import (  # re-exported: the game's parameters
     stack_params,
     with_attacker,
 )
+from patrolrl.game.team import team_draws, team_observation, team_reset, team_transition
 from patrolrl.game.types import (
     EnvParams,
     EnvState,
@@ -67,6 +68,8 @@ __all__ = [
 def observation(state: EnvState, params: EnvParams) -> jax.Array:
     """The patroller's observation vector (SPEC section 4), float32."""
     cfg = params.obs
+    if params.patrollers > 1:  # the team's observation (game.team)
+        return team_observation(state, params)
     if cfg.layout == "graph":
         return graph_observation(state, params)
     k = params.num_vertices
@@ -122,6 +125,8 @@ def reset_from_draws(draws: ResetDraws, params: EnvParams) -> EnvState:
         coin=jnp.mod(draws.pos * num_real, 1.0).astype(fdt),
         theta=_reset_theta(draws, params),
     )
+    if params.patrollers > 1:
+        return team_reset(state, draws, params)
     if not params.obs.belief:
         return state
     return state.replace(belief=init_belief(params, view_of_state(state, params)))
@@ -139,7 +144,10 @@ def _reset_theta(draws: ResetDraws, params: EnvParams) -> jax.Array | None:
 
 def reset(key: jax.Array, params: EnvParams) -> tuple[jax.Array, EnvState]:
     """Start a game: ``(obs, state)``."""
-    state = reset_from_draws(ResetDraws.sample(key), params)
+    draws = ResetDraws.sample(key)
+    if params.patrollers > 1:
+        draws = draws.replace(others=team_draws(key, params.patrollers))
+    state = reset_from_draws(draws, params)
     return observation(state, params), state
 
 
@@ -147,108 +155,14 @@ def reset(key: jax.Array, params: EnvParams) -> tuple[jax.Array, EnvState]:
 def transition(
     state: EnvState, action: jax.Array, draws: StepDraws, params: EnvParams
 ) -> tuple[EnvState, jax.Array, jax.Array, jax.Array, dict[str, jax.Array]]:
-    """One transition on ``action`` given its draws: ``(state, reward, term, trunc, info)``."""
+    """One transition on ``action`` given its draws: ``(state, reward, term, trunc, info)``.
+    A team game (``params.patrollers > 1``) plays SPEC section 7's transition."""
+    if params.patrollers > 1:
+        return team_transition(state, action, draws, params)
     j = jnp.asarray(action, jnp.int32)
-    pos = state.pos
-
-    # 1. Move (a stay goes out along a random edge and comes back).
-    row = params.weights[pos] > 0
-    deg = jnp.sum(row).astype(jnp.int32)
-    nth = index_from_uniform(draws.neighbour, deg)
-    neighbour = jnp.argmax(jnp.cumsum(row) > nth)
-    stay_dt = params.stay_scale * draws.stay * params.weights[pos, neighbour]
-    dt = jnp.where(j == pos, stay_dt, params.dist[pos, j])
-    t = state.t + dt
-    n = state.n + 1
-    last = state.last
-    if params.pass_through:
-        off = params.pass_offsets[pos, j]
-        last = jnp.where(off >= 0, state.t + off, last)
-    last = last.at[j].set(t)
-
-    # 2. Idleness statistics.
-    idle = t - last
-    avg = state.avg + (idle - state.avg) / (n + 1)
-
-    # 3. Resolve the attack under way.
-    active = state.target >= 0
-    captured = active & (j == state.target) & (t <= state.end)
-    failed = active & ~captured & (t > state.end)
-    respawn = params.deadlines[index_from_uniform(draws.deadline, params.num_deadlines)]
-    deadline = jnp.where(captured, t + respawn, state.deadline)
-    target = jnp.where(captured, -1, state.target)
-    end = jnp.where(captured, jnp.inf, state.end)
-
-    # 4. Start an attack.
-    view = AttackerView(
-        pos=j,
-        idle=idle,
-        avg=avg,
-        values=params.values,
-        subset_mask=params.subset_mask,
-        preference=params.preference,
-        vertex_mask=params.vertex_mask,
-        draw=draws.target,
-        attack_times=params.attack_times,
-        dist=params.dist[j],
-        theta=state.theta,
-    )
-    picked, can_pick = params.models.pick(state.attacker, view)
-    num_models = params.num_models
-    learned = state.attacker >= num_models
-    if params.attacker_policy is not None:
-        slot = jnp.clip(state.attacker - num_models, 0)
-        member = jax.tree.map(lambda x: x[slot], params.attacker_policy_params)
-        obs_a = attacker_observation(t - deadline, view, params.attack_times)
-        own = learned_pick(params.attacker_policy, member, obs_a, view)
-        picked = jnp.where(learned, own, picked)
-        can_pick = jnp.where(learned, jnp.any(view.allowed), can_pick)
-    else:  # a learned slot without a policy: the driver starts its attacks (start_attack)
-        can_pick = can_pick & ~learned
-    start = (target < 0) & (t >= deadline) & ~failed & can_pick
-    target = jnp.where(start, picked, target)
-    end = jnp.where(start, t + params.attack_times[picked], end)
-
-    # 5. Truncation.
-    terminated = failed
-    truncated = (n >= params.horizon) & ~terminated
-    reward = jnp.where(captured, params.capture_reward, 0.0) - jnp.where(
-        failed, params.failure_penalty, 0.0
-    )
-    history = jnp.concatenate([state.history[1:], j[None]])
-    belief = None
-    odds = captured.astype(t.dtype)  # without a belief, the capture itself
-    if params.obs.belief:
-        odds = capture_odds(state.belief, t, j, params)
-        belief = update_belief(state.belief, t, view, captured, params)
-    new_state = EnvState(
-        t=t,
-        pos=j,
-        last=last,
-        avg=avg,
-        n=n,
-        deadline=deadline,
-        target=target,
-        end=end,
-        attacker=state.attacker,
-        history=history,
-        captures=state.captures + captured.astype(jnp.int32),
-        t_cap=jnp.where(captured, t, state.t_cap),
-        v_cap=jnp.where(captured, j, state.v_cap),
-        coin=state.coin,
-        belief=belief,
-        theta=state.theta,
-    )
-    info = {
-        "captured": captured,
-        "attack_succeeded": failed,
-        "attacker": state.attacker,
-        "captures": new_state.captures,
-        "length": n,
-        # the belief's chance that this arrival captures (game.belief.capture_odds)
-        "capture_odds": odds,
-    }
-    return new_state, reward.astype(t.dtype), terminated, truncated, info
+    # 1. Move; then the arrival and what follows it (steps 2-5).
+    t = state.t + move_time(state.pos, j, draws, params)
+    return arrive(state, state.pos, state.t, j, t, draws, params)
 
 
 def attack_pending(state: EnvState) -> jax.Array:
@@ -288,7 +202,8 @@ def step_autoreset(
     obs = observation(new_state, params)
     done = terminated | truncated
     member = family_draws(key) if params.models.draws_members else None
-    reset_state = reset_from_draws(ResetDraws(u[4], u[5], u[6], member), params)
+    others = team_draws(key, params.patrollers) if params.patrollers > 1 else None
+    reset_state = reset_from_draws(ResetDraws(u[4], u[5], u[6], member, others), params)
     reset_obs = observation(reset_state, params)
     info = dict(info, final_obs=obs)
     state_out = jax.tree.map(lambda r, s: jnp.where(done, r, s), reset_state, new_state)

@@ -125,7 +125,7 @@ def scores(theta: jax.Array, view: Any) -> tuple[jax.Array, jax.Array]:
     for i, f in enumerate(_features(view)):
         s = s * _power(f, theta[i])
         cand = cand & ~((f <= 0) & (theta[i] < 0))
-    occupied = jnp.arange(view.vertex_mask.shape[-1]) == view.pos
+    occupied = view.occupied_mask
     cand = cand & jnp.where(theta[4] > 0, view.subset_mask, True)
     cand = cand & jnp.where(theta[6] > 0, True, ~occupied)
     return jnp.where(cand, s, 0.0), cand
@@ -156,7 +156,7 @@ def member_pick(theta: jax.Array, view: Any) -> tuple[jax.Array, jax.Array]:
     best = jnp.argmax(jnp.where(cand, s, -jnp.inf)).astype(jnp.int32)
     drawn = categorical_from_uniform(view.draw, _draw_weights(theta, view, s, cand))
     target = jnp.where(jnp.isinf(theta[5]), best, drawn)
-    return target, jnp.any(cand) & (target != view.pos)
+    return target, jnp.any(cand) & ~view.occupied_mask[target]
 
 
 def member_distribution(theta: jax.Array, view: Any) -> jax.Array:
@@ -170,7 +170,7 @@ def member_distribution(theta: jax.Array, view: Any) -> jax.Array:
     odds = _draw_weights(theta, view, s, cand)
     drawn = odds / jnp.maximum(jnp.sum(odds), 1e-30)
     probs = jnp.where(jnp.isinf(theta[5]), greedy, drawn)
-    return jnp.where(jnp.arange(k) == view.pos, 0.0, probs)
+    return jnp.where(view.occupied_mask, 0.0, probs)
 
 
 def prior_theta(u: jax.Array) -> jax.Array:

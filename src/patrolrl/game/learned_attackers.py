@@ -29,13 +29,13 @@ def attacker_observation(
     waited: jax.Array, view: AttackerView, attack_times: jax.Array
 ) -> jax.Array:
     """What a watching intruder sees when it is asked (SPEC section 3), as float32:
-    ``[t - deadline] + one_hot(pos) + idle + avg + values + attack_times + subset +
-    preference``, each per-vertex block zero on padding vertices."""
+    ``[t - deadline] + occupied + idle + avg + values + attack_times + subset +
+    preference``, each per-vertex block zero on padding vertices; ``occupied`` is the
+    one-hot of ``pos`` in a one-patroller game, every patroller's vertex in a team's."""
     mask = view.vertex_mask
-    k = mask.shape[-1]
     dtype = view.idle.dtype
     blocks = [
-        jax.nn.one_hot(view.pos, k, dtype=dtype),
+        view.occupied_mask.astype(dtype),
         view.idle,
         view.avg,
         view.values,

@@ -109,6 +109,7 @@ def make_params(
     pad_to: int | None = None,
     pad_deadlines_to: int | None = None,
     models: ModelsSpec = None,
+    patrollers: int = 1,
 ) -> EnvParams:
     """Game parameters for ``instance``.
 
@@ -118,7 +119,8 @@ def make_params(
     them), a list or a ``{name: weight}`` mapping. The observation's model-aware blocks weigh
     ``obs.known`` (by default ``models``). ``pad_to`` pads the vertex arrays to a larger size
     so that instances of different sizes batch together; padding vertices are masked out
-    everywhere.
+    everywhere. ``patrollers`` is the size of the team (SPEC section 7,
+    :mod:`patrolrl.game.team`); a team observes the team layout, not ``obs``'s blocks.
     """
     k = instance.num_vertices
     size = pad_to or k
@@ -126,6 +128,13 @@ def make_params(
         raise PatrolError(f"pad_to={size} is smaller than the instance's {k} vertices")
     if horizon < 1:
         raise PatrolError(f"horizon must be >= 1, got {horizon}")
+    if patrollers < 1:
+        raise PatrolError(f"patrollers: a team of at least 1, got {patrollers}")
+    if patrollers > 1 and (obs.belief or obs.layout != "flat" or obs.oracle_model != "none"):
+        raise PatrolError(
+            "patrollers: a team observes the team layout (game.team); the belief, graph and "
+            "oracle blocks are for one patroller"
+        )
     nd = instance.deadlines.shape[0]
     dsize = pad_deadlines_to or nd
 
@@ -167,6 +176,7 @@ def make_params(
         horizon=jnp.asarray(horizon, jnp.int32),
         obs=obs,
         pass_through=pass_through,
+        patrollers=int(patrollers),
         models=models,
         known=known,
         particles=draw_particles(obs.particles)

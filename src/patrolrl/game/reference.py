@@ -97,17 +97,23 @@ def ref_prior(u: list[float]) -> tuple[float, ...]:
 
 
 def ref_member_pick(
-    theta: tuple[float, ...], s: RefState, inst: Instance, idle: list[float], u_target: float
+    theta: tuple[float, ...],
+    s: RefState,
+    inst: Instance,
+    idle: list[float],
+    u_target: float,
+    occupied: set[int] | None = None,
 ) -> int | None:
     """SPEC section 3's scoring family, read literally: member ``theta``'s target, or None
-    if it waits."""
+    if it waits. ``occupied`` is every patroller's vertex (default ``{s.pos}``)."""
     w_idle, w_avg, w_value, w_pref, subset, beta, wait = theta
+    occupied = {s.pos} if occupied is None else occupied
     k = inst.num_vertices
     candidates = []
     for i in range(k):
         if subset and i not in {int(x) for x in inst.subset}:
             continue
-        if i == s.pos and not wait:
+        if i in occupied and not wait:
             continue
         if float(inst.preference[i]) == 0 and w_pref < 0:
             continue
@@ -127,15 +133,23 @@ def ref_member_pick(
         if sum(odds) == 0:
             odds = [1.0 if i in score else 0.0 for i in range(k)]
         target = inverse_cdf(u_target, odds)
-    return None if target == s.pos else target
+    return None if target in occupied else target
 
 
-def ref_pick(s: RefState, inst: Instance, idle: list[float], u_target: float) -> int | None:
-    """The attacker's target, or None if it waits."""
+def ref_pick(
+    s: RefState,
+    inst: Instance,
+    idle: list[float],
+    u_target: float,
+    occupied: set[int] | None = None,
+) -> int | None:
+    """The attacker's target, or None if it waits; it never picks an ``occupied`` vertex
+    (every patroller's, SPEC section 7; default ``{s.pos}``)."""
+    occupied = {s.pos} if occupied is None else occupied
     if isinstance(s.attacker, tuple):
-        return ref_member_pick(s.attacker, s, inst, idle, u_target)
+        return ref_member_pick(s.attacker, s, inst, idle, u_target, occupied)
     k = inst.num_vertices
-    others = [i for i in range(k) if i != s.pos]
+    others = [i for i in range(k) if i not in occupied]
     if s.attacker == "MIA":
         return _first_max({i: idle[i] for i in others})
     if s.attacker == "AIA":
@@ -147,10 +161,10 @@ def ref_pick(s: RefState, inst: Instance, idle: list[float], u_target: float) ->
         return _first_max({i: idle[i] * float(inst.values[i]) for i in others})
     if s.attacker == "MVA":
         best = _first_max({i: float(inst.values[i]) for i in range(k)})
-        return None if best == s.pos else best
+        return None if best in occupied else best
     if s.attacker == "PA":
         draw = inverse_cdf(u_target, [float(p) for p in inst.preference])
-        return None if draw == s.pos else draw
+        return None if draw in occupied else draw
     raise ValueError(s.attacker)
 
 
@@ -161,28 +175,33 @@ def ref_extra_blocks(s: RefState, k: int, capture_cap: int = 50) -> list[float]:
     return [s.t - s.t_cap, float(min(s.captures, capture_cap))] + one_hot + list(s.avg)
 
 
-def ref_step(
+def ref_move_time(
+    pos: int, action: int, inst: Instance, u_neighbour: float, u_stay: float, stay_scale: float
+) -> float:
+    """Step 1's duration: ``d[pos][action]``, or a stay out along a random edge and back."""
+    if action != pos:
+        return float(inst.dist[pos][action])
+    neighbours = [u for u in range(inst.num_vertices) if inst.weights[pos][u] > 0]
+    u = neighbours[uniform_index(u_neighbour, len(neighbours))]
+    return stay_scale * u_stay * float(inst.weights[pos][u])
+
+
+def ref_arrive(
     s: RefState,
     inst: Instance,
     action: int,
-    draws: tuple[float, float, float, float],
-    capture_reward: float = 5.0,
-    failure_penalty: float = 0.0,
-    horizon: int = 1000,
-    stay_scale: float = 2.0,
+    t: float,
+    u_deadline: float,
+    u_target: float,
+    capture_reward: float,
+    failure_penalty: float,
+    horizon: int,
+    occupied: set[int] | None = None,
 ) -> tuple[float, bool, bool]:
-    """Apply one transition to ``s`` in place; return ``(reward, terminated, truncated)``."""
-    u_neighbour, u_stay, u_deadline, u_target = draws
+    """A patroller reaches ``action`` at ``t``: the rest of step 1 and steps 2-5, in place."""
     k = inst.num_vertices
     deadlines = [float(x) for x in inst.deadlines]
-    # 1. Move.
-    if action != s.pos:
-        dt = float(inst.dist[s.pos][action])
-    else:
-        neighbours = [u for u in range(k) if inst.weights[s.pos][u] > 0]
-        u = neighbours[uniform_index(u_neighbour, len(neighbours))]
-        dt = stay_scale * u_stay * float(inst.weights[s.pos][u])
-    s.t += dt
+    s.t = t
     s.pos = action
     s.last[action] = s.t
     s.n += 1
@@ -206,10 +225,29 @@ def ref_step(
             terminated = True
     # 4. Start an attack.
     if not terminated and s.target < 0 and s.t >= s.deadline:
-        target = ref_pick(s, inst, idle, u_target)
+        target = ref_pick(s, inst, idle, u_target, occupied)
         if target is not None:
             s.target, s.end = target, s.t + float(inst.attack_times[target])
     # 5. Truncation.
     truncated = s.n >= horizon and not terminated
     s.done = terminated or truncated
     return reward, terminated, truncated
+
+
+def ref_step(
+    s: RefState,
+    inst: Instance,
+    action: int,
+    draws: tuple[float, float, float, float],
+    capture_reward: float = 5.0,
+    failure_penalty: float = 0.0,
+    horizon: int = 1000,
+    stay_scale: float = 2.0,
+) -> tuple[float, bool, bool]:
+    """Apply one transition to ``s`` in place; return ``(reward, terminated, truncated)``."""
+    u_neighbour, u_stay, u_deadline, u_target = draws
+    # 1. Move.
+    dt = ref_move_time(s.pos, action, inst, u_neighbour, u_stay, stay_scale)
+    return ref_arrive(
+        s, inst, action, s.t + dt, u_deadline, u_target, capture_reward, failure_penalty, horizon
+    )

@@ -20,6 +20,8 @@ from patrolrl.choices import BELIEF_MODES as BELIEF_MODES  # re-exported for the
 from patrolrl.choices import LAYOUTS as LAYOUTS
 from patrolrl.choices import ORACLE_MODES as ORACLE_MODES
 
+TEAM_BLOCKS = 5  # the per-vertex blocks of a team's observation (game.team)
+
 
 @dataclass(frozen=True)
 class ObsConfig:
@@ -190,6 +192,7 @@ class EnvParams:
             otherwise.
         attacker_policy_params: the parameters of the learned attackers (SPEC section 3),
             stacked along a leading axis, one per learned slot; None without any.
+        patrollers: N, the size of the team (static; SPEC section 7, :mod:`patrolrl.game.team`).
         attacker_policy: the learned attackers' shared ``logits(policy, obs, allowed)``
             (static; see :mod:`patrolrl.game.attackers`), or None. A game whose model index
             is ``A + l`` (past the ``A`` models) faces learned attacker ``l``;
@@ -219,6 +222,7 @@ class EnvParams:
     attacker_policy: Any = struct.field(pytree_node=False, default=None)
     models: Any = struct.field(pytree_node=False, default=None)
     known: Any = struct.field(pytree_node=False, default=None)
+    patrollers: int = struct.field(pytree_node=False, default=1)
 
     @property
     def num_models(self) -> int:
@@ -236,6 +240,8 @@ class EnvParams:
 
     @property
     def observation_size(self) -> int:
+        if self.patrollers > 1:  # the team's observation (game.team)
+            return 1 + TEAM_BLOCKS * self.num_vertices
         return self.obs.size(self.num_vertices, self.num_models)
 
 
@@ -298,12 +304,14 @@ class ResetDraws:
     """The random numbers a reset uses: start vertex, first deadline, attacker model, and
     ``family`` (``(9,)``, or None for all 0.5) for a member of the scoring family drawn from
     its prior. ``family`` comes from a key of its own, so the other draws are the same with
-    or without it."""
+    or without it; so does ``others`` (``(N - 1,)``), the start vertices of a team's other
+    patrollers (:mod:`patrolrl.game.team`)."""
 
     pos: jax.Array
     deadline: jax.Array
     attacker: jax.Array
     family: Any = None
+    others: Any = None
 
     @staticmethod
     def sample(key: jax.Array) -> ResetDraws:
