@@ -61,6 +61,8 @@ def test_evaluate_json_and_table(tmp_path, capsys):
         "mean_length",
         "first_catch_rate",
         "captures_given_first",
+        "mean_idleness",
+        "worst_idleness",
     }
     assert all(set(r) == keys and r["episodes"] == 50 and r["patroller"] == "MI-P" for r in rows)
     for r in rows:

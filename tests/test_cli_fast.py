@@ -90,10 +90,10 @@ def test_help_and_cheap_errors_import_no_jax():
 
 def test_the_light_lists_are_the_real_ones():
     from patrolrl.game.attackers import attacker_names
-    from patrolrl.patrollers import BASELINES, get_patroller
+    from patrolrl.patrollers import DISPLAY_NAMES, get_patroller
 
     assert tuple(attacker_names()[: len(ATTACKER_MODELS)]) == ATTACKER_MODELS
-    assert set(PATROLLER_NAMES) == {*BASELINES, "pretrained"}
+    assert set(PATROLLER_NAMES) == {*DISPLAY_NAMES, "pretrained"}
     for name in PATROLLER_NAMES:
         assert get_patroller(name).name
     # `patrolrl --help` lists each command with its own line of help.

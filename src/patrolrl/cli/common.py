@@ -38,15 +38,21 @@ DEADLINES_HELP = (
 ATTACKER_MODELS: tuple[str, ...] = ("MIA", "AIA", "MISA", "SIA", "MVA", "PA")
 
 # Attacker names that the game's own parser reads (the scoring family, patrolrl.game.family).
-PASSED_ON: tuple[str, ...] = ("family",)
+PASSED_ON: tuple[str, ...] = ("family", "none")
 
 # What ``--patroller`` names besides a directory: the baselines of patrolrl.patrollers
 # (BASELINES) and the shipped graph network (patrolrl.patrollers.pretrained.PRETRAINED);
 # tests/test_cli_fast.py keeps them the same.
-PATROLLER_NAMES: tuple[str, ...] = ("mip", "random", "pretrained")
+PATROLLER_NAMES: tuple[str, ...] = ("mip", "random", "hcr", "cyclic", "pretrained")
 PATROLLER_HELP = (
-    "mip (the Maximum Idleness Patroller), random, pretrained (the shipped graph network, "
-    "which plays any instance), a training run directory or a mixture directory."
+    "mip (the Maximum Idleness Patroller; with --patrollers N the MI-P team), random, hcr "
+    "and cyclic (the team baselines: heuristic conscientious reactive, and a tour cut into "
+    "N arcs), pretrained (the shipped graph network, which plays any instance), a training "
+    "run directory or a mixture directory."
+)
+PATROLLERS_HELP = (
+    "N, the size of the team (mip, hcr and cyclic play as a team; a learned policy plays "
+    "alone)."
 )
 
 DEADLINE_MODES: tuple[str, ...] = ("scaled", "absolute")  # patrolrl.instances' modes
@@ -153,17 +159,26 @@ def resolve_game(
     A learned patroller plays on its training instance unless told otherwise, and must fit
     the instance's observation length.
     """
-    from patrolrl.patrollers import get_patroller
+    from patrolrl.patrollers import bind, get_patroller
     from patrolrl.training.factories import game_params
 
     check_patroller(patroller)
     spec = get_patroller(patroller, greedy=greedy)
     refuse_oracle(spec.obs, f"--patroller: {patroller}")
+    team = int(game_options.get("patrollers", 1))
+    if team < 1:
+        raise PatrolError(f"--patrollers: a team of at least 1, got {team}")
+    if team > 1 and spec.obs is not None:
+        raise PatrolError(
+            f"--patrollers: {patroller} is a one-patroller policy; teams of {team} play mip, "
+            "hcr or cyclic"
+        )
     if spec.instance is not None and instance is None and vertices is None:
         inst = spec.instance
     else:
         inst = resolve_instance(instance, vertices, instance_seed, deadlines=deadlines)
     params = game_params(inst, obs=spec.obs, attacker=attacker, **game_options)
+    spec = bind(spec, params)
     if spec.observation_size is not None and params.observation_size != spec.observation_size:
         raise PatrolError(
             f"--patroller: {patroller} was trained on observations of length "

@@ -15,6 +15,7 @@ from patrolrl.cli.common import (
     INSTANCE_HELP,
     INSTANCE_SEED_HELP,
     PATROLLER_HELP,
+    PATROLLERS_HELP,
     PROGRESS_EVERY_HELP,
     VERTICES_HELP,
     check_attackers,
@@ -73,13 +74,15 @@ def evaluate(
     instance_seed: int = typer.Option(0, "--instance-seed", help=INSTANCE_SEED_HELP),
     deadlines: str = typer.Option("scaled", "--deadlines", help=DEADLINES_HELP),
     patroller: str = typer.Option("mip", "--patroller", help=PATROLLER_HELP),
+    patrollers: int = typer.Option(1, "--patrollers", help=PATROLLERS_HELP),
     attacker: str = typer.Option(
         "all",
         "--attacker",
         help=f"{', '.join(ATTACKER_MODELS)}, a member of the scoring family "
         "(score:idle=W,avg=W,value=W,pref=W,subset=yes|no,beta=B|inf,occupied=avoid|wait), "
         "family (a member drawn per game), a model of --attackers-file, a comma list, all, "
-        "or zoo (the suite of attackers no patroller trains against).",
+        "zoo (the suite of attackers no patroller trains against), or none (no attacker: "
+        "the idleness metrics alone, over --horizon transitions).",
     ),
     attackers_file: list[Path] = typer.Option(
         [],
@@ -116,7 +119,10 @@ def evaluate(
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
     progress_every: float = typer.Option(30.0, "--progress-every", help=PROGRESS_EVERY_HELP),
 ) -> None:
-    """Mean return (with standard error) of a patroller against each attacker model."""
+    """Mean return (with standard error) of a patroller or a team against each attacker model.
+
+    Each cell also gives the idleness metrics: the time average of the mean idleness over
+    vertices, and the worst idleness at any arrival, each averaged over the games."""
     games = parse_episodes(episodes)
     if games is None:
         if not tolerance >= 0:
@@ -164,6 +170,7 @@ def evaluate(
             capture_reward=capture_reward,
             failure_penalty=failure_penalty,
             horizon=horizon,
+            patrollers=patrollers,
         )
 
 
@@ -191,7 +198,8 @@ def _evaluate(
     spec, inst, params = resolve_game(
         patroller, greedy, instance, vertices, instance_seed, deadlines, names, **game_options
     )
-    label = spec.name
+    team = int(game_options.get("patrollers", 1))
+    label = spec.name if team == 1 else f"{spec.name} x{team}"
     start = time.perf_counter()
     timed_out = False
     if games is None:
@@ -216,7 +224,15 @@ def _evaluate(
         print_json([c.as_dict() for c in cells])
     else:
         table = Table(title=title)
-        columns = ["attacker", "mean return", "± s.e.", "captures", "length"]
+        columns = [
+            "attacker",
+            "mean return",
+            "± s.e.",
+            "captures",
+            "length",
+            "mean idle",
+            "worst idle",
+        ]
         for col in columns + (["games"] if games is None else []):
             table.add_column(col, justify="right")
         for c in cells:
@@ -226,6 +242,8 @@ def _evaluate(
                 f"{c.stderr:.2f}",
                 f"{c.mean_captures:.2f}",
                 f"{c.mean_length:.1f}",
+                f"{c.mean_idleness:.1f}",
+                f"{c.worst_idleness:.1f}",
             ]
             table.add_row(*row, *([str(c.episodes)] if games is None else []))
         Console().print(table)

@@ -43,7 +43,7 @@ _EXIT = _click_exceptions("Exit")
 COMMANDS: dict[str, tuple[str, str]] = {
     "evaluate": (
         "patrolrl.cli.evaluate_cmd",
-        "Mean return (with standard error) of a patroller against each attacker model.",
+        "Mean return (with standard error) of a patroller or a team against each attacker model.",
     ),
     "train": (
         "patrolrl.cli.train_cmd",

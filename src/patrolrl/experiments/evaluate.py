@@ -45,6 +45,11 @@ class CellResult:
     mean_length: float
     first_catch_rate: float  # share of games whose first attack was caught
     captures_given_first: float  # mean captures over the games that caught the first attack
+    # The idleness metrics (SPEC section 7), averaged over the games: each game's time
+    # average of the mean idleness over vertices, and its largest idleness at any arrival.
+    # NaN in cells saved before they were measured.
+    mean_idleness: float = float("nan")
+    worst_idleness: float = float("nan")
 
     def as_dict(self) -> dict[str, float | int | str]:
         return asdict(self)
@@ -73,7 +78,7 @@ def evaluate(
     """
     if episodes < 1:
         raise ValueError("episodes must be >= 1")
-    apply, policy = as_apply(patroller)
+    apply, policy = as_apply(patroller, params)
     play = _batch_player(apply, policy, episodes, chunk, int(params.horizon))
     results = []
     started = time.monotonic()
@@ -132,7 +137,7 @@ def evaluate_until(
     """
     if stopping.batch < 2 or stopping.max_episodes < 1:
         raise ValueError("a batch must be >= 2 games and the cap >= 1")
-    apply, policy = as_apply(patroller)
+    apply, policy = as_apply(patroller, params)
     batch = min(stopping.batch, stopping.max_episodes)
     play = _batch_player(apply, policy, batch, chunk, int(params.horizon))
     started = time.monotonic()
@@ -199,30 +204,40 @@ def _report(label: str, done: int, total: int, started: float) -> None:
 def _batch_player(
     apply: Any, policy: Any, episodes: int, chunk: int, horizon: int
 ) -> Callable[..., tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    """``play(key, attacker index, params, shown) -> (returns, captures, lengths)`` of
-    ``episodes`` games to their end; ``shown(finished games)`` after every chunk."""
+    """``play(key, attacker index, params, shown) -> (returns, captures, lengths, mean
+    idleness, worst idleness)`` of ``episodes`` games to their end; ``shown(finished
+    games)`` after every chunk."""
     init, advance = make_episode_runner(apply, episodes, chunk)
 
     def play(key: jax.Array, idx: int, cell_params: EnvParams, shown: Callable[[int], None]):
         carry = init(key, idx, cell_params)
-        for _ in range(0, horizon + chunk, chunk):
+        for _ in range(0, horizon + cell_params.patrollers + chunk, chunk):
             carry = advance(carry, cell_params, policy)
             heartbeat()
             done = int(carry.done.sum())
             shown(done)
             if done == episodes:
                 break
+        duration = np.maximum(np.asarray(carry.duration, dtype=np.float64), 1e-12)
         return (
             np.asarray(carry.returns, dtype=np.float64),
             np.asarray(carry.captures),
             np.asarray(carry.lengths),
+            np.asarray(carry.idle_area, dtype=np.float64) / duration,
+            np.asarray(carry.worst_idle, dtype=np.float64),
         )
 
     return play
 
 
 def _summary(
-    name: str, name_a: str, returns: np.ndarray, captures: np.ndarray, lengths: np.ndarray
+    name: str,
+    name_a: str,
+    returns: np.ndarray,
+    captures: np.ndarray,
+    lengths: np.ndarray,
+    mean_idleness: np.ndarray,
+    worst_idleness: np.ndarray,
 ) -> CellResult:
     episodes = len(returns)
     first = captures > 0
@@ -236,4 +251,6 @@ def _summary(
         mean_length=float(np.mean(lengths)),
         first_catch_rate=float(np.mean(first)),
         captures_given_first=float(captures[first].mean()) if first.any() else 0.0,
+        mean_idleness=float(np.mean(mean_idleness)),
+        worst_idleness=float(np.mean(worst_idleness)),
     )

@@ -59,7 +59,7 @@ def family_params(params: EnvParams) -> tuple[EnvParams, int]:
 
 def member_evaluator(patroller: Any, params: EnvParams, episodes: int, chunk: int = 64):
     """A jitted ``returns(key, thetas (P, 7)) -> (P, episodes)``: each member's games."""
-    apply, policy = as_apply(patroller)
+    apply, policy = as_apply(patroller, params)
     params, idx = family_params(params)
     init, advance = make_episode_runner(apply, episodes, chunk)
     rounds = int(params.horizon) // chunk + 1

@@ -32,6 +32,24 @@ class EpisodeCarry:
     captures: jax.Array
     lengths: jax.Array
     memory: jax.Array  # (episodes, M): a recurrent patroller's memory (M = 1, unused, else)
+    idle_area: jax.Array  # the integral over the game's time of the mean idleness
+    duration: jax.Array  # the game's time so far
+    worst_idle: jax.Array  # the largest idleness seen at any arrival
+
+
+def idleness_increment(
+    old: EnvState, new: EnvState, params: EnvParams
+) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """``(area, dt, worst)`` of one transition, for the idleness metrics (SPEC section 7):
+    the integral of the mean idleness over the real vertices between the two states (every
+    vertex's idleness grows at rate 1 until the arrival; exact unless ``pass_through``), the
+    time elapsed, and the largest idleness after the arrival (SPEC section 2's ``idle``)."""
+    mask = params.vertex_mask
+    real = jnp.sum(mask)
+    dt = new.t - old.t
+    mean_before = jnp.sum(jnp.where(mask, old.t - old.last, 0.0)) / real
+    worst = jnp.max(jnp.where(mask, new.t - new.last, -jnp.inf))
+    return mean_before * dt + 0.5 * dt * dt, dt, worst
 
 
 def _split_batch(key: jax.Array, n: int) -> tuple[jax.Array, jax.Array, jax.Array]:
@@ -73,6 +91,9 @@ def make_episode_runner(
             captures=zeros.astype(jnp.int32),
             lengths=zeros.astype(jnp.int32),
             memory=jnp.zeros((episodes, max(mem, 1))),
+            idle_area=zeros,
+            duration=zeros,
+            worst_idle=zeros,
         )
 
     def one(c: EpisodeCarry, params: EnvParams, policy) -> tuple[EpisodeCarry, None]:
@@ -84,6 +105,7 @@ def make_episode_runner(
             action = v_act(policy, k_act, c.obs, c.state, params)
         obs, state, reward, term, trunc, info = v_step(k_step, c.state, action, params)
         alive = ~c.done
+        area, dt, worst = jax.vmap(idleness_increment, in_axes=(0, 0, None))(c.state, state, params)
         c = EpisodeCarry(
             key=key,
             obs=obs,
@@ -91,8 +113,12 @@ def make_episode_runner(
             done=c.done | term | trunc,
             returns=c.returns + jnp.where(alive, reward, 0.0),
             captures=c.captures + (alive & info["captured"]).astype(jnp.int32),
-            lengths=c.lengths + alive.astype(jnp.int32),
+            # arrivals (a team's choices at t = 0 move no time and count none)
+            lengths=c.lengths + (alive & (state.n > c.state.n)).astype(jnp.int32),
             memory=memory,
+            idle_area=c.idle_area + jnp.where(alive, area, 0.0),
+            duration=c.duration + jnp.where(alive, dt, 0.0),
+            worst_idle=jnp.where(alive, jnp.maximum(c.worst_idle, worst), c.worst_idle),
         )
         return c, None
 

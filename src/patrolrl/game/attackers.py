@@ -361,6 +361,13 @@ def preference(view: AttackerView):
     return target, ~view.occupied_mask[target]
 
 
+@register_attacker(
+    "NONE", "No attacker: never attacks (to measure idleness alone)", held_out=True
+)
+def no_attacker(view: AttackerView):
+    return jnp.zeros((), jnp.int32), jnp.zeros((), bool)
+
+
 def view_of_state(state: Any, params: Any) -> AttackerView:
     """What an attacker asked in game state ``state`` sees (with no random draw)."""
     return AttackerView(

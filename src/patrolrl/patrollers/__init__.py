@@ -1,7 +1,10 @@
-"""Patrollers: the baselines (MI-P, Random) and learned policies, behind one interface.
+"""Patrollers: the baselines (MI-P, Random; the team baselines HCR and Cyclic) and learned
+policies, behind one interface.
 
-:func:`get_patroller` resolves what a user names: ``mip``, ``random``, ``pretrained`` (the
-shipped graph network), or a training run directory (a learned policy).
+:func:`get_patroller` resolves what a user names: ``mip``, ``random``, ``hcr``, ``cyclic``,
+``pretrained`` (the shipped graph network), or a training run directory (a learned policy).
+``mip`` is the MI-P team (:mod:`patrolrl.patrollers.team`), which with one patroller is MI-P
+exactly.
 """
 
 from __future__ import annotations
@@ -9,17 +12,20 @@ from __future__ import annotations
 import os
 
 from patrolrl.errors import PatrolError
-from patrolrl.patrollers.base import Apply, Patroller, PatrollerSpec, as_apply
+from patrolrl.patrollers.base import Apply, Patroller, PatrollerSpec, as_apply, bind
 from patrolrl.patrollers.baselines import max_idleness_patroller, random_patroller
+from patrolrl.patrollers.team import cyclic_spec, hcr_team, mip_team
 
-BASELINES: dict[str, Patroller] = {"mip": max_idleness_patroller, "random": random_patroller}
-DISPLAY_NAMES = {"mip": "MI-P", "random": "Random"}
+BASELINES: dict[str, Patroller] = {"mip": mip_team, "random": random_patroller, "hcr": hcr_team}
+DISPLAY_NAMES = {"mip": "MI-P", "random": "Random", "hcr": "HCR", "cyclic": "Cyclic"}
+TEAM_BASELINES = ("mip", "hcr", "cyclic")  # the baselines that play as a team (SPEC section 7)
 
 __all__ = [
     "BASELINES",
     "Apply",
     "Patroller",
     "as_apply",
+    "bind",
     "PatrollerSpec",
     "get_patroller",
     "max_idleness_patroller",
@@ -31,6 +37,8 @@ def get_patroller(name: str | os.PathLike[str], greedy: bool = False) -> Patroll
     """Resolve ``mip``, ``random``, ``pretrained`` (the shipped graph network), a training
     run directory or a mixture directory."""
     text = os.fspath(name)
+    if text.lower() == "cyclic":
+        return cyclic_spec()
     if text.lower() in BASELINES:
         return PatrollerSpec(DISPLAY_NAMES[text.lower()], BASELINES[text.lower()])
     if text.lower() == "pretrained":
@@ -47,6 +55,6 @@ def get_patroller(name: str | os.PathLike[str], greedy: bool = False) -> Patroll
 
         return load_patroller(text, greedy=greedy)
     raise PatrolError(
-        f"--patroller: {text!r} is neither a baseline ({', '.join(BASELINES)}), pretrained, "
+        f"--patroller: {text!r} is neither a baseline ({', '.join(DISPLAY_NAMES)}), pretrained, "
         "a run directory nor a mixture directory"
     )

@@ -12,6 +12,7 @@ learned policy of one network shape shares one ``apply`` (and so one compiled pr
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -42,8 +43,15 @@ def stateless_apply(act: Patroller) -> Apply:
     return apply
 
 
-def as_apply(patroller: Any) -> tuple[Apply, Any]:
-    """``(apply, policy data)`` of a patroller function or a ``PatrollerSpec``."""
+def as_apply(patroller: Any, params: EnvParams | None = None) -> tuple[Apply, Any]:
+    """``(apply, policy data)`` of a patroller function or a ``PatrollerSpec``; a spec whose
+    data come from the game (``plan``) is bound to ``params`` first (:func:`bind`)."""
+    if getattr(patroller, "plan", None) is not None:
+        if params is None:
+            from patrolrl.errors import PatrolError
+
+            raise PatrolError(f"{patroller.name} plans on the game: give its params")
+        patroller = bind(patroller, params)
     apply = getattr(patroller, "apply", None)
     if apply is not None:
         return apply, patroller.policy
@@ -56,7 +64,8 @@ class PatrollerSpec:
     """A resolved patroller: its display name, its ``act`` function, and, for a learned one,
     the observation layout it was trained on (None: any layout), its training instance, and
     the shared ``apply`` with its parameters as data (``policy``), so that batched play of
-    all policies of one shape compiles once."""
+    all policies of one shape compiles once. ``plan``, where set, makes ``policy`` from the
+    game's params on the host (the Cyclic team's tour): :func:`bind` does it."""
 
     name: str
     act: Patroller
@@ -65,3 +74,14 @@ class PatrollerSpec:
     instance: Instance | None = None
     apply: Apply | None = None
     policy: Any = None
+    plan: Callable[[EnvParams], Any] | None = None
+
+
+def bind(spec: PatrollerSpec, params: EnvParams) -> PatrollerSpec:
+    """``spec`` with its ``plan`` made on ``params``: its ``act`` and ``policy`` then play
+    that game (a spec without a plan comes back as it is)."""
+    if spec.plan is None or spec.apply is None:
+        return spec
+    policy = spec.plan(params)
+    act = functools.partial(spec.apply, policy)
+    return dataclasses.replace(spec, act=act, policy=policy, plan=None)

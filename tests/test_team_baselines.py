@@ -1,0 +1,167 @@
+"""The team baselines (SPEC section 7) and the idleness metrics: exact cases by hand, MI-P of
+one the same as MI-P, and the assignment against scipy's."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from conftest import line
+from scipy.optimize import linear_sum_assignment
+
+from patrolrl.cli.main import main
+from patrolrl.experiments.evaluate import evaluate
+from patrolrl.game import ResetDraws, StepDraws, make_params, reset_from_draws, transition
+from patrolrl.instances import generate_instance, make_instance
+from patrolrl.patrollers import bind, get_patroller, max_idleness_patroller
+from patrolrl.patrollers.team import (
+    cyclic_plan,
+    hcr_team,
+    min_cost_assignment,
+    mip_team,
+)
+
+
+def _square(n_patrollers: int, starts: tuple[float, ...]):
+    # The 4-cycle 0 -10- 1 -10- 2 -10- 3 -10- 0 (the closure adds the diagonals, 20).
+    inst = make_instance(
+        edges=[[0, 1, 10.0], [1, 2, 10.0], [2, 3, 10.0], [3, 0, 10.0]],
+        values=(1, 1, 1, 1),
+        attack_times=(100, 100, 100, 100),
+        deadlines=(500.0,),
+        subset=(0,),
+        preference=(0.25, 0.25, 0.25, 0.25),
+        name="square",
+    )
+    params = make_params(inst, "MIA", patrollers=n_patrollers)
+    draws = ResetDraws(
+        jnp.float32(starts[0]), jnp.float32(0), jnp.float32(0), others=jnp.asarray(starts[1:])
+    )
+    return inst, params, reset_from_draws(draws, params)
+
+
+def test_mip_team_avoids_teammates_vertices_and_destinations():
+    _, params, state = _square(3, (0.0, 0.0, 0.0))  # patrollers at 0, 1, 2
+    assert state.positions.tolist() == [0, 1, 2]
+    # Patroller 0: vertices 1 and 2 are occupied, so 3 (the only free one) whatever the key.
+    for seed in range(5):
+        assert int(mip_team(jax.random.key(seed), None, state, params)) == 3
+    state, *_ = transition(state, 3, StepDraws(*(jnp.float32(0.5),) * 4), params)
+    # Patroller 1: 0 and 2 are occupied, 3 is patroller 0's destination: none is left, so
+    # any vertex but its own of largest idleness (all 0 at t = 0: drawn among 0, 2, 3).
+    picks = {int(mip_team(jax.random.key(s), None, state, params)) for s in range(40)}
+    assert picks == {0, 2, 3}
+
+
+def test_hcr_scores_idleness_over_distance():
+    inst = line(
+        weights=(10.0, 30.0),
+        values=(1, 1, 1),
+        attack_times=(90, 90, 90),
+        deadlines=(500.0,),
+        subset=(0,),
+        preference=(0.3, 0.3, 0.4),
+    )
+    params = make_params(inst, "MIA")
+    state = reset_from_draws(ResetDraws(jnp.float32(0.5), jnp.float32(0), jnp.float32(0)), params)
+    assert int(state.pos) == 1
+    # Idleness 40 at 0 (10 away) and 41 at 2 (30 away): MI-P takes 2, HCR 0 (4 > 1.37).
+    state = state.replace(t=jnp.float32(41.0), last=jnp.asarray([1.0, 41.0, 0.0]))
+    key = jax.random.key(0)
+    assert int(mip_team(key, None, state, params)) == 2
+    assert int(hcr_team(key, None, state, params)) == 0
+
+
+def test_mip_of_one_is_mip():
+    params = make_params(generate_instance(8, seed=3), "dr")
+    a = evaluate(mip_team, params, ["MIA", "PA"], episodes=300, seed=1, show_progress=False)
+    b = evaluate(
+        max_idleness_patroller, params, ["MIA", "PA"], episodes=300, seed=1, show_progress=False
+    )
+    assert [c.mean_return for c in a] == [c.mean_return for c in b]
+    assert [c.mean_length for c in a] == [c.mean_length for c in b]
+
+
+def test_min_cost_assignment_matches_scipy():
+    rng = np.random.default_rng(0)
+    for n in (1, 2, 3, 5, 7):
+        for _ in range(5):
+            cost = rng.random((n, n)) * 10
+            cols = np.asarray(jax.jit(min_cost_assignment)(jnp.asarray(cost)))
+            rows, best = linear_sum_assignment(cost)
+            assert sorted(cols.tolist()) == list(range(n))
+            assert cost[np.arange(n), cols].sum() == pytest.approx(cost[rows, best].sum())
+
+
+def test_cyclic_cuts_the_tour_into_equal_arcs_and_walks_it():
+    _, params, state = _square(2, (0.25, 0.0))  # patrollers at 1 and 0
+    plan = cyclic_plan(params)
+    succ = plan["succ"].tolist()
+    # The tour is the square (length 40), from vertex 0, one way round.
+    assert sorted(succ) == [0, 1, 2, 3] and succ[succ[succ[succ[0]]]] == 0
+    assert succ[0] in (1, 3)
+    # Two arcs of length 20: they start at vertex 0 and at the vertex opposite it, 2.
+    assert plan["starts"].tolist() == [0, 2]
+    spec = bind(get_patroller("cyclic"), params)
+    # Patroller 0 (at 1) and patroller 1 (at 0): the least total distance sends patroller 1
+    # to 0 (it is there: it walks on) and patroller 0 to 2.
+    draws = StepDraws(*(jnp.float32(0.5),) * 4)
+    key = jax.random.key(0)
+    a0 = int(spec.act(key, None, state, params))
+    assert a0 == 2
+    state, *_ = transition(state, a0, draws, params)
+    a1 = int(spec.act(key, None, state, params))
+    assert a1 == succ[0]
+    state, *_ = transition(state, a1, draws, params)
+    # From then on each walks the tour: the next vertex after its own.
+    for _ in range(8):
+        k = int(state.decider)
+        own = int(state.positions[k])
+        a = int(spec.act(key, None, state, params))
+        assert a == succ[own]
+        state, *_ = transition(state, a, draws, params)
+
+
+def test_idleness_metrics_by_hand():
+    # 0 -10- 1, no attacker, 2 transitions: over [0, 10] both idleness grow from 0 to 10
+    # (area 50); the arrival resets one, so over [10, 20] the mean goes from 5 to 15 (area
+    # 100; in all 150 over 20 time units). After each arrival the largest idleness is 10.
+    params = make_params(line(attack_times=(50.0, 50.0)), "NONE", horizon=2)
+    (cell,) = evaluate(max_idleness_patroller, params, ["NONE"], episodes=4, show_progress=False)
+    assert cell.mean_idleness == pytest.approx(150 / 20)
+    assert cell.worst_idleness == pytest.approx(10.0)
+    assert (cell.mean_return, cell.mean_length) == (0.0, 2.0)
+
+
+def test_idleness_falls_with_the_team(capsys):
+    import json
+
+    worst = []
+    for n in (1, 2, 4):
+        argv = [
+            "evaluate",
+            "--patroller",
+            "cyclic",
+            "--patrollers",
+            str(n),
+            "--attacker",
+            "none",
+            "--episodes",
+            "8",
+            "--vertices",
+            "8",
+            "--json",
+            "--no-progress",
+        ]
+        assert main(argv) == 0
+        (cell,) = json.loads(capsys.readouterr().out)
+        assert cell["attacker"] == "NONE" and cell["mean_return"] == 0.0
+        worst.append(cell["worst_idleness"])
+    assert worst[0] > worst[1] > worst[2]
+
+
+def test_a_learned_policy_does_not_play_as_a_team(capsys):
+    assert main(["evaluate", "--patroller", "pretrained", "--patrollers", "2"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--patrollers" in err[0]
