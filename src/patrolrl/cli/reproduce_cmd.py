@@ -1,5 +1,5 @@
-"""`patrolrl reproduce table1|ablation|dr-ablation|generalization|robustness`: the paper's
-experiments and the project's own, one command each."""
+"""`patrolrl reproduce table1|ablation|dr-ablation|generalization|robustness|teams`: the
+paper's experiments and the project's own, one command each."""
 
 from __future__ import annotations
 
@@ -22,6 +22,7 @@ from patrolrl.cli.common import (
 )
 from patrolrl.cli.generalization_cmd import generalization
 from patrolrl.cli.robustness_cmd import robustness
+from patrolrl.cli.teams_cmd import teams
 from patrolrl.errors import PatrolError
 
 app = typer.Typer(help="Reproduce the paper's tables and figures.", no_args_is_help=True)
@@ -331,6 +332,7 @@ def dr_ablation(
 
 app.command("generalization")(generalization)
 app.command("robustness")(robustness)
+app.command("teams")(teams)
 
 
 def register(root: typer.Typer) -> None:

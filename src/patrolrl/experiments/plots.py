@@ -314,3 +314,36 @@ def plot_generalize(per_instance: Sequence[dict[str, Any]], out: str | Path) -> 
     bx.set_ylabel("GNN / per-instance MLP (mean return)")
     fig.suptitle("Zero-shot generalization across graphs")
     return _save(fig, out)
+
+
+def plot_teams(summary: dict[str, Any], sizes: Sequence[int], out: str | Path) -> Path:
+    """``reproduce teams``: per instance, the mean return over the six models (solid) and the
+    worst idleness with no attacker (dashed, right axis) against the team's size, one colour
+    per strategy."""
+    names = list(summary)
+    rows, cols = grid_shape(len(names))
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.3 * rows), squeeze=False)
+    for ax, name in zip(axes.flat, names, strict=False):
+        idle_ax = ax.twinx()
+        for i, (strategy, per_n) in enumerate(summary[name].items()):
+            ns = [n for n in sizes if str(n) in per_n]
+            colour = f"C{i}"
+            ax.plot(
+                ns, [per_n[str(n)]["mean_return"] for n in ns], "o-", color=colour, label=strategy
+            )
+            idle_ax.plot(
+                ns, [per_n[str(n)]["worst_idleness"] for n in ns], "s--", color=colour, alpha=0.6
+            )
+        ax.set_xscale("log", base=2)
+        ax.xaxis.set_major_locator(matplotlib.ticker.FixedLocator(list(sizes)))
+        ax.xaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(lambda v, _: plain_number(v)))
+        ax.set_xlabel("patrollers N")
+        ax.set_ylabel("mean return over the six (solid)")
+        idle_ax.set_ylabel("worst idleness, no attacker (dashed)")
+        _return_axis(ax)
+        ax.set_title(name, fontsize=9)
+    for ax in list(axes.flat)[len(names) :]:
+        ax.axis("off")
+    if names:
+        axes.flat[0].legend(fontsize=8)
+    return _save(fig, out)

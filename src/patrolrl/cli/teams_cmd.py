@@ -1,0 +1,81 @@
+"""`patrolrl reproduce teams`: the team baselines on maps and generated instances, for
+several team sizes (:mod:`patrolrl.experiments.teams`)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from patrolrl.cli.common import (
+    PROGRESS_EVERY_OPTION,
+    PROGRESS_OPTION,
+    SEED_OPTION,
+    check_positive,
+    command_line,
+    interrupted,
+    parse_seeds,
+    report,
+    text_progress,
+)
+from patrolrl.errors import PatrolError
+
+
+def teams(
+    out: Path = typer.Option(..., "--out", help="Directory for the tables, figure and cells."),
+    instances: str = typer.Option(
+        "maps,20|50:0",
+        "--instances",
+        help="The instance set (as train --instances takes it): maps is every bundled map, "
+        "SIZES:SEEDS generates instances.",
+    ),
+    sizes: str = typer.Option(
+        "1,2,4,8", "--patrollers", help="Team sizes N, a comma list of numbers or ranges."
+    ),
+    strategies: str = typer.Option(
+        "mip,hcr,cyclic", "--strategies", help="Team strategies, a comma list of mip, hcr, cyclic."
+    ),
+    episodes: int = typer.Option(500, "--episodes", help="Games per cell."),
+    seed: int = SEED_OPTION,
+    quick: bool = typer.Option(
+        False, "--quick", help="A smoke test: one map, N = 1 and 2, 20 games per cell."
+    ),
+    progress: bool = PROGRESS_OPTION,
+    progress_every: float = PROGRESS_EVERY_OPTION,
+) -> None:
+    """The team baselines (MI-P team, HCR, Cyclic) for each team size N on every instance
+    of a set: the return against the six models and the idleness with no attacker. Writes
+    teams.csv, teams.md, teams.png and summary.json; running it again resumes."""
+    from patrolrl.patrollers import TEAM_BASELINES
+
+    check_positive(episodes, "--episodes")
+    names = [s.strip().lower() for s in strategies.split(",") if s.strip()]
+    for name in names:
+        if name not in TEAM_BASELINES:
+            raise PatrolError(
+                f"--strategies: {name!r} is not a team strategy ({', '.join(TEAM_BASELINES)})"
+            )
+    if not names:
+        raise PatrolError("--strategies: give at least one of " + ", ".join(TEAM_BASELINES))
+    team_sizes = parse_seeds(sizes, "--patrollers")
+    if any(n < 1 for n in team_sizes):
+        raise PatrolError(f"--patrollers: team sizes must be >= 1, got {sizes!r}")
+    if quick:
+        instances, team_sizes, episodes = "grid", [1, 2], 20
+    from patrolrl.experiments.teams import reproduce_teams
+
+    try:
+        with text_progress(progress, progress_every):
+            record = reproduce_teams(
+                out,
+                instances,
+                team_sizes,
+                names,
+                episodes=episodes,
+                seed=seed,
+                show_progress=progress,
+                command=command_line(),
+            )
+    except KeyboardInterrupt:
+        raise interrupted() from None
+    report(out / "teams.md", record)

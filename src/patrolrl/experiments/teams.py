@@ -1,0 +1,182 @@
+"""Teams against the six attackers (``patrolrl reproduce teams``): for every instance of a
+set (by default every bundled map and generated 20- and 50-vertex instances) and every team
+size ``N``, each team strategy's return against the six models and its idleness with no
+attacker (SPEC section 7's metrics).
+
+The strategies are the team baselines (:mod:`patrolrl.patrollers.team`): the MI-P team, HCR
+and Cyclic. Each (instance, strategy, N) cell is saved as it is played, so an interrupted
+run keeps what it played and a rerun resumes. It writes ``teams.csv`` (one row per instance,
+strategy, N and attacker), ``teams.md`` (per instance, a table of strategies by N),
+``teams.png`` (per instance: the mean return over the six, and the worst idleness, against
+N, one line per strategy) and ``summary.json``.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import json
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from patrolrl.experiments.evaluate import evaluate
+from patrolrl.experiments.stages import Stages
+from patrolrl.experiments.tables import MODELS
+from patrolrl.fileio import atomic_write_text
+from patrolrl.game.env import make_params
+from patrolrl.instances import Instance
+from patrolrl.instances.sets import parse_instance_set
+from patrolrl.patrollers import DISPLAY_NAMES, TEAM_BASELINES, bind, get_patroller
+
+DEFAULT_INSTANCES = "maps,20|50:0"
+DEFAULT_SIZES = (1, 2, 4, 8)
+ALONE = "NONE"  # the attacker that never attacks: the idleness metrics alone
+FIELDS = ("mean_return", "stderr", "mean_idleness", "worst_idleness", "mean_length")
+
+
+def team_cells(
+    inst: Instance,
+    strategy: str,
+    patrollers: int,
+    episodes: int,
+    seed: int,
+    path: Path,
+    show_progress: bool = False,
+) -> list[dict[str, Any]]:
+    """The cells of ``strategy`` in a team of ``patrollers`` on ``inst``, against the six
+    models and no attacker: read from ``path`` where an earlier run left them, else played
+    and written there."""
+    attackers = [*MODELS, ALONE]
+    if path.exists():
+        saved = json.loads(path.read_text())
+        rows = saved.get("cells", [])
+        if saved.get("seed") == seed and [r["attacker"] for r in rows] == attackers:
+            if all(r["episodes"] == episodes for r in rows):
+                return rows
+    params = make_params(inst, "MIA", models=[*MODELS, ALONE], patrollers=patrollers)
+    spec = bind(get_patroller(strategy), params)
+    name = f"{DISPLAY_NAMES[strategy]} x{patrollers}"
+    cells = evaluate(
+        spec, params, attackers, episodes, seed, name=name, show_progress=show_progress
+    )
+    rows = [dataclasses.asdict(c) for c in cells]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(path, json.dumps({"seed": seed, "cells": rows}, indent=1) + "\n")
+    return rows
+
+
+def _csv(rows: list[dict[str, Any]]) -> str:
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(["instance", "vertices", "strategy", "patrollers", "attacker", *FIELDS])
+    for r in rows:
+        writer.writerow(
+            [r["instance"], r["vertices"], r["strategy"], r["patrollers"], r["attacker"]]
+            + [f"{r[f]:.4f}" for f in FIELDS]
+        )
+    return buf.getvalue()
+
+
+def summarize(rows: list[dict[str, Any]]) -> dict[str, dict[str, dict[str, dict[str, float]]]]:
+    """Per instance, strategy and N: the mean and worst return over the six models, and the
+    mean and worst idleness with no attacker."""
+    out: dict[str, dict[str, dict[str, dict[str, float]]]] = {}
+    for r in rows:
+        cell = (
+            out.setdefault(r["instance"], {})
+            .setdefault(r["strategy"], {})
+            .setdefault(str(r["patrollers"]), {})
+        )
+        if r["attacker"] == ALONE:
+            cell["mean_idleness"] = r["mean_idleness"]
+            cell["worst_idleness"] = r["worst_idleness"]
+        else:
+            cell.setdefault("_returns", []).append(r["mean_return"])  # type: ignore[arg-type]
+    for per_strategy in out.values():
+        for per_n in per_strategy.values():
+            for cell in per_n.values():
+                returns = cell.pop("_returns", [])  # type: ignore[arg-type]
+                cell["mean_return"] = float(np.mean(returns))
+                cell["worst_return"] = float(np.min(returns))
+    return out
+
+
+def _markdown(summary: dict[str, Any], sizes: Sequence[int]) -> str:
+    lines = [
+        "Each cell: mean return over the six models / worst of the six / worst idleness with "
+        "no attacker (time units).",
+        "",
+    ]
+    for inst, per_strategy in summary.items():
+        lines += [f"## {inst}", "", "| strategy | " + " | ".join(f"N = {n}" for n in sizes) + " |"]
+        lines.append("|---" * (len(sizes) + 1) + "|")
+        for strategy, per_n in per_strategy.items():
+            cells = []
+            for n in sizes:
+                c = per_n.get(str(n))
+                cells.append(
+                    ""
+                    if c is None
+                    else f"{c['mean_return']:.1f} / {c['worst_return']:.1f} / "
+                    f"{c['worst_idleness']:.0f}"
+                )
+            lines.append(f"| {strategy} | " + " | ".join(cells) + " |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def reproduce_teams(
+    out: str | Path,
+    instances: str = DEFAULT_INSTANCES,
+    sizes: Sequence[int] = DEFAULT_SIZES,
+    strategies: Sequence[str] = TEAM_BASELINES,
+    episodes: int = 500,
+    seed: int = 0,
+    show_progress: bool = True,
+    command: str | None = None,
+) -> dict[str, Any]:
+    """Play every (instance, strategy, N) cell; write the tables, the figure and
+    ``run.json`` (returned)."""
+    from patrolrl.experiments.plots import plot_teams
+
+    out = Path(out)
+    stages = Stages(command)
+    insts = parse_instance_set(instances)
+    rows: list[dict[str, Any]] = []
+    with stages.stage("evaluate"):
+        for inst in insts:
+            for strategy in strategies:
+                for n in sizes:
+                    path = (
+                        out
+                        / "cells"
+                        / f"{inst.name}-{strategy}-N{n}-{episodes}games-seed{seed}.json"
+                    )
+                    for r in team_cells(inst, strategy, n, episodes, seed, path, show_progress):
+                        rows.append(
+                            {
+                                **r,
+                                "instance": inst.name,
+                                "vertices": inst.num_vertices,
+                                "strategy": DISPLAY_NAMES[strategy],
+                                "patrollers": n,
+                            }
+                        )
+    summary = summarize(rows)
+    with stages.stage("write"):
+        atomic_write_text(out / "teams.csv", _csv(rows))
+        atomic_write_text(out / "teams.md", _markdown(summary, sizes) + "\n")
+        atomic_write_text(out / "summary.json", json.dumps(summary, indent=1) + "\n")
+        plot_teams(summary, sizes, out / "teams.png")
+    return stages.record(
+        out,
+        instances=instances,
+        sizes=list(sizes),
+        strategies=list(strategies),
+        episodes=episodes,
+        seed=seed,
+    )
