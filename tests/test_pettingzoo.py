@@ -184,3 +184,29 @@ def test_the_docs_step_loop_runs():
     scope: dict = {}
     exec(compile(code, "docs/exploitability.md", "exec"), scope)
     assert not scope["env"].agents  # the game ran to its end
+
+
+def test_team_aec_env_passes_the_api_test_and_follows_the_game():
+    from pettingzoo.test import api_test
+
+    from patrolrl.integrations.pettingzoo_team import PatrolTeamEnv
+
+    api_test(PatrolTeamEnv(patrollers=3, horizon=30), num_cycles=120, verbose_progress=False)
+    env = PatrolTeamEnv(patrollers=2, attacker="MIA", horizon=50)
+    env.reset(seed=1)
+    # Every patroller chooses at t = 0, in index order; then the next arrival decides.
+    assert env.agent_selection == "patroller_0"
+    env.step(int(env.game_state.positions[1]))
+    assert env.agent_selection == "patroller_1" and float(env.game_state.t) == 0.0
+    env.step(int(env.game_state.positions[0]))
+    for _ in range(60):
+        state = env.game_state
+        if not env.agents:
+            break
+        obs, reward, term, trunc, _ = env.last()
+        agent = env.agent_selection
+        assert obs.shape == (1 + 5 * 10,)
+        if not (term or trunc):  # the game's decider moves (dead agents then leave in turn)
+            assert agent == f"patroller_{int(state.decider)}"
+        assert len({env.rewards[a] for a in env.agents}) == 1  # the team's reward
+        env.step(None if term or trunc else env.action_space(agent).sample())

@@ -165,3 +165,40 @@ def test_a_learned_policy_does_not_play_as_a_team(capsys):
     assert main(["evaluate", "--patroller", "pretrained", "--patrollers", "2"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--patrollers" in err[0]
+
+
+def test_reproduce_teams_writes_its_tables_and_resumes(tmp_path, capsys):
+    import json
+
+    out = tmp_path / "teams"
+    argv = [
+        "reproduce",
+        "teams",
+        "--out",
+        str(out),
+        "--instances",
+        "6:1",
+        "--patrollers",
+        "1,3",
+        "--strategies",
+        "mip,cyclic",
+        "--episodes",
+        "6",
+        "--no-progress",
+    ]
+    assert main(argv) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    cell = summary["delaunay-6-seed1"]["Cyclic"]["3"]
+    assert set(cell) == {"mean_return", "worst_return", "mean_idleness", "worst_idleness"}
+    assert cell["worst_return"] <= cell["mean_return"]
+    lines = (out / "teams.csv").read_text().splitlines()
+    assert len(lines) == 1 + 2 * 2 * 7  # strategies x sizes x (six models + none)
+    assert (out / "teams.png").stat().st_size > 0
+    saved = {p.name: p.stat().st_mtime_ns for p in (out / "cells").iterdir()}
+    assert main(argv) == 0  # a rerun reads every cell back
+    assert {p.name: p.stat().st_mtime_ns for p in (out / "cells").iterdir()} == saved
+    run = json.loads((out / "run.json").read_text())
+    assert run["invocations"] == 2
+    capsys.readouterr()
+    assert main([*argv[:-1], "--strategies", "tsp"]) == 2
+    assert "--strategies" in capsys.readouterr().err
