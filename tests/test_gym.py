@@ -105,3 +105,20 @@ def test_shared_traces_replay_through_gymnasium(name):
             expected["terminated"],
             expected["truncated"],
         )
+
+
+def test_a_team_in_the_gymnasium_env():
+    env = gym.make("patrolrl/Patrol-v0", patrollers=3, attacker="MIA", horizon=40)
+    check_env(env.unwrapped, skip_render_check=True)
+    obs, _ = env.reset(seed=2)
+    assert obs.shape == (1 + 5 * 10,)
+    deciders = []
+    for _ in range(200):
+        obs, reward, term, trunc, info = env.step(env.action_space.sample())
+        deciders.append(info["decider"])
+        if term or trunc:
+            break
+    # Every patroller chooses at t = 0 in index order: patrollers 1 and 2 decide next.
+    assert deciders[:2] == [1, 2] and set(deciders) <= {0, 1, 2}
+    with pytest.raises(ValueError, match="team"):
+        env.reset(options={"start": 0})

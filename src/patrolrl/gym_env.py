@@ -96,6 +96,10 @@ class PatrolEnv(gym.Env):
         render_mode: ``None`` or ``"rgb_array"``.
         backend: ``"numpy"`` (the default), ``"jax"``, or ``"auto"`` (numpy unless the
             observation has the belief block).
+        patrollers: N, a team (SPEC section 7; default 1). The agent then acts for every
+            patroller in turn: each step is the decision of the patroller the game picks
+            (``info["decider"]``), observed from its place (:mod:`patrolrl.game.team`); the
+            reward is the team's. A team plays on the JAX engine.
         ``reset(options={"start": v})`` puts the patroller on vertex ``v``.
         Other keywords (``capture_reward``, ``failure_penalty``, ``horizon``, ``stay_scale``,
         ``pass_through``) are the game options of :func:`patrolrl.game.make_params`.
@@ -118,6 +122,7 @@ class PatrolEnv(gym.Env):
         stay_scale: float = 2.0,
         pass_through: bool = False,
         backend: str = "numpy",
+        patrollers: int = 1,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
@@ -135,6 +140,7 @@ class PatrolEnv(gym.Env):
             stay_scale=stay_scale,
             obs=obs_cfg,
             pass_through=pass_through,
+            patrollers=patrollers,
         )
         k = self.instance.num_vertices
         self.observation_space = gym.spaces.Box(
@@ -146,6 +152,8 @@ class PatrolEnv(gym.Env):
         self._names = list(self.params.models.names)
         if backend == "auto":
             backend = "jax" if obs_cfg.belief or self.params.models.draws_members else "numpy"
+        if patrollers > 1:
+            backend = "jax"  # the team game is the JAX engine's
         self.backend = backend
         self._game = NumpyGame(self.params) if backend == "numpy" else None
         self._started = False
@@ -155,6 +163,8 @@ class PatrolEnv(gym.Env):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         start = (options or {}).get("start")
+        if start is not None and self.params.patrollers > 1:
+            raise ValueError("options['start'] places one patroller; a team's are drawn")
         if start is not None and not 0 <= int(start) < self.instance.num_vertices:
             raise ValueError(
                 f"options['start'] must be a vertex 0..{self.instance.num_vertices - 1}"
@@ -206,6 +216,8 @@ class PatrolEnv(gym.Env):
             "length": int(n),
             "attacker": self._names[int(attacker)],
         }
+        if self.params.patrollers > 1:  # who decides next
+            info["decider"] = int(self._state.decider)
         return obs, float(reward), bool(term), bool(trunc), info
 
     def render(self) -> np.ndarray | None:
