@@ -210,3 +210,28 @@ def test_bad_replay_input_is_one_line(capsys, argv, needle):
     code, _, err = run(capsys, *argv)
     lines = [ln for ln in err.splitlines() if ln.strip()]
     assert code == 2 and len(lines) == 1 and needle in lines[0], err
+
+
+def test_a_team_gif_draws_each_patroller_in_its_colour(tmp_path):
+    from matplotlib.colors import to_rgb
+    from PIL import Image
+
+    from patrolrl.game import animation
+    from patrolrl.patrollers.team import mip_team
+
+    inst = generate_instance(10, 0)
+    params = make_params(inst, "MIA", patrollers=2, horizon=30)
+    rec = record_games(mip_team, params, inst, 1, 0, "MI-P x2", "MIA")
+    out = animation.write_animation(rec, tmp_path / "team.gif", fps=4, seconds_per_game=2)
+    scene = animation.Scene(rec, fps=4, seconds_per_game=2)
+    assert len(scene.team_walkers) == 2 and scene.walker.get_data()[0] == []
+    gif = Image.open(out)
+    frame = len(scene.plan) - 1
+    gif.seek(frame)
+    image = np.asarray(gif.convert("RGB")).astype(int)
+    scene.draw(frame)
+    scene.fig.canvas.draw()  # settles the axes' limits, as the writer's frames have them
+    for walker, colour in zip(scene.team_walkers, animation.TEAM_COLOURS, strict=False):
+        x, y = scene.ax.transData.transform(np.asarray(walker.get_data()).T)[0]
+        got = image[int(round(image.shape[0] - y)), int(round(x))]
+        assert np.abs(got - np.array(to_rgb(colour)) * 255).max() < 40

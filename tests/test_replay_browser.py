@@ -335,3 +335,34 @@ def test_the_default_speed_plays_a_game_in_about_a_minute(browser, long_player):
     )
     assert problems == []
     page.close()
+
+
+def test_a_team_is_drawn_one_colour_per_patroller(browser, tmp_path):
+    from patrolrl.patrollers.team import mip_team
+
+    inst = generate_instance(10, 0)
+    params = make_params(inst, "MIA", patrollers=3, horizon=60)
+    rec = record_games(mip_team, params, inst, 1, 3, "MI-P x3", "MIA")
+    team = rec["games"][0]["team"]
+    path = tmp_path / "team.html"
+    write_html(rec, path)
+    page, problems, _ = _open(browser, path)
+    dots = page.locator("circle.team-patroller")
+    assert dots.count() == 3
+    colours = page.evaluate("window.patrolReplay.teamColours()")
+    assert len(set(colours)) == 3
+    k = 5  # after the three choices at t = 0 and two arrivals
+    for _ in range(k):
+        page.keyboard.press("ArrowRight")
+    assert page.evaluate("window.patrolReplay.teamVertices()") == team["positions"][k]
+    # At a step's own time each patroller is at its vertex or on its way from it.
+    for i in range(3):
+        dot = page.locator(f"circle.team-patroller[data-patroller='{i}']")
+        assert int(dot.get_attribute("data-vertex")) == team["positions"][k][i]
+    arrived = [i for i in range(3) if team["arrive"][k][i] == rec["games"][0]["t"][k]]
+    for i in arrived:  # the patroller that has just arrived sits on its vertex
+        vertex = page.locator(f"circle.vertex[data-vertex='{team['positions'][k][i]}']")
+        dot = page.locator(f"circle.team-patroller[data-patroller='{i}']")
+        assert float(dot.get_attribute("cx")) == pytest.approx(float(vertex.get_attribute("cx")))
+    assert arrived and problems == []
+    page.close()

@@ -10,6 +10,7 @@ from patrolrl.cli.common import (
     DEADLINES_HELP,
     INSTANCE_HELP,
     INSTANCE_SEED_HELP,
+    PATROLLERS_HELP,
     VERTICES_HELP,
     check_positive,
     output_path,
@@ -23,8 +24,11 @@ FORMATS = (".html", ".gif", ".mp4", ".json")
 
 def replay(
     patroller: str = typer.Option(
-        "mip", "--patroller", help="mip, random, or a training run directory."
+        "mip",
+        "--patroller",
+        help="mip, random, hcr, cyclic, pretrained, or a training run directory.",
     ),
+    patrollers: int = typer.Option(1, "--patrollers", help=PATROLLERS_HELP),
     attacker: str = typer.Option(
         "dr", "--attacker", help="MIA, AIA, MISA, SIA, MVA, PA, a comma list, or dr (all six)."
     ),
@@ -65,10 +69,19 @@ def replay(
         raise PatrolError(f"--attacker: {exc}") from None
     output_path(out, "--out")
     spec, inst, params = resolve_game(
-        patroller, greedy, instance, vertices, instance_seed, deadlines, attacker, horizon=horizon
+        patroller,
+        greedy,
+        instance,
+        vertices,
+        instance_seed,
+        deadlines,
+        attacker,
+        horizon=horizon,
+        patrollers=patrollers,
     )
+    name = spec.name if patrollers == 1 else f"{spec.name} x{patrollers}"
     recording = record_games(
-        spec.act, params, inst, games, seed, patroller_name=spec.name, attacker=attacker
+        spec.act, params, inst, games, seed, patroller_name=name, attacker=attacker
     )
     if suffix == ".html":
         from patrolrl.game.replay import write_html
@@ -84,7 +97,7 @@ def replay(
         write_animation(recording, out, fps=fps, seconds_per_game=seconds)
     caps = [g["captures"] for g in recording["games"]]
     stderr(
-        f"wrote {out}: {games} game(s) of {spec.name} on {inst.name}, "
+        f"wrote {out}: {games} game(s) of {name} on {inst.name}, "
         f"captures {', '.join(map(str, caps))}"
     )
 

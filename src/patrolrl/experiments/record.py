@@ -3,7 +3,8 @@
 :func:`record_games` plays ``games`` games of a patroller against an attacker setting in one
 jitted program and returns a JSON-ready recording (``patrolrl-replay/1``): the instance as
 drawn, and per game the model it faced and, per transition, the time, the patroller's vertex
-(its move), the idleness of every vertex, the attack under way (target and end: hidden from
+(its move; a team's: the vertex of the latest arrival, and under ``team`` each patroller's
+vertex, destination, departure and arrival times), the idleness of every vertex, the attack under way (target and end: hidden from
 the patroller, shown to the viewer), captures, whether the attack succeeded, and the reward.
 Entry 0 of every per-transition list is the state at reset. The HTML player, GIF and MP4
 (:mod:`patrolrl.game.replay`, :mod:`patrolrl.game.animation`) read this recording.
@@ -26,6 +27,9 @@ from patrolrl.patrollers.base import Patroller
 FORMAT = "patrolrl-replay/1"
 
 
+TEAM_FIELDS = ("positions", "dest", "depart", "arrive")  # a team's per-patroller state
+
+
 def _play(patroller: Patroller, games: int, horizon: int):
     v_reset = jax.vmap(reset, in_axes=(0, None))
     v_act = jax.vmap(patroller, in_axes=(0, 0, 0, None))
@@ -37,7 +41,8 @@ def _play(patroller: Patroller, games: int, horizon: int):
         obs, state = v_reset(jax.random.split(k_reset, games), params)
 
         def snap(s, reward, captured, failed):
-            return {
+            team = {f: getattr(s, f) for f in TEAM_FIELDS if getattr(s, f, None) is not None}
+            return team | {
                 "t": s.t,
                 "pos": s.pos,
                 "idle": s.t[:, None] - s.last,
@@ -88,7 +93,7 @@ def record_games(
     if games < 1:
         raise ValueError("games must be >= 1")
     k = instance.num_vertices
-    horizon = int(params.horizon)
+    horizon = int(params.horizon) + params.patrollers - 1  # a team's choices at t = 0 too
     first, steps, models = jax.device_get(
         _play(patroller, games, horizon)(jax.random.key(seed), params)
     )
@@ -104,6 +109,16 @@ def record_games(
         target = series("target")
         end = series("end")
         failed = series("failed").astype(bool)
+        team = {}
+        if params.patrollers > 1:  # each patroller's vertex, destination and times
+            team = {
+                "team": {
+                    "positions": [[int(x) for x in r] for r in series("positions")],
+                    "dest": [[int(x) for x in r] for r in series("dest")],
+                    "depart": [[round(float(x), 4) for x in r] for r in series("depart")],
+                    "arrive": [[round(float(x), 4) for x in r] for r in series("arrive")],
+                }
+            }
         recorded.append(
             {
                 "attacker": names[int(models[g])],
@@ -121,6 +136,7 @@ def record_games(
                 "captured": [bool(x) for x in series("captured")],
                 "failed": [bool(x) for x in failed],
                 "reward": [round(float(x), 4) for x in series("reward")],
+                **team,
             }
         )
     return {

@@ -56,6 +56,17 @@ def _frames(game: dict[str, Any], per_game: int) -> list[tuple[float, int]]:
 
 
 PATROLLER, ATTACK, CAPTURE = "#1f6feb", "#d1242f", "#1a7f37"
+# A team's patrollers, one colour each (the HTML player's palette).
+TEAM_COLOURS = (
+    "#1f6feb",
+    "#e36209",
+    "#8250df",
+    "#bf3989",
+    "#0a7ea4",
+    "#9a6700",
+    "#57606a",
+    "#6639ba",
+)
 
 
 class Scene:
@@ -110,6 +121,17 @@ class Scene:
         (self.flash,) = ax.plot([], [], ms=4 * r, mec=CAPTURE, mew=3, zorder=3, **ring_kw)
         (self.walker,) = ax.plot(
             [], [], "o", ms=1.4 * r, color=PATROLLER, mec="white", mew=1.5, zorder=4
+        )
+        team = self.games[0].get("team") if self.games else None
+        self.team_walkers = (
+            [
+                ax.plot([], [], "o", ms=1.4 * r, color=c, mec="white", mew=1.5, zorder=4)[0]
+                for c in [
+                    TEAM_COLOURS[i % len(TEAM_COLOURS)] for i in range(len(team["positions"][0]))
+                ]
+            ]
+            if team
+            else []
         )
         self.countdown = ax.annotate(
             "",
@@ -180,7 +202,9 @@ class Scene:
                 ms=10,
                 color=PATROLLER,
                 mec="white",
-                label="the patroller",
+                label=f"the {len(self.team_walkers)} patrollers, one colour each"
+                if self.team_walkers
+                else "the patroller",
             ),
             ring(ATTACK, 13, "attack under way (time left above)"),
             ring(CAPTURE, 13, "capture"),
@@ -210,7 +234,11 @@ class Scene:
         if k < n and tau > game["t"][k]:
             frac = (tau - game["t"][k]) / max(game["t"][k + 1] - game["t"][k], 1e-9)
             here = here + (xy[game["pos"][k + 1]] - here) * min(frac, 1.0)
-        self.walker.set_data([here[0]], [here[1]])
+        if self.team_walkers:
+            self.walker.set_data([], [])
+            self._place_team(game, k, tau)
+        else:
+            self.walker.set_data([here[0]], [here[1]])
         ratios = self.ratios(frame)
         self.verts.set_facecolor(np.array([idleness_rgb(x, self.cap) for x in ratios]) / 255)
         for label, x in zip(self.labels, ratios, strict=False):
@@ -233,7 +261,28 @@ class Scene:
             f"{self.recording['patroller']} vs {game['attacker']}  (game {g + 1})   "
             f"t = {tau:.0f}   captures {caps}"
         )
-        return self.walker, self.verts, self.ring, self.flash, self.countdown, self.title
+        return (
+            self.walker,
+            *self.team_walkers,
+            self.verts,
+            self.ring,
+            self.flash,
+            self.countdown,
+            self.title,
+        )
+
+    def _place_team(self, game: dict[str, Any], k: int, tau: float) -> None:
+        """Each patroller on its way from its vertex (left at ``depart``) to its destination
+        (reached at ``arrive``) at game time ``tau``."""
+        team, xy = game["team"], self.xy
+        for i, walker in enumerate(self.team_walkers):
+            start, end = team["positions"][k][i], team["dest"][k][i]
+            dep, arr = team["depart"][k][i], team["arrive"][k][i]
+            frac = 0.0
+            if end != start and tau > dep:
+                frac = min(1.0, (tau - dep) / max(arr - dep, 1e-9))
+            here = xy[start] + (xy[end] - xy[start]) * frac
+            walker.set_data([here[0]], [here[1]])
 
     def vertex_pixels(self) -> np.ndarray:
         """``(K, 2)`` column and row of each vertex's centre in a frame (row 0 at the top)."""
