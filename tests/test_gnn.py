@@ -460,7 +460,7 @@ def test_generalize_cli(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_generalize_takes_the_graph_networks_settings(tmp_path, capsys):
-    from patrolrl.training.config import load_config_file
+    from patrolrl.training.config_files import load_config_file
 
     settings = tmp_path / "wide.json"
     settings.write_text(json.dumps({"gnn_width": 8, "gnn_layers": 1, "seed": 5}))

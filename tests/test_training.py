@@ -294,7 +294,7 @@ def test_ctrl_c_saves_a_checkpoint_that_resumes(tmp_path):
 
 
 def test_regret_reference_is_a_tables_specialist_diagonal(tmp_path):
-    from patrolrl.training.config import reference_from_table
+    from patrolrl.training.config_files import reference_from_table
 
     table = tmp_path / "table1.csv"
     rows = ["patroller,MIA,AIA,MISA,SIA,MVA,PA"]

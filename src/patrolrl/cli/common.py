@@ -51,8 +51,7 @@ PATROLLER_HELP = (
     "run directory or a mixture directory."
 )
 PATROLLERS_HELP = (
-    "N, the size of the team (mip, hcr and cyclic play as a team; a learned policy plays "
-    "alone)."
+    "N, the size of the team (mip, hcr and cyclic play as a team; a learned policy plays alone)."
 )
 
 DEADLINE_MODES: tuple[str, ...] = ("scaled", "absolute")  # patrolrl.instances' modes

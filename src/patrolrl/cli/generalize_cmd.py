@@ -58,7 +58,7 @@ def generalize(
     """
     from patrolrl.experiments.generalize import GeneralizeConfig, run_generalize
     from patrolrl.instances.sets import parse_instance_set
-    from patrolrl.training.config import load_config_file
+    from patrolrl.training.config_files import load_config_file
 
     check_positive(steps, "--steps")
     check_positive(episodes, "--episodes")

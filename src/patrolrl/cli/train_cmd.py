@@ -27,12 +27,8 @@ from patrolrl.cli.common import (
     watch,
 )
 from patrolrl.errors import PatrolError
-from patrolrl.training.config import (  # no JAX: the settings' defaults and the file reader
-    PRESETS,
-    load_config_file,
-    reference_from_table,
-    resolve_config,
-)
+from patrolrl.training.config import PRESETS, resolve_config  # no JAX: the settings' defaults
+from patrolrl.training.config_files import load_config_file, reference_from_table
 
 # The values of the options that name a mode (TrainConfig.validate and ObsConfig check them
 # again, with JAX imported): checked here so that a misspelling answers at once.

@@ -4,8 +4,9 @@
 jitted program and returns a JSON-ready recording (``patrolrl-replay/1``): the instance as
 drawn, and per game the model it faced and, per transition, the time, the patroller's vertex
 (its move; a team's: the vertex of the latest arrival, and under ``team`` each patroller's
-vertex, destination, departure and arrival times), the idleness of every vertex, the attack under way (target and end: hidden from
-the patroller, shown to the viewer), captures, whether the attack succeeded, and the reward.
+vertex, destination, departure and arrival times), the idleness of every vertex, the attack
+under way (target and end: hidden from the patroller, shown to the viewer), captures,
+whether the attack succeeded, and the reward.
 Entry 0 of every per-transition list is the state at reset. The HTML player, GIF and MP4
 (:mod:`patrolrl.game.replay`, :mod:`patrolrl.game.animation`) read this recording.
 """

@@ -45,7 +45,7 @@ from patrolrl.experiments.sweep import (
     trial_instance,
 )
 from patrolrl.experiments.sweep_settings import PBT_MUTABLE, Positive, settings_model
-from patrolrl.training.config import reference_from_table
+from patrolrl.training.config_files import reference_from_table
 
 KINDS = ("choice", "loguniform", "randint", "uniform")
 STRICT = ConfigDict(extra="forbid", strict=True)

@@ -361,9 +361,7 @@ def preference(view: AttackerView):
     return target, ~view.occupied_mask[target]
 
 
-@register_attacker(
-    "NONE", "No attacker: never attacks (to measure idleness alone)", held_out=True
-)
+@register_attacker("NONE", "No attacker: never attacks (to measure idleness alone)", held_out=True)
 def no_attacker(view: AttackerView):
     return jnp.zeros((), jnp.int32), jnp.zeros((), bool)
 
