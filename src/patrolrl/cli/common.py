@@ -164,14 +164,18 @@ def resolve_game(
     check_patroller(patroller)
     spec = get_patroller(patroller, greedy=greedy)
     refuse_oracle(spec.obs, f"--patroller: {patroller}")
-    team = int(game_options.get("patrollers", 1))
+    given = game_options.get("patrollers")
+    trained = spec.patrollers if spec.patrollers is not None else (1 if spec.obs else None)
+    team = int(given if given is not None else (trained or 1))
     if team < 1:
         raise PatrolError(f"--patrollers: a team of at least 1, got {team}")
-    if team > 1 and spec.obs is not None:
+    if trained is not None and (trained > 1) != (team > 1):
         raise PatrolError(
-            f"--patrollers: {patroller} is a one-patroller policy; teams of {team} play mip, "
-            "hcr or cyclic"
+            f"--patrollers: {patroller} was trained "
+            + (f"in a team of {trained}: play it with 2 or more" if trained > 1 else "alone")
+            + (f", not {team}" if trained > 1 else f"; teams of {team} play mip, hcr or cyclic")
         )
+    game_options = {**game_options, "patrollers": team}
     if spec.instance is not None and instance is None and vertices is None:
         inst = spec.instance
     else:

@@ -74,7 +74,7 @@ def evaluate(
     instance_seed: int = typer.Option(0, "--instance-seed", help=INSTANCE_SEED_HELP),
     deadlines: str = typer.Option("scaled", "--deadlines", help=DEADLINES_HELP),
     patroller: str = typer.Option("mip", "--patroller", help=PATROLLER_HELP),
-    patrollers: int = typer.Option(1, "--patrollers", help=PATROLLERS_HELP),
+    patrollers: int | None = typer.Option(None, "--patrollers", help=PATROLLERS_HELP),
     attacker: str = typer.Option(
         "all",
         "--attacker",
@@ -198,7 +198,7 @@ def _evaluate(
     spec, inst, params = resolve_game(
         patroller, greedy, instance, vertices, instance_seed, deadlines, names, **game_options
     )
-    team = int(game_options.get("patrollers", 1))
+    team = params.patrollers
     label = spec.name if team == 1 else f"{spec.name} x{team}"
     start = time.perf_counter()
     timed_out = False

@@ -28,7 +28,7 @@ def replay(
         "--patroller",
         help="mip, random, hcr, cyclic, pretrained, or a training run directory.",
     ),
-    patrollers: int = typer.Option(1, "--patrollers", help=PATROLLERS_HELP),
+    patrollers: int | None = typer.Option(None, "--patrollers", help=PATROLLERS_HELP),
     attacker: str = typer.Option(
         "dr", "--attacker", help="MIA, AIA, MISA, SIA, MVA, PA, a comma list, or dr (all six)."
     ),
@@ -79,7 +79,7 @@ def replay(
         horizon=horizon,
         patrollers=patrollers,
     )
-    name = spec.name if patrollers == 1 else f"{spec.name} x{patrollers}"
+    name = spec.name if params.patrollers == 1 else f"{spec.name} x{params.patrollers}"
     recording = record_games(
         spec.act, params, inst, games, seed, patroller_name=name, attacker=attacker
     )

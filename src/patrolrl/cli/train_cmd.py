@@ -110,6 +110,12 @@ def train(
     mean_idleness: bool | None = typer.Option(
         None, "--mean-idleness/--no-mean-idleness", help="The mean-idleness block (SPEC 4)."
     ),
+    patrollers: int | None = typer.Option(
+        None,
+        "--patrollers",
+        help="N > 1 trains a team (SPEC 7): one shared MLP acts for each patroller in turn, "
+        "on the team layout (docs/teams.md); the one-patroller blocks are then off.",
+    ),
     belief: bool | None = typer.Option(
         None,
         "--belief/--no-belief",
@@ -237,6 +243,8 @@ def train(
             )
     if steps is not None:
         check_positive(steps, "--steps")
+    if patrollers is not None:
+        check_positive(patrollers, "--patrollers")
     if memory_size is not None:
         check_positive(memory_size, "--memory-size")
     if preset not in PRESETS:
@@ -295,7 +303,12 @@ def train(
         "teachers": [str(t.resolve()) for t in teachers] if teachers else None,
         "distill_coef": distill_coef,
         "distill_when": distill_when,
+        "patrollers": patrollers,
     }
+    if patrollers is not None and patrollers > 1:  # a team: the one-patroller blocks are off
+        for block in ("last_capture", "belief"):
+            if overrides[block] is None:
+                overrides[block] = False
     if init:
         from patrolrl.training.run import init_settings
 

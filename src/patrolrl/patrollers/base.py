@@ -65,7 +65,9 @@ class PatrollerSpec:
     the observation layout it was trained on (None: any layout), its training instance, and
     the shared ``apply`` with its parameters as data (``policy``), so that batched play of
     all policies of one shape compiles once. ``plan``, where set, makes ``policy`` from the
-    game's params on the host (the Cyclic team's tour): :func:`bind` does it."""
+    game's params on the host (the Cyclic team's tour): :func:`bind` does it. ``patrollers``
+    is the team size a learned policy was trained in (1: alone; a team's policy plays any
+    team of 2 or more), None for a baseline, which plays either."""
 
     name: str
     act: Patroller
@@ -75,6 +77,7 @@ class PatrollerSpec:
     apply: Apply | None = None
     policy: Any = None
     plan: Callable[[EnvParams], Any] | None = None
+    patrollers: int | None = None
 
 
 def bind(spec: PatrollerSpec, params: EnvParams) -> PatrollerSpec:

@@ -67,6 +67,7 @@ def game_params(
             "capture_reward": config.capture_reward,
             "failure_penalty": config.failure_penalty,
             "horizon": config.horizon,
+            "patrollers": config.patrollers,
             **options,
         }
     obs = obs if obs is not None else ObsConfig()

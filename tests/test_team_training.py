@@ -1,0 +1,71 @@
+"""A learned team (SPEC section 7): one shared MLP acting for each patroller in turn, trained
+by the same trainer, then evaluated and replayed as a team."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from patrolrl.cli.main import main
+from patrolrl.errors import PatrolError
+from patrolrl.training.config import TrainConfig
+
+TINY = [
+    "--steps",
+    "2048",
+    "--attacker",
+    "dr",
+    "--vertices",
+    "6",
+    "--no-progress",
+    "--config",
+]
+
+
+def test_a_team_config_refuses_the_one_patroller_blocks():
+    with pytest.raises(PatrolError, match="team"):
+        TrainConfig(patrollers=2).validate()  # the defaults have the belief block
+    TrainConfig(patrollers=2, belief=False, last_capture=False).validate()
+    with pytest.raises(PatrolError, match="team"):
+        TrainConfig(patrollers=2, belief=False, last_capture=False, policy="gru").validate()
+
+
+@pytest.mark.slow
+def test_train_evaluate_and_replay_a_team(tmp_path, capsys):
+    settings = tmp_path / "tiny.json"
+    settings.write_text(
+        json.dumps({"num_envs": 8, "num_steps": 16, "num_minibatches": 2, "horizon": 40})
+    )
+    run = tmp_path / "team"
+    argv = ["train", "--patrollers", "3", "--out", str(run), *TINY, str(settings)]
+    assert main(argv) == 0
+    config = json.loads((run / "config.json").read_text())["config"]
+    assert (config["patrollers"], config["belief"], config["last_capture"]) == (3, False, False)
+    capsys.readouterr()
+    # Evaluated as it was trained (a team of 3), or in another team of 2 or more.
+    for extra, label in (([], "x3"), (["--patrollers", "2"], "x2")):
+        argv = [
+            "evaluate",
+            "--patroller",
+            str(run),
+            "--episodes",
+            "4",
+            "--json",
+            "--no-progress",
+            "--attacker",
+            "MIA,PA",
+            *extra,
+        ]
+        assert main(argv) == 0
+        cells = json.loads(capsys.readouterr().out)
+        assert [c["attacker"] for c in cells] == ["MIA", "PA"]
+        assert all(c["patroller"].endswith(label) for c in cells)
+    # Not alone: its observation is the team's.
+    assert main(["evaluate", "--patroller", str(run), "--patrollers", "1"]) == 2
+    assert "trained in a team of 3" in capsys.readouterr().err
+    out = tmp_path / "team.json"
+    argv = ["replay", "--patroller", str(run), "--games", "1", "--horizon", "20", "--out", str(out)]
+    assert main(argv) == 0
+    game = json.loads(out.read_text())["games"][0]
+    assert len(game["team"]["positions"][0]) == 3
