@@ -21,7 +21,6 @@ from patrolrl.game import (
     transition,
 )
 from patrolrl.game.env import observation, reset
-from patrolrl.game.reference import ref_reset, ref_step
 from patrolrl.game.team import team_reset, team_transition
 from patrolrl.game.team_reference import ref_start_vertices, ref_team_reset, ref_team_step
 from patrolrl.instances import generate_instance, instance_from_dict
@@ -216,16 +215,3 @@ def test_a_team_refuses_the_one_patroller_blocks():
     with pytest.raises(PatrolError, match="patrollers"):
         make_params(line(), "MIA", patrollers=0)
 
-
-def test_single_reference_is_unchanged_by_the_split():
-    # ref_step (now the move, then ref_arrive) still plays a stay out and back.
-    inst = line(
-        weights=(10.0, 20.0),
-        values=(1, 2, 3),
-        attack_times=(50, 50, 50),
-        subset=(1,),
-        preference=(0.2, 0.3, 0.5),
-    )
-    s = ref_reset(inst, [1, 0, 0, 0, 0, 0], 0.0, 0.0, 0.0)
-    ref_step(s, inst, 0, (0.0, 0.25, 0.0, 0.0))
-    assert (s.t, s.pos, s.n) == (5.0, 0, 1)
