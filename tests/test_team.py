@@ -21,6 +21,7 @@ from patrolrl.game import (
     transition,
 )
 from patrolrl.game.env import observation, reset
+from patrolrl.game.env import step as env_step
 from patrolrl.game.team import team_reset, team_transition
 from patrolrl.game.team_reference import ref_start_vertices, ref_team_reset, ref_team_step
 from patrolrl.instances import generate_instance, instance_from_dict
@@ -209,9 +210,35 @@ def test_team_observation_is_the_deciders_view():
     assert obs[1 + 4 * k + (1 - other)] == pytest.approx(10.0)  # and gets there in 10
 
 
-def test_a_team_refuses_the_one_patroller_blocks():
+def test_a_team_refuses_the_graph_layout_and_a_team_of_none():
     with pytest.raises(PatrolError, match="patrollers"):
-        make_params(line(), "MIA", patrollers=2, obs=ObsConfig(belief=True))
+        make_params(line(), "MIA", patrollers=2, obs=ObsConfig(layout="graph"))
     with pytest.raises(PatrolError, match="patrollers"):
         make_params(line(), "MIA", patrollers=0)
 
+
+@pytest.mark.parametrize("model", ["MIA", "AIA", "MISA", "SIA", "MVA", "PA"])
+def test_the_belief_of_a_team_never_rules_out_the_true_model(model):
+    from patrolrl.game.belief import belief_posterior
+
+    inst = generate_instance(7, seed=5)
+    obs = ObsConfig(belief=True, last_capture=True)
+    params = make_params(inst, model, patrollers=3, obs=obs, horizon=150)
+    k = inst.num_vertices
+    assert params.observation_size == 1 + 5 * k + (k + 2) + (6 + k)
+    play = jax.jit(lambda key, s, a: env_step(key, s, a, params))
+    rng = np.random.default_rng(0)
+    truth = params.known.index(model)
+    captures = 0
+    for game in range(3):
+        obs_v, state = reset(jax.random.key(game), params)
+        for i in range(150):
+            a = int(rng.integers(k))
+            obs_v, state, reward, term, trunc, _ = play(jax.random.key(1000 * game + i), state, a)
+            assert obs_v.shape == (params.observation_size,)
+            posterior, threat = belief_posterior(state.belief, params)
+            assert float(posterior[truth]) > 0 and abs(float(posterior.sum()) - 1) < 1e-4
+            captures += int(reward > 0)
+            if term or trunc:
+                break
+    assert captures > 0 or model == "MVA"

@@ -23,12 +23,13 @@ TINY = [
 ]
 
 
-def test_a_team_config_refuses_the_one_patroller_blocks():
-    with pytest.raises(PatrolError, match="team"):
-        TrainConfig(patrollers=2).validate()  # the defaults have the belief block
-    TrainConfig(patrollers=2, belief=False, last_capture=False).validate()
-    with pytest.raises(PatrolError, match="team"):
-        TrainConfig(patrollers=2, belief=False, last_capture=False, policy="gru").validate()
+def test_a_team_config_refuses_what_a_team_does_not_train_with():
+    TrainConfig(patrollers=2).validate()  # the recommended blocks, belief included
+    for other in ({"policy": "gru"}, {"policy": "gnn"}, {"instances": "8:0-3"}):
+        with pytest.raises(PatrolError, match="team"):
+            TrainConfig(patrollers=2, **other).validate()
+    with pytest.raises(PatrolError, match="patrollers"):
+        TrainConfig(patrollers=0).validate()
 
 
 @pytest.mark.slow
@@ -41,7 +42,7 @@ def test_train_evaluate_and_replay_a_team(tmp_path, capsys):
     argv = ["train", "--patrollers", "3", "--out", str(run), *TINY, str(settings)]
     assert main(argv) == 0
     config = json.loads((run / "config.json").read_text())["config"]
-    assert (config["patrollers"], config["belief"], config["last_capture"]) == (3, False, False)
+    assert (config["patrollers"], config["belief"], config["last_capture"]) == (3, True, True)
     capsys.readouterr()
     # Evaluated as it was trained (a team of 3), or in another team of 2 or more.
     for extra, label in (([], "x3"), (["--patrollers", "2"], "x2")):

@@ -114,7 +114,7 @@ def train(
         None,
         "--patrollers",
         help="N > 1 trains a team (SPEC 7): one shared MLP acts for each patroller in turn, "
-        "on the team layout (docs/teams.md); the one-patroller blocks are then off.",
+        "on the team layout and the blocks (docs/teams.md).",
     ),
     belief: bool | None = typer.Option(
         None,
@@ -305,10 +305,6 @@ def train(
         "distill_when": distill_when,
         "patrollers": patrollers,
     }
-    if patrollers is not None and patrollers > 1:  # a team: the one-patroller blocks are off
-        for block in ("last_capture", "belief"):
-            if overrides[block] is None:
-                overrides[block] = False
     if init:
         from patrolrl.training.run import init_settings
 

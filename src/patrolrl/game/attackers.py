@@ -368,6 +368,10 @@ def no_attacker(view: AttackerView):
 
 def view_of_state(state: Any, params: Any) -> AttackerView:
     """What an attacker asked in game state ``state`` sees (with no random draw)."""
+    positions = getattr(state, "positions", None)  # a team's: every patroller's vertex
+    occupied = None
+    if positions is not None:
+        occupied = jnp.zeros(params.vertex_mask.shape[-1], bool).at[positions].set(True)
     return AttackerView(
         pos=state.pos,
         idle=state.t - state.last,
@@ -380,4 +384,5 @@ def view_of_state(state: Any, params: Any) -> AttackerView:
         attack_times=params.attack_times,
         dist=params.dist[state.pos],
         theta=getattr(state, "theta", None),
+        occupied=occupied,
     )

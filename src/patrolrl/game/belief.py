@@ -146,7 +146,7 @@ def particle_distributions(particles: jax.Array, view: AttackerView) -> jax.Arra
     logf = jnp.where(feats > 0, jnp.log(jnp.where(feats > 0, feats, 1.0)), -1e4)
     w = particles[:, :4].astype(fdt)
     logs = jnp.sum(w[:, :, None] * logf[None], axis=1)  # (P, K)
-    occupied = jnp.arange(k) == view.pos
+    occupied = view.occupied_mask
     subset, beta, wait = particles[:, 4:5] > 0, particles[:, 5:6], particles[:, 6:7] > 0
     cand = view.vertex_mask[None] & jnp.where(subset, view.subset_mask[None], True)
     cand = cand & (wait | ~occupied[None])

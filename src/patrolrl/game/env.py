@@ -66,23 +66,25 @@ __all__ = [
 
 # ---------------------------------------------------------------- observation
 def observation(state: EnvState, params: EnvParams) -> jax.Array:
-    """The patroller's observation vector (SPEC section 4), float32."""
+    """The patroller's observation vector (SPEC section 4; a team's, :mod:`patrolrl.game.team`,
+    with the same optional blocks after it), float32."""
     cfg = params.obs
-    if params.patrollers > 1:  # the team's observation (game.team)
-        return team_observation(state, params)
     if cfg.layout == "graph":
         return graph_observation(state, params)
     k = params.num_vertices
     parts = []
-    if cfg.include_time:
-        parts.append(state.t[None])
-    if cfg.include_history:
-        if cfg.one_hot_history:
-            parts.append(jax.nn.one_hot(state.history, params.num_vertices).reshape(-1))
-        else:
-            parts.append(state.history.astype(state.t.dtype))
-    if cfg.include_idleness:
-        parts.append(jnp.where(params.vertex_mask, state.t - state.last, 0.0))
+    if params.patrollers > 1:  # the team's own layout (game.team), then the blocks
+        parts.append(team_observation(state, params))
+    else:
+        if cfg.include_time:
+            parts.append(state.t[None])
+        if cfg.include_history:
+            if cfg.one_hot_history:
+                parts.append(jax.nn.one_hot(state.history, params.num_vertices).reshape(-1))
+            else:
+                parts.append(state.history.astype(state.t.dtype))
+        if cfg.include_idleness:
+            parts.append(jnp.where(params.vertex_mask, state.t - state.last, 0.0))
     if cfg.last_capture:
         count = jnp.minimum(state.captures, cfg.capture_cap).astype(state.t.dtype)
         parts.append(jnp.stack([state.t - state.t_cap, count]))
@@ -126,7 +128,7 @@ def reset_from_draws(draws: ResetDraws, params: EnvParams) -> EnvState:
         theta=_reset_theta(draws, params),
     )
     if params.patrollers > 1:
-        return team_reset(state, draws, params)
+        state = team_reset(state, draws, params)
     if not params.obs.belief:
         return state
     return state.replace(belief=init_belief(params, view_of_state(state, params)))

@@ -130,11 +130,8 @@ def make_params(
         raise PatrolError(f"horizon must be >= 1, got {horizon}")
     if patrollers < 1:
         raise PatrolError(f"patrollers: a team of at least 1, got {patrollers}")
-    if patrollers > 1 and (obs.belief or obs.layout != "flat" or obs.oracle_model != "none"):
-        raise PatrolError(
-            "patrollers: a team observes the team layout (game.team); the belief, graph and "
-            "oracle blocks are for one patroller"
-        )
+    if patrollers > 1 and obs.layout != "flat":
+        raise PatrolError("patrollers: a team observes the team layout (game.team), not a graph's")
     nd = instance.deadlines.shape[0]
     dsize = pad_deadlines_to or nd
 

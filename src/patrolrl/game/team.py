@@ -16,7 +16,10 @@ section 2's steps 2-5 for the arriving patroller, with every patroller's vertex 
 The team's observation (the implementation's, SPEC section 7) is the decider's view, the same
 length for any ``N``: ``[t]`` followed by five per-vertex blocks, zero on padding vertices:
 ``idle``; the decider's vertex (one-hot); how many teammates are at each vertex; how many are
-heading to it; and the time until the first teammate heading to it arrives (0 if none).
+heading to it; and the time until the first teammate heading to it arrives (0 if none). The
+optional blocks of the layout (last capture, mean idleness, the belief) follow it, as they
+follow the paper's state (:func:`patrolrl.game.env.observation`); the belief filter reads
+the team's arrivals as it reads one patroller's, with every patroller's vertex occupied.
 """
 
 from __future__ import annotations
@@ -140,7 +143,8 @@ def team_transition(
 
 
 def team_observation(state: TeamState, params: EnvParams) -> jax.Array:
-    """The decider's view (module docstring): ``1 + 5K`` numbers, float32."""
+    """The decider's view (module docstring, before the optional blocks): ``1 + 5K``
+    numbers, float32."""
     k = params.num_vertices
     mask = params.vertex_mask
     others = jnp.arange(params.patrollers) != state.decider

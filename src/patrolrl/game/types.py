@@ -115,18 +115,23 @@ class ObsConfig:
             return num_vertices * (len(features) + num_vertices)
         m = self.history_length or num_vertices
         hist = m * (num_vertices if self.one_hot_history else 1)
-        known = len(self.known) if self.known is not None else num_models
-        block = 3 * num_vertices + 2 if self.belief_mode == "particles" else known + num_vertices
-        belief = block if self.belief else 0
-        oracle = num_models if self.oracle_model != "none" else 0
         return (
             int(self.include_time)
             + (hist if self.include_history else 0)
             + (num_vertices if self.include_idleness else 0)
-            + (num_vertices + 2 if self.last_capture else 0)
+            + self.blocks_size(num_vertices, num_models)
+        )
+
+    def blocks_size(self, num_vertices: int, num_models: int) -> int:
+        """The length of the optional blocks (last capture, mean idleness, belief, oracle),
+        which follow the paper's state, or a team's own (:mod:`patrolrl.game.team`)."""
+        known = len(self.known) if self.known is not None else num_models
+        block = 3 * num_vertices + 2 if self.belief_mode == "particles" else known + num_vertices
+        return (
+            (num_vertices + 2 if self.last_capture else 0)
             + (num_vertices if self.mean_idleness else 0)
-            + belief
-            + oracle
+            + (block if self.belief else 0)
+            + (num_models if self.oracle_model != "none" else 0)
         )
 
 
@@ -240,8 +245,9 @@ class EnvParams:
 
     @property
     def observation_size(self) -> int:
-        if self.patrollers > 1:  # the team's observation (game.team)
-            return 1 + TEAM_BLOCKS * self.num_vertices
+        if self.patrollers > 1:  # the team's observation (game.team), then the blocks
+            k = self.num_vertices
+            return 1 + TEAM_BLOCKS * k + self.obs.blocks_size(k, self.num_models)
         return self.obs.size(self.num_vertices, self.num_models)
 
 

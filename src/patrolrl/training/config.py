@@ -94,7 +94,7 @@ class TrainConfig:
     targets: bool = False  # graph layout (--policy gnn): each model's odds of attacking now
     oracle_model: str = "none"  # an ablation's upper bound: the actor sees the model
     instances: str = ""  # a set of instances to train across (instances.sets); "" = one
-    # N > 1: a team (SPEC section 7), one shared MLP for every patroller on the team layout
+    # N > 1: a team (SPEC section 7), one MLP for every patroller (the team layout + blocks)
     patrollers: int = 1
     init: str = ""  # a run directory whose policy starts this one (fine-tuning); "" = fresh
     # distillation from specialist teachers
@@ -189,12 +189,11 @@ class TrainConfig:
         check_choice(self.dr_mode, DR_MODES, "config: dr_mode")
         if self.patrollers < 1:
             raise PatrolError(f"config: patrollers must be >= 1, got {self.patrollers}")
-        one = ("belief", "last_capture", "mean_idleness", "teachers", "instances", "init")
-        if self.patrollers > 1 and (self.policy != "mlp" or any(getattr(self, f) for f in one)):
+        alone = ("teachers", "instances", "init")  # what a team does not train with yet
+        if self.patrollers > 1 and (self.policy != "mlp" or any(getattr(self, f) for f in alone)):
             raise PatrolError(
                 "config: a team (patrollers > 1) trains one MLP on the team layout, without "
-                "the one-patroller blocks, teachers, instance sets or init (--no-belief "
-                "--no-last-capture)"
+                "teachers, instance sets or init"
             )
         if self.dr_reference is not None:
             n = len(self.model_names)
