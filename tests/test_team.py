@@ -187,7 +187,10 @@ def _compare_with_reference(inst, attacker, patrollers, seed, steps):
         return checked
 
 
-@pytest.mark.parametrize("patrollers", [2, 3, 5])
+@pytest.mark.parametrize(
+    "patrollers",
+    [2, pytest.param(3, marks=pytest.mark.slow), pytest.param(5, marks=pytest.mark.slow)],
+)
 def test_the_jax_team_against_the_plain_reference(patrollers):
     inst = generate_instance(6, seed=7)
     for attacker in ("MIA", "MISA", "MVA", "PA"):

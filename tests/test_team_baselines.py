@@ -134,6 +134,7 @@ def test_idleness_metrics_by_hand():
     assert (cell.mean_return, cell.mean_length) == (0.0, 2.0)
 
 
+@pytest.mark.slow
 def test_idleness_falls_with_the_team(capsys):
     import json
 
@@ -167,6 +168,7 @@ def test_a_learned_policy_does_not_play_as_a_team(capsys):
     assert len(err) == 1 and "--patrollers" in err[0]
 
 
+@pytest.mark.slow
 def test_reproduce_teams_writes_its_tables_and_resumes(tmp_path, capsys):
     import json
 
