@@ -134,6 +134,13 @@ def train(
     particles: int | None = typer.Option(
         None, "--particles", help="--belief-mode particles: the family members it weighs (64)."
     ),
+    idleness_cost: float | None = typer.Option(
+        None,
+        "--idleness-cost",
+        help="The learner also pays this times the integral of the mean idleness over each "
+        "transition, in units of m^2 (m: the mean distance), to keep every vertex visited "
+        "(default 0; returns and evaluation count the captures).",
+    ),
     reward_signal: str | None = typer.Option(
         None,
         "--reward-signal",
@@ -294,6 +301,7 @@ def train(
         "belief_mode": belief_mode,
         "particles": particles,
         "reward_signal": reward_signal,
+        "idleness_cost": idleness_cost,
         "targets": targets,
         "oracle_model": oracle_model,
         "policy": policy,

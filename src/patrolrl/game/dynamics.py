@@ -44,6 +44,12 @@ def arrive(
     ``(state, reward, terminated, truncated, info)``. ``occupied`` is the ``(K,)`` mask of
     every patroller's vertex after the arrival in a team game (None: ``j`` alone)."""
     n = state.n + 1
+    mask = params.vertex_mask
+    elapsed = t - state.t
+    # The integral of the mean idleness over the real vertices since the last arrival (each
+    # grows at rate 1 until this visit): the idleness metrics' and the idleness cost's.
+    mean_idle = jnp.sum(jnp.where(mask, state.t - state.last, 0.0)) / jnp.sum(mask)
+    idle_area = mean_idle * elapsed + 0.5 * elapsed * elapsed
     last = state.last
     if params.pass_through:
         off = params.pass_offsets[origin, j]
@@ -129,5 +135,6 @@ def arrive(
         "length": n,
         # the belief's chance that this arrival captures (game.belief.capture_odds)
         "capture_odds": odds,
+        "idle_area": idle_area,
     }
     return new_state, reward.astype(t.dtype), terminated, truncated, info

@@ -80,6 +80,9 @@ class TrainConfig:
     # what the learner is paid: the captures (sampled) or the belief's expected capture
     # (expected: game.belief.capture_odds); returns and evaluation count the captures
     reward_signal: str = "sampled"
+    # the learner also pays this times the integral of the mean idleness over each transition,
+    # in units of m^2 (m: the instance's mean distance); returns and evaluation count captures
+    idleness_cost: float = 0.0
     include_time: bool = True
     include_history: bool = True
     include_idleness: bool = True
@@ -223,6 +226,8 @@ class TrainConfig:
         check_choice(self.oracle_model, ORACLE_MODES, "config: oracle_model")
         check_choice(self.belief_mode, BELIEF_MODES, "config: belief_mode")
         check_choice(self.reward_signal, REWARD_SIGNALS, "config: reward_signal")
+        if not self.idleness_cost >= 0 or (self.idleness_cost and self.instances):
+            raise PatrolError("config: idleness_cost must be >= 0, on one instance")
         if self.reward_signal == "expected" and not self.belief:
             raise PatrolError("config: reward_signal 'expected' needs the belief block (--belief)")
         if self.particles < 0:

@@ -302,7 +302,13 @@ def make_learner(
         ts, obs_stats = learner.train_state, learner.obs_stats
         params_env = env_params.replace(attacker_weights=learner.weights)
         step = game_step(
-            games, learner.weights, params_env, teachers, config.distill_when, config.reward_signal
+            games,
+            learner.weights,
+            params_env,
+            teachers,
+            config.distill_when,
+            config.reward_signal,
+            config.idleness_cost,
         )
         seg, traj, next_values = policy.rollout(
             ts.params, obs_stats, step, Segment.of(learner), n_steps

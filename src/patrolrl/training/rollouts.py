@@ -19,6 +19,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
+from patrolrl.game.graph_obs import mean_distance
 from patrolrl.game.types import EnvParams, EnvState
 from patrolrl.training.distill import Teachers, distill_weight, teacher_log_probs
 from patrolrl.training.games import Games
@@ -61,11 +62,14 @@ def game_step(
     teachers: Teachers | None,
     distill_when: str,
     reward_signal: str = "sampled",
+    idleness_cost: float = 0.0,
 ) -> Step:
     """One step of every game (the attacker models drawn by ``weights`` where a game starts
     afresh), and what the update keeps of it: the learner's reward (``reward_signal``: the
     sampled one, or the belief's expected capture), the sampled one (``score``), how the game
-    ended, its final observation, its model and running length and captures; and, with
+    ended, its final observation, its model and running length and captures (the learner's
+    reward less ``idleness_cost`` times the transition's idleness integral, in units of
+    ``m^2``, where it is on); and, with
     ``teachers``, the log-probabilities of the teacher of each game's model and the weight
     of its term."""
 
@@ -84,6 +88,8 @@ def game_step(
         if reward_signal == "expected":  # the failure penalty stays as it happened
             paid = reward - jnp.where(info["captured"], env_params.capture_reward, 0.0)
             paid = paid + env_params.capture_reward * info["capture_odds"]
+        if idleness_cost:  # one instance (TrainConfig.validate): its m
+            paid = paid - idleness_cost * info["idle_area"] / mean_distance(env_params) ** 2
         out = {
             "reward": paid,
             "score": reward,
