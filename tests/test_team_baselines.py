@@ -204,3 +204,22 @@ def test_reproduce_teams_writes_its_tables_and_resumes(tmp_path, capsys):
     capsys.readouterr()
     assert main([*argv[:-1], "--strategies", "tsp"]) == 2
     assert "--strategies" in capsys.readouterr().err
+
+
+def test_each_arrival_reports_its_idleness_integral_and_training_can_pay_for_it():
+    from patrolrl.errors import PatrolError
+    from patrolrl.training.config import TrainConfig
+
+    # 0 -10- 1: from 0 at t = 0 to 1 at t = 10, both idleness grow from 0 to 10 (area 50);
+    # then back to 0 at t = 20: the mean goes from 5 to 15 (area 100).
+    params = make_params(line(attack_times=(50.0, 50.0)), "NONE")
+    state = reset_from_draws(ResetDraws(jnp.float32(0.0), jnp.float32(0), jnp.float32(0)), params)
+    draws = StepDraws(*(jnp.float32(0.5),) * 4)
+    state, _, _, _, info = transition(state, 1, draws, params)
+    assert float(info["idle_area"]) == pytest.approx(50.0)
+    state, _, _, _, info = transition(state, 0, draws, params)
+    assert float(info["idle_area"]) == pytest.approx(100.0)
+    TrainConfig(idleness_cost=0.1).validate()
+    for bad in ({"idleness_cost": -1.0}, {"idleness_cost": 0.1, "instances": "8:0-3"}):
+        with pytest.raises(PatrolError, match="idleness_cost"):
+            TrainConfig(**bad).validate()
