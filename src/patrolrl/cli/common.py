@@ -51,8 +51,15 @@ PATROLLER_HELP = (
     "run directory or a mixture directory."
 )
 PATROLLERS_HELP = (
-    "N, the size of the team (mip, hcr and cyclic play as a team; a learned policy plays alone)."
+    "N, the size of the team (mip, hcr and cyclic play any; a learned policy plays as it "
+    "was trained, alone or in a team of 2 or more; default: the run's, else 1)."
 )
+
+
+def team_label(name: str, patrollers: int) -> str:
+    """A patroller's name in tables and replays: ``Cyclic x4`` for a team, else the name."""
+    return name if patrollers == 1 else f"{name} x{patrollers}"
+
 
 DEADLINE_MODES: tuple[str, ...] = ("scaled", "absolute")  # patrolrl.instances' modes
 

@@ -25,6 +25,7 @@ from patrolrl.cli.common import (
     print_json,
     resolve_game,
     stderr,
+    team_label,
     text_progress,
 )
 from patrolrl.errors import PatrolError
@@ -198,8 +199,7 @@ def _evaluate(
     spec, inst, params = resolve_game(
         patroller, greedy, instance, vertices, instance_seed, deadlines, names, **game_options
     )
-    team = params.patrollers
-    label = spec.name if team == 1 else f"{spec.name} x{team}"
+    label = team_label(spec.name, params.patrollers)
     start = time.perf_counter()
     timed_out = False
     if games is None:

@@ -16,6 +16,7 @@ from patrolrl.cli.common import (
     output_path,
     resolve_game,
     stderr,
+    team_label,
 )
 from patrolrl.errors import PatrolError
 
@@ -79,7 +80,7 @@ def replay(
         horizon=horizon,
         patrollers=patrollers,
     )
-    name = spec.name if params.patrollers == 1 else f"{spec.name} x{params.patrollers}"
+    name = team_label(spec.name, params.patrollers)
     recording = record_games(
         spec.act, params, inst, games, seed, patroller_name=name, attacker=attacker
     )

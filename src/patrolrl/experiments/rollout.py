@@ -37,19 +37,11 @@ class EpisodeCarry:
     worst_idle: jax.Array  # the largest idleness seen at any arrival
 
 
-def idleness_increment(
-    old: EnvState, new: EnvState, params: EnvParams
-) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """``(area, dt, worst)`` of one transition, for the idleness metrics (SPEC section 7):
-    the integral of the mean idleness over the real vertices between the two states (every
-    vertex's idleness grows at rate 1 until the arrival; exact unless ``pass_through``), the
-    time elapsed, and the largest idleness after the arrival (SPEC section 2's ``idle``)."""
-    mask = params.vertex_mask
-    real = jnp.sum(mask)
-    dt = new.t - old.t
-    mean_before = jnp.sum(jnp.where(mask, old.t - old.last, 0.0)) / real
-    worst = jnp.max(jnp.where(mask, new.t - new.last, -jnp.inf))
-    return mean_before * dt + 0.5 * dt * dt, dt, worst
+def worst_idleness(state: EnvState, params: EnvParams) -> jax.Array:
+    """The largest idleness over the real vertices after an arrival (SPEC section 2's
+    ``idle``), for the idleness metrics (SPEC section 7); the time integral of the mean
+    idleness is the arrival's own (``info["idle_area"]``, :func:`patrolrl.game.dynamics.arrive`)."""
+    return jnp.max(jnp.where(params.vertex_mask, state.t - state.last, -jnp.inf))
 
 
 def _split_batch(key: jax.Array, n: int) -> tuple[jax.Array, jax.Array, jax.Array]:
@@ -105,7 +97,8 @@ def make_episode_runner(
             action = v_act(policy, k_act, c.obs, c.state, params)
         obs, state, reward, term, trunc, info = v_step(k_step, c.state, action, params)
         alive = ~c.done
-        area, dt, worst = jax.vmap(idleness_increment, in_axes=(0, 0, None))(c.state, state, params)
+        dt = state.t - c.state.t
+        worst = jax.vmap(worst_idleness, in_axes=(0, None))(state, params)
         c = EpisodeCarry(
             key=key,
             obs=obs,
@@ -116,7 +109,7 @@ def make_episode_runner(
             # arrivals (a team's choices at t = 0 move no time and count none)
             lengths=c.lengths + (alive & (state.n > c.state.n)).astype(jnp.int32),
             memory=memory,
-            idle_area=c.idle_area + jnp.where(alive, area, 0.0),
+            idle_area=c.idle_area + jnp.where(alive, info["idle_area"], 0.0),
             duration=c.duration + jnp.where(alive, dt, 0.0),
             worst_idle=jnp.where(alive, jnp.maximum(c.worst_idle, worst), c.worst_idle),
         )

@@ -37,7 +37,7 @@ from patrolrl.game.family import (
     member_pick,
     parse_member,
 )
-from patrolrl.game.types import categorical_from_uniform
+from patrolrl.game.types import categorical_from_uniform, occupied_by
 
 
 class AttackerView(NamedTuple):
@@ -371,7 +371,7 @@ def view_of_state(state: Any, params: Any) -> AttackerView:
     positions = getattr(state, "positions", None)  # a team's: every patroller's vertex
     occupied = None
     if positions is not None:
-        occupied = jnp.zeros(params.vertex_mask.shape[-1], bool).at[positions].set(True)
+        occupied = occupied_by(positions, params.vertex_mask.shape[-1])
     return AttackerView(
         pos=state.pos,
         idle=state.t - state.last,

@@ -31,7 +31,14 @@ import jax.numpy as jnp
 from flax import struct
 
 from patrolrl.game.dynamics import arrive, move_time
-from patrolrl.game.types import EnvParams, EnvState, ResetDraws, StepDraws, index_from_uniform
+from patrolrl.game.types import (
+    EnvParams,
+    EnvState,
+    ResetDraws,
+    StepDraws,
+    index_from_uniform,
+    occupied_by,
+)
 
 
 @struct.dataclass
@@ -122,7 +129,7 @@ def team_transition(
     nxt = jnp.argmin(arrival).astype(jnp.int32)
     to = dest[nxt]
     positions = state.positions.at[nxt].set(to)
-    occupied = jnp.zeros(params.num_vertices, bool).at[positions].set(True)
+    occupied = occupied_by(positions, params.num_vertices)
     moved, reward, term, trunc, info = arrive(
         chose, state.positions[nxt], depart[nxt], to, arrival[nxt], draws, params, occupied
     )

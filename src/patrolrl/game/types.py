@@ -330,6 +330,11 @@ def family_draws(key: jax.Array) -> jax.Array:
     return jax.random.uniform(jax.random.fold_in(key, 1), (9,))
 
 
+def occupied_by(positions: jax.Array, num_vertices: int) -> jax.Array:
+    """``(K,)`` True on every vertex in ``positions`` (a team's occupied set, SPEC section 7)."""
+    return jnp.zeros(num_vertices, bool).at[positions].set(True)
+
+
 def index_from_uniform(u: jax.Array, count: jax.Array) -> jax.Array:
     """``floor(u * count)``, clipped to ``count - 1``: a uniform index in ``0..count-1``."""
     return jnp.minimum(jnp.floor(u * count).astype(jnp.int32), count - 1)

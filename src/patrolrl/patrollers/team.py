@@ -26,7 +26,7 @@ import jax.numpy as jnp
 import networkx as nx
 import numpy as np
 
-from patrolrl.game.types import EnvParams, EnvState
+from patrolrl.game.types import EnvParams, EnvState, occupied_by
 from patrolrl.patrollers.baselines import uniform_best
 
 
@@ -46,7 +46,7 @@ def _candidates(state: EnvState, params: EnvParams) -> tuple[jax.Array, jax.Arra
     positions, dest, k, _ = team_view(state)
     size = params.num_vertices
     mates = jnp.arange(positions.shape[0]) != k
-    taken = jnp.zeros(size, bool).at[positions].set(True)
+    taken = occupied_by(positions, size)
     taken = taken | jnp.zeros(size, bool).at[dest].max(mates)
     own = positions[k]
     allowed = params.vertex_mask & ~taken
