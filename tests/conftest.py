@@ -4,12 +4,22 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
+import tempfile
 from pathlib import Path
 
-import jax
+# The tests' programs are tiny and run a few steps: compile them with XLA's backend (LLVM)
+# optimizations off, which roughly halves the compile that dominates the suite. The programs
+# (their HLO, and so every result) are the same; only the machine code is less optimized.
+os.environ["XLA_FLAGS"] = " ".join(
+    filter(None, (os.environ.get("XLA_FLAGS"), "--xla_backend_optimization_level=0"))
+)
+
+import jax  # noqa: E402
 import jax.numpy as jnp
 import pytest
 
+from patrolrl.cache import enable_compile_cache
 from patrolrl.game import ResetDraws, StepDraws, make_params, reset_from_draws, transition
 from patrolrl.instances import make_instance
 
@@ -103,8 +113,39 @@ def load_trace():
     return _load
 
 
-# The CLI turns on JAX's persistent compilation cache; tests run the CLI in-process and stay
-# hermetic without it (tests/test_cache.py checks the cache in subprocesses of its own).
-os.environ.setdefault("PATROLRL_NO_CACHE", "1")
-# Likewise the watchdog: commands run in-process here; tests/test_watchdog.py turns it on.
+# Commands run in-process here, without the watchdog; tests/test_watchdog.py turns it on.
 os.environ.setdefault("PATROLRL_WATCHDOG", "0")
+_CACHE_ROOT = pytest.StashKey[str]()
+
+
+def pytest_configure(config):
+    """One compilation cache for the whole run: both workers, every in-process command and
+    every subprocess share it, so a program that several tests build (a tiny training, an
+    evaluation) compiles once. It starts empty and goes at the end, so the suite stays
+    hermetic (tests/test_cache.py checks the cache itself in folders of its own);
+    ``PATROLRL_NO_CACHE=1`` runs the suite without it."""
+    if os.environ.get("PATROLRL_NO_CACHE", "") not in ("", "0"):
+        return
+    if not hasattr(config, "workerinput"):  # the controller (or the only process) makes it
+        folder = tempfile.mkdtemp(prefix="patrolrl-test-cache-")
+        os.environ["PATROLRL_CACHE_DIR"] = os.path.join(folder, "jax")
+        os.environ["PATROLRL_NO_EXPORT"] = "1"  # most programs here are built once
+        config.stash[_CACHE_ROOT] = folder
+    enable_compile_cache(os.environ["PATROLRL_CACHE_DIR"])
+
+
+def pytest_collection_modifyitems(config, items):
+    """The files with the most slow tests first: the two workers take whole files, and a
+    heavy file left for last would run alone at the end."""
+    slow: dict[str, int] = {}
+    for item in items:
+        slow[item.nodeid.split("::")[0]] = slow.get(item.nodeid.split("::")[0], 0) + bool(
+            item.get_closest_marker("slow")
+        )
+    items.sort(key=lambda item: -slow[item.nodeid.split("::")[0]])  # stable within a file
+
+
+def pytest_unconfigure(config):
+    folder = config.stash.get(_CACHE_ROOT, None)
+    if folder is not None:
+        shutil.rmtree(folder, ignore_errors=True)

@@ -16,6 +16,7 @@ TIMING = {"wall_time", "sps"}
 def _train(out, cache, *extra):
     env = dict(os.environ, PATROLRL_CACHE_DIR=str(cache))
     env.pop("PATROLRL_NO_CACHE", None)
+    env.pop("PATROLRL_NO_EXPORT", None)  # the suite's own cache leaves the modules out
     cmd = [sys.executable, "-m", "patrolrl.cli.main", *extra, "train", "--vertices", "5"]
     cmd += ["--steps", "4096", "--out", str(out), "--no-progress"]
     subprocess.run(cmd, check=True, env=env, capture_output=True, timeout=600)
@@ -52,7 +53,8 @@ def _toy_update(calls):
     return update
 
 
-def test_exported_update_is_the_same_program_and_is_not_traced_again(tmp_path):
+def test_exported_update_is_the_same_program_and_is_not_traced_again(tmp_path, monkeypatch):
+    monkeypatch.delenv("PATROLRL_NO_EXPORT", raising=False)
     import jax
     import jax.numpy as jnp
     import numpy as np
@@ -83,6 +85,9 @@ def test_exported_update_is_the_same_program_and_is_not_traced_again(tmp_path):
         assert export_dir() is None
         cached_update(_toy_update(again), "toy", lambda: {"a": 1})(state, jnp.asarray(2.0))
         assert again == [1, 1] and len(os.listdir(tmp_path / "jax-exported")) == 4
+        jax.config.update("jax_compilation_cache_dir", str(tmp_path / "jax"))
+        monkeypatch.setenv("PATROLRL_NO_EXPORT", "1")  # the cache on, the modules off
+        assert export_dir() is None
     finally:
         jax.config.update("jax_compilation_cache_dir", before)
 

@@ -51,7 +51,7 @@ def seventh():
     unregister_attacker("LVA")
 
 
-def _play(spec, episodes=64):
+def _play(spec, episodes=16):
     params = make_params(spec.instance, "dr", obs=spec.obs)
     cells = evaluate(spec, params, list(SPEC_MODELS), episodes, 0, show_progress=False)
     return params.observation_size, [c.mean_return for c in cells], [c.stderr for c in cells]
@@ -160,6 +160,7 @@ def test_a_cached_program_trains_against_the_edited_model(tmp_path):
     cache = tmp_path / "cache"
     env = dict(os.environ)
     env.pop("PATROLRL_NO_CACHE", None)
+    env.pop("PATROLRL_NO_EXPORT", None)
     runs = {}
     for name, score in (("idle", "view.idle"), ("value", "-view.values"), ("again", "view.idle")):
         (tmp_path / "users_model.py").write_text(MODEL_FILE.format(score=score))

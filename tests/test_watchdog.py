@@ -16,7 +16,7 @@ TIMING = {"wall_time", "sps"}
 
 
 def _patrolrl(*args, env_extra=None, **kw):
-    env = dict(os.environ, PATROLRL_NO_CACHE="1", **(env_extra or {}))
+    env = dict(os.environ, **(env_extra or {}))  # the suite's compilation cache, if on
     env.pop("PATROLRL_WATCHDOG", None)
     return subprocess.run(
         [sys.executable, "-m", "patrolrl.cli.main", *args],
@@ -66,7 +66,7 @@ def test_a_stalled_worker_is_restarted_and_finishes_the_same_run(tmp_path):
 @pytest.mark.slow
 def test_ctrl_c_reaches_the_worker_through_the_watchdog(tmp_path):
     out = tmp_path / "run"
-    env = dict(os.environ, PATROLRL_NO_CACHE="1")
+    env = dict(os.environ)
     env.pop("PATROLRL_WATCHDOG", None)
     proc = subprocess.Popen(
         [

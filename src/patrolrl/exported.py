@@ -20,6 +20,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
+import os
 import re
 import warnings
 from collections.abc import Callable, Mapping
@@ -44,9 +45,12 @@ def source_hash() -> str:
 
 def export_dir() -> Path | None:
     """Where modules are kept: beside the compilation cache (``DIR-exported``), or None when
-    it is off."""
+    it is off or ``PATROLRL_NO_EXPORT`` is set (to anything but ``0``): where most programs
+    are built once, as in the test suite, exporting one costs more than it saves later."""
     folder = jax.config.jax_compilation_cache_dir
-    return Path(folder).with_name(Path(folder).name + "-exported") if folder else None
+    if not folder or os.environ.get("PATROLRL_NO_EXPORT", "") not in ("", "0"):
+        return None
+    return Path(folder).with_name(Path(folder).name + "-exported")
 
 
 def _structure(tree: Any) -> str:

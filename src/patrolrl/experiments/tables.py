@@ -44,8 +44,8 @@ def table_md(
     columns: Sequence[str] = MODELS,
 ) -> str:
     names = list(rows)
-    table = np.array([rows[n] for n in names])
-    best = table.max(axis=0)
+    table = np.array([rows[n] for n in names]).reshape(len(names), len(columns))
+    best = table.max(axis=0, initial=-np.inf)  # no rows (nothing sampled): the header alone
     out = ["| patroller | " + " | ".join(columns) + " |", "|---" * (len(columns) + 1) + "|"]
     for i, name in enumerate(names):
         cells = []
