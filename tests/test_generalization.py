@@ -24,7 +24,7 @@ def test_generalization_quick_writes_normalized_cells_and_resumes(tmp_path, caps
     argv = [
         "reproduce", "generalization", "--out", str(out), "--quick", "--vertices", "5",
         "--rows", "DR-family-particles", "--attackers", "MIA,Z-SECOND", "--episodes", "32",
-        "--no-progress",
+        "--leave-one-out", "mia", "--no-progress",
     ]  # fmt: skip
     assert main(argv) == 0
     capsys.readouterr()
@@ -44,7 +44,23 @@ def test_generalization_quick_writes_normalized_cells_and_resumes(tmp_path, caps
     assert summary["MI-P"]["columns"] == len(kept)
     assert (out / "specialists" / "01-Z-SECOND" / "policy.msgpack").exists()
     record = json.loads((out / "run.json").read_text())
-    assert record["columns"] == ["MIA", "Z-SECOND"]
+    assert record["columns"] == ["MIA", "Z-SECOND"] and record["leave_one_out"] == ["MIA"]
+    # Leave one out: DR-PPO's settings without MIA, in its games and in its belief.
+    without = json.loads((out / "leave-one-out" / "without-MIA" / "config.json").read_text())[
+        "config"
+    ]
+    assert without["models"] == ["AIA", "MISA", "SIA", "MVA", "PA"] and without["belief"]
+    with open(out / "leave_one_out.csv") as f:
+        (loo,) = list(csv.DictReader(f))
+    assert loo["held_out"] == "MIA" and float(loo["specialist"]) == pytest.approx(
+        float(means["specialist"]["MIA"]), abs=1e-3
+    )
+    if float(loo["specialist"]) >= MIN_CEILING:
+        ratio = float(loo["mean_return"]) / float(loo["specialist"])
+        assert float(loo["normalized"]) == pytest.approx(ratio, rel=1e-6)
+        assert summary["leave-one-out"]["MIA"] == pytest.approx(ratio, rel=1e-6)
+    else:
+        assert math.isnan(float(loo["normalized"]))
 
     assert main(argv) == 0  # everything is on disk: nothing trains or plays again
     again = json.loads((out / "run.json").read_text())
@@ -58,6 +74,8 @@ def test_generalization_bad_input_is_one_line(tmp_path, capsys):
         (["--run", f"a={tmp_path}"], "not a run directory"),
         (["--rows", "bogus"], "unknown row"),
         (["--rows", "none", "--attackers", "MIA,NOPE"], "unknown attacker"),
+        (["--rows", "none", "--leave-one-out", "Z-SECOND"], "one of the six"),
+        (["--rows", "none", "--attackers", "MIA", "--leave-one-out", "AIA"], "of the columns"),
     ):
         code = main(["reproduce", "generalization", "--out", str(tmp_path / "o"), *argv])
         err = capsys.readouterr().err

@@ -60,6 +60,12 @@ def generalization(
     dr_steps: int | None = typer.Option(
         None, "--dr-steps", help="Env steps of each row's run (default 24M)."
     ),
+    leave_one_out: str = typer.Option(
+        "",
+        "--leave-one-out",
+        help="Models of the six to hold out ('all' for the six): for each, DR-PPO's settings "
+        "trained without it (--dr-steps), played against it and normalized by its specialist.",
+    ),
     steps: int | None = SPECIALIST_STEPS_OPTION,
     episodes: int | None = EPISODES_OPTION,
     seed: int = SEED_OPTION,
@@ -80,13 +86,14 @@ def generalization(
     runs = _runs(run)
     lines = text_progress(progress, progress_every)
     watch(watchdog)  # a restart reruns the same command, which resumes
+    from patrolrl.choices import split_attackers
     from patrolrl.experiments.generalization import reproduce_generalization
+    from patrolrl.experiments.tables import MODELS
 
-    columns = None
-    if attackers:
-        from patrolrl.choices import split_attackers
-
-        columns = split_attackers(attackers)
+    columns = split_attackers(attackers) if attackers else None
+    held_out = (
+        list(MODELS) if leave_one_out.strip().lower() == "all" else split_attackers(leave_one_out)
+    )
     try:
         with lines:
             record = reproduce_generalization(
@@ -101,6 +108,7 @@ def generalization(
                 steps=steps,
                 dr_steps=dr_steps,
                 episodes=episodes,
+                leave_one_out=held_out,
                 show_progress=progress,
                 command=command_line(),
             )

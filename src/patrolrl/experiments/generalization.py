@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from patrolrl.adversaries.zoo import zoo
+from patrolrl.errors import PatrolError
 from patrolrl.experiments.stages import (
     Stages,
     base_config,
@@ -28,7 +29,7 @@ from patrolrl.experiments.stages import (
     train_single,
 )
 from patrolrl.experiments.tables import MODELS, table_csv, table_md
-from patrolrl.fileio import atomic_write_text
+from patrolrl.fileio import atomic_write_csv, atomic_write_text
 from patrolrl.game.attackers import attacker_set
 from patrolrl.instances import generate_instance
 from patrolrl.training.config import DR_DEFAULTS, TrainConfig
@@ -74,6 +75,13 @@ def over_ceiling(values: Sequence[float], ceiling: Sequence[float]) -> list[floa
     return (np.asarray(values) / best).tolist()
 
 
+def leave_one_out_config(base: TrainConfig, held_out: str, steps: int) -> TrainConfig:
+    """The recommended DR patroller trained without ``held_out``: not in its DR games and not
+    in its belief (whose hypotheses are the other five)."""
+    rest = tuple(m for m in MODELS if m != held_out)
+    return base.replace(**ROWS["DR-PPO"], models=rest, total_steps=steps)
+
+
 def _summary(row: Sequence[float], columns: Sequence[str]) -> dict[str, float]:
     pairs = [(v, c) for v, c in zip(row, columns, strict=True) if np.isfinite(v)]
     six = [v for v, c in pairs if c in MODELS]
@@ -99,18 +107,19 @@ def reproduce_generalization(
     steps: int | None = None,
     dr_steps: int | None = None,
     episodes: int | None = None,
+    leave_one_out: Sequence[str] = (),
     show_progress: bool = True,
     command: str | None = None,
 ) -> dict[str, Any]:
     """Train the rows and the specialists, evaluate every cell (``columns``: by default the
     six and the unseen suite), and write
     ``generalization.csv`` (mean returns), ``generalization_normalized.csv`` and
-    ``generalization.md``; returns the ``run.json`` record."""
+    ``generalization.md``; returns the ``run.json`` record. For each of the six in
+    ``leave_one_out``, also train :func:`leave_one_out_config` (``dr_steps``), play it
+    against the model it never saw, and write ``leave_one_out.csv``."""
     out = Path(out)
     unknown = [r for r in rows if r not in ROWS]
     if unknown:
-        from patrolrl.errors import PatrolError
-
         raise PatrolError(f"rows: unknown row {unknown[0]!r} (choose from {', '.join(ROWS)})")
     budget = make_budget(quick, steps, dr_steps, episodes)
     if dr_steps is None and not quick:
@@ -119,6 +128,13 @@ def reproduce_generalization(
     inst = generate_instance(vertices, instance_seed)
     suite = zoo()  # registers the unseen attackers
     columns = list(attacker_set(columns).names) if columns else [*MODELS, *suite]
+    held_out = list(attacker_set(leave_one_out).names) if leave_one_out else []
+    for m in held_out:
+        if m not in MODELS or m not in columns:
+            raise PatrolError(
+                f"--leave-one-out: {m!r} must be one of the six and one of the columns (its "
+                "specialist is the reference)"
+            )
     runner = Stages(command)
     patrollers: dict[str, Path | None] = {}
     for name in rows:
@@ -136,6 +152,12 @@ def reproduce_generalization(
         with runner.stage("train_specialists"):
             train_single(cfg, inst, run_dir, show_progress, runner.command)
         specialists[col] = run_dir
+    for m in held_out:
+        with runner.stage("train_leave_one_out"):
+            cfg = leave_one_out_config(base, m, budget["dr_steps"])
+            train_single(
+                cfg, inst, out / "leave-one-out" / f"without-{m}", show_progress, runner.command
+            )
 
     means: dict[str, list[float]] = {}
     errs: dict[str, list[float]] = {}
@@ -155,11 +177,39 @@ def reproduce_generalization(
             (cell,) = cells(out / "cells" / "specialists" / f"{i:02d}.json", run_dir, [col])
             ceiling.append(cell["mean_return"])
             ceiling_err.append(cell["stderr"])
+        loo = {
+            m: cells(
+                out / "cells" / "leave-one-out" / f"{m}.json",
+                out / "leave-one-out" / f"without-{m}",
+                [m],
+            )[0]
+            for m in held_out
+        }
     means["specialist"], errs["specialist"] = ceiling, ceiling_err
     normalized = {n: over_ceiling(v, ceiling) for n, v in means.items()}
     atomic_write_text(out / "generalization.csv", table_csv(means, columns=columns))
     atomic_write_text(out / "generalization_normalized.csv", table_csv(normalized, columns=columns))
     summary = {n: _summary(v, columns) for n, v in normalized.items() if n != "specialist"}
+    md_loo: list[str] = []
+    if held_out:
+        loo_rows = _leave_one_out_rows(loo, dict(zip(columns, ceiling, strict=True)))
+        summary["leave-one-out"] = {r["held_out"]: r["normalized"] for r in loo_rows}
+        atomic_write_csv(out / "leave_one_out.csv", loo_rows)
+        md_loo = [
+            "",
+            "## Leave one out",
+            "",
+            "DR-PPO's settings trained without one of the six (neither in its games nor in its "
+            f"belief), {budget['dr_steps']:,} steps each, played against that model:",
+            "",
+            "| held out | return | specialist | normalized |",
+            "|---|---|---|---|",
+            *(
+                f"| {r['held_out']} | {r['mean_return']:.1f} ± {r['stderr']:.1f} | "
+                f"{r['specialist']:.1f} | {r['normalized']:.2f} |"
+                for r in loo_rows
+            ),
+        ]
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=1) + "\n")
     md = [
         f"# Generalization on {inst.name}: mean return over {budget['episodes']} games",
@@ -183,12 +233,29 @@ def reproduce_generalization(
             s.get(k, float("nan")) for k in ("mean six", "min six", "mean unseen", "min unseen")
         ]
         md.append(f"| {name} | " + " | ".join(f"{v:.2f}" for v in vals) + " |")
-    atomic_write_text(out / "generalization.md", "\n".join(md) + "\n")
+    atomic_write_text(out / "generalization.md", "\n".join(md + md_loo) + "\n")
     return runner.record(
         out,
         instance=inst.name,
         budget=budget,
         rows=list(patrollers),
         columns=columns,
+        leave_one_out=held_out,
         config=base.to_dict(),
     )
+
+
+def _leave_one_out_rows(
+    cells: Mapping[str, dict[str, Any]], ceiling: Mapping[str, float]
+) -> list[dict[str, Any]]:
+    """One row per held-out model: its return, its specialist's, and their ratio."""
+    return [
+        {
+            "held_out": m,
+            "mean_return": c["mean_return"],
+            "stderr": c["stderr"],
+            "specialist": ceiling[m],
+            "normalized": over_ceiling([c["mean_return"]], [ceiling[m]])[0],
+        }
+        for m, c in cells.items()
+    ]
