@@ -221,3 +221,16 @@ def test_cached_cells_evaluate_again_when_the_policy_changes(tmp_path):
     shutil.copy(tmp_path / "other" / "policy.msgpack", tmp_path / "run" / "policy.msgpack")
     assert cached_cells(path, tmp_path / "run", *args)[0]["mean_return"] >= 0
     assert json.loads(path.read_text())["policy"] != saved["policy"]
+
+
+def test_run_json_names_the_commit_it_started_on(tmp_path, monkeypatch):
+    from patrolrl.experiments import stages
+
+    commits = iter(["aaa", "bbb", "bbb", "bbb"])
+    monkeypatch.setattr(stages, "git_commit", lambda: next(commits))
+    runner = stages.Stages("patrolrl reproduce x")  # starts on aaa; the checkout then moves
+    record = runner.record(tmp_path)
+    assert record["commit"] == "aaa" and record["commit_at_end"] == "bbb"
+    again = stages.Stages("patrolrl reproduce x").record(tmp_path)  # bbb from start to end
+    assert again["commit"] == "bbb" and "commit_at_end" not in again
+    assert json.loads((tmp_path / "run.json").read_text())["invocations"] == 2

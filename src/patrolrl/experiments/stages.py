@@ -35,6 +35,7 @@ class Stages:
 
     def __init__(self, command: str | None = None) -> None:
         self.command = command or " ".join(sys.argv)
+        self.commit = git_commit()  # the code it starts on (a checkout may move meanwhile)
         self.seconds: dict[str, float] = {}
 
     @contextmanager
@@ -46,7 +47,8 @@ class Stages:
             self.seconds[name] = self.seconds.get(name, 0.0) + time.perf_counter() - t0
 
     def record(self, out: Path, **fields: Any) -> dict[str, Any]:
-        """Write ``out/run.json``: command, commit, ``fields``, machine and this invocation's
+        """Write ``out/run.json``: command, the commit it started on (and ``commit_at_end``
+        where the checkout moved while it ran), ``fields``, machine and this invocation's
         stage times; ``all_runs_stage_seconds`` adds them up over every invocation that wrote
         there (an interrupted run and its resumes, or a rerun that found its work cached)."""
         total = dict(self.seconds)
@@ -59,9 +61,11 @@ class Stages:
             invocations += int(earlier.get("invocations", 1))
         except (OSError, ValueError, TypeError, AttributeError):
             pass  # none yet, or unreadable: this invocation's alone
+        now = git_commit()
         run = {
             "command": self.command,
-            "commit": git_commit(),
+            "commit": self.commit,
+            **({"commit_at_end": now} if now != self.commit else {}),
             **fields,
             "machine": machine_info(),
             "stage_seconds": dict(self.seconds),
