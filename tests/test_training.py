@@ -255,6 +255,8 @@ def test_config_presets_and_validation(tmp_path):
 @pytest.mark.slow
 def test_ctrl_c_saves_a_checkpoint_that_resumes(tmp_path):
     out = tmp_path / "run"
+    small = tmp_path / "small.json"  # small updates: this checks the plumbing, not learning
+    small.write_text('{"num_envs": 32, "num_steps": 32, "num_minibatches": 2}')
     cmd = [
         sys.executable,
         "-m",
@@ -266,6 +268,8 @@ def test_ctrl_c_saves_a_checkpoint_that_resumes(tmp_path):
         "MIA",
         "--steps",
         "20000000",
+        "--config",
+        str(small),
         "--out",
         str(out),
         "--no-progress",

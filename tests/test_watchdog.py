@@ -4,6 +4,7 @@ and the run ends with the same results as one that never stalled."""
 from __future__ import annotations
 
 import csv
+import json
 import os
 import signal
 import subprocess
@@ -33,7 +34,9 @@ def _metrics(run_dir):
         return [{k: v for k, v in r.items() if k not in TIMING} for r in csv.DictReader(fh)]
 
 
-TRAIN = ["train", "--vertices", "5", "--steps", "131072", "--no-progress"]  # 8 updates
+TRAIN = ["train", "--vertices", "5", "--steps", "8192", "--no-progress"]  # 8 updates
+# Small updates, a checkpoint after each: these tests check the plumbing, not learning.
+SMALL = {"num_envs": 32, "num_steps": 32, "num_minibatches": 2}
 
 
 @pytest.mark.slow
@@ -42,7 +45,7 @@ def test_a_stalled_worker_is_restarted_and_finishes_the_same_run(tmp_path):
     # call would; the watchdog notices within 40 s (a restarted worker must also start and
     # compile within it) and restarts it from its checkpoint (the process execs itself).
     cfg = tmp_path / "cfg.json"
-    cfg.write_text('{"checkpoint_every_steps": 16384}')
+    cfg.write_text(json.dumps({**SMALL, "checkpoint_every_steps": 1024}))
     stalled = _patrolrl(
         *TRAIN,
         "--config",
@@ -66,6 +69,8 @@ def test_a_stalled_worker_is_restarted_and_finishes_the_same_run(tmp_path):
 @pytest.mark.slow
 def test_ctrl_c_reaches_the_worker_through_the_watchdog(tmp_path):
     out = tmp_path / "run"
+    cfg = tmp_path / "cfg.json"
+    cfg.write_text(json.dumps(SMALL))
     env = dict(os.environ)
     env.pop("PATROLRL_WATCHDOG", None)
     proc = subprocess.Popen(
@@ -78,6 +83,8 @@ def test_ctrl_c_reaches_the_worker_through_the_watchdog(tmp_path):
             "5",
             "--steps",
             "50000000",
+            "--config",
+            str(cfg),
             "--out",
             str(out),
             "--no-progress",
