@@ -46,6 +46,8 @@ def test_robustness_bad_input_is_one_line(tmp_path, capsys):
         (["--reward-signal", "dense"], "--reward-signal"),
         (["--dr-mode", "greedy"], "--dr-mode"),
         (["--episodes", "0"], "--episodes"),
+        (["--attackers", "MIA,NOPE"], "unknown attacker"),
+        (["--attackers", "score:idle=1"], "some of the six"),
     ):
         code = main(["reproduce", "robustness", "--out", str(tmp_path / "o"), *argv])
         err = capsys.readouterr().err
@@ -60,6 +62,7 @@ def test_robustness_quick_normalizes_the_sample_and_resumes(tmp_path, capsys):
     argv = [
         "reproduce", "robustness", "--out", str(out), "--quick", "--vertices", "5",
         "--instance-seeds", "100,101", "--sample", "1", "--episodes", "32", "--no-progress",
+        "--attackers", "MIA,PA",  # two columns (the DR patroller trains against all six)
     ]  # fmt: skip
     assert main(argv) == 0
     capsys.readouterr()
@@ -78,11 +81,14 @@ def test_robustness_quick_normalizes_the_sample_and_resumes(tmp_path, capsys):
             ratio = float(dr[names[0]][col]) / ceiling
             assert float(value) == pytest.approx(ratio, rel=1e-3, abs=1e-3)
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["instances"] == 2 and set(summary["DR min over the six, per instance"]) == set(
+    assert summary["instances"] == 2 and set(summary["DR min over MIA, PA, per instance"]) == set(
         names
     )
+    assert list(normalized[names[0]]) == ["patroller", "MIA", "PA"]
     record = json.loads((out / "run.json").read_text())
     assert record["sampled"] == [100] and record["dr_config"]["belief"]  # the recommended DR
+    assert record["columns"] == ["MIA", "PA"] and record["dr_config"]["attacker"] == "dr"
+    assert sorted(p.name for p in (out / "specialists" / names[0]).iterdir()) == ["MIA", "PA"]
     assert (out / "specialists" / names[0] / "PA" / "policy.msgpack").exists()
 
     assert main(argv) == 0  # everything is on disk: nothing trains or plays again

@@ -49,6 +49,12 @@ def robustness(
     dr_steps: int | None = typer.Option(
         None, "--dr-steps", help="Env steps of each DR run (default: train --attacker dr's)."
     ),
+    attackers: str | None = typer.Option(
+        None,
+        "--attackers",
+        help="The columns, a comma list of the six (default: all six); the DR patroller "
+        "still trains against all six.",
+    ),
     steps: int | None = SPECIALIST_STEPS_OPTION,
     episodes: int | None = EPISODES_OPTION,
     seed: int = SEED_OPTION,
@@ -69,7 +75,7 @@ def robustness(
         raise PatrolError(f"--vertices: must be >= 2, got {vertices}")
     if sample < 0:
         raise PatrolError(f"--sample: must be >= 0, got {sample}")
-    from patrolrl.choices import DR_MODES, REWARD_SIGNALS, check_choice
+    from patrolrl.choices import DR_MODES, REWARD_SIGNALS, check_choice, split_attackers
 
     settings = {}
     if dr_mode is not None:
@@ -80,6 +86,9 @@ def robustness(
     lines = text_progress(progress, progress_every)
     watch(watchdog)  # a restart reruns the same command, which resumes
     from patrolrl.experiments.robustness import reproduce_robustness
+    from patrolrl.experiments.tables import MODELS
+
+    columns = split_attackers(attackers) if attackers else list(MODELS)
 
     try:
         with lines:
@@ -94,6 +103,7 @@ def robustness(
                 dr_steps=dr_steps,
                 specialist_steps=steps,
                 episodes=episodes,
+                columns=columns,
                 show_progress=progress,
                 command=command_line(),
             )

@@ -19,10 +19,12 @@ from typing import Any
 
 import numpy as np
 
+from patrolrl.errors import PatrolError
 from patrolrl.experiments.generalization import over_ceiling, specialist_config
 from patrolrl.experiments.stages import Stages, base_config, cached_cells, make_budget, train_single
 from patrolrl.experiments.tables import MODELS, table_csv, table_md
 from patrolrl.fileio import atomic_write_text
+from patrolrl.game.attackers import attacker_set
 from patrolrl.instances import generate_instance
 from patrolrl.training.config import DR_DEFAULTS
 
@@ -37,14 +39,14 @@ def dr_settings(settings: dict[str, Any] | None = None) -> dict[str, Any]:
     return {"attacker": "dr", **DR_DEFAULTS, **(settings or {})}
 
 
-def _summary(normalized: dict[str, list[float]]) -> dict[str, Any]:
+def _summary(normalized: dict[str, list[float]], columns: Sequence[str] = MODELS) -> dict[str, Any]:
     """Per instance, its smallest normalized column; their median and minimum; the columns
     under FLOOR."""
     mins = {name: float(np.nanmin(row)) for name, row in normalized.items()}
     below = [
         f"{name}/{col}"
         for name, row in normalized.items()
-        for col, v in zip(MODELS, row, strict=True)
+        for col, v in zip(columns, row, strict=True)
         if np.isfinite(v) and v < FLOOR
     ]
     return {
@@ -66,14 +68,19 @@ def reproduce_robustness(
     dr_steps: int | None = None,
     specialist_steps: int | None = None,
     episodes: int | None = None,
+    columns: Sequence[str] = MODELS,
     show_progress: bool = True,
     command: str | None = None,
 ) -> dict[str, Any]:
     """Train and evaluate; write ``robustness.csv`` (the DR patroller's mean return, one row
     per instance), ``mip.csv``, ``specialists.csv`` and ``robustness_normalized.csv`` (the
     sampled instances), ``robustness.md`` and ``summary.json``; returns the ``run.json``
-    record. ``dr_steps`` defaults to the DR patroller's own default budget."""
+    record. ``dr_steps`` defaults to the DR patroller's own default budget; ``columns`` (some
+    of the six, by default all) are the models it plays and gives specialists."""
     out = Path(out)
+    columns = list(attacker_set(columns).names)
+    if not set(columns) <= set(MODELS):
+        raise PatrolError(f"--attackers: the columns are some of the six ({', '.join(MODELS)})")
     budget = make_budget(quick, specialist_steps, dr_steps, episodes)
     base = base_config(quick, seed, None)
     dr = base.replace(**dr_settings(settings))
@@ -109,9 +116,9 @@ def reproduce_robustness(
         with runner.stage("train_dr"):
             train_single(dr, inst, run_dir, show_progress, runner.command)
         with runner.stage("evaluate"):
-            play("DR", "DR", run_dir, s, MODELS)
-            play("MI-P", "MI-P", None, s, MODELS)
-        for m in MODELS if s in sampled else ():
+            play("DR", "DR", run_dir, s, columns)
+            play("MI-P", "MI-P", None, s, columns)
+        for m in columns if s in sampled else ():
             cfg = specialist_config(base, m, budget["specialist_steps"])
             spec_dir = out / "specialists" / inst.name / m
             with runner.stage("train_specialists"):
@@ -120,34 +127,36 @@ def reproduce_robustness(
                 play("specialist", f"specialist-{m}", spec_dir, s, [m])
     normalized = {n: over_ceiling(means["DR"][n], c) for n, c in means["specialist"].items()}
     for stem, table in (("robustness", means["DR"]), ("mip", means["MI-P"])):
-        atomic_write_text(out / f"{stem}.csv", table_csv(table))
-    atomic_write_text(out / "specialists.csv", table_csv(means["specialist"]))
-    atomic_write_text(out / "robustness_normalized.csv", table_csv(normalized))
-    summary = _summary(normalized)
-    raw_min = {n: float(min(r)) for n, r in means["DR"].items()}
+        atomic_write_text(out / f"{stem}.csv", table_csv(table, columns=columns))
+    atomic_write_text(out / "specialists.csv", table_csv(means["specialist"], columns=columns))
+    atomic_write_text(out / "robustness_normalized.csv", table_csv(normalized, columns=columns))
+    summary = _summary(normalized, columns)
+    over = "the six" if columns == list(MODELS) else ", ".join(columns)
     summary["instances"] = len(instances)
-    summary["DR mean over the six, per instance"] = {
+    summary[f"DR mean over {over}, per instance"] = {
         n: float(np.mean(r)) for n, r in means["DR"].items()
     }
-    summary["DR min over the six, per instance"] = raw_min
+    summary[f"DR min over {over}, per instance"] = {
+        n: float(min(r)) for n, r in means["DR"].items()
+    }
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=1) + "\n")
     md = [
         f"# The DR patroller on {len(instances)} new instances ({vertices} vertices, seeds "
         f"{', '.join(map(str, seeds))}): mean return over {budget['episodes']} games",
         "",
-        table_md(means["DR"], errs["DR"]),
+        table_md(means["DR"], errs["DR"], columns=columns),
         "",
         "## MI-P",
         "",
-        table_md(means["MI-P"], errs["MI-P"]),
+        table_md(means["MI-P"], errs["MI-P"], columns=columns),
         "",
         f"## Specialists on {len(sampled)} of them",
         "",
-        table_md(means["specialist"], errs["specialist"]),
+        table_md(means["specialist"], errs["specialist"], columns=columns),
         "",
         "## The DR patroller normalized by the specialists",
         "",
-        table_md(normalized, digits=2),
+        table_md(normalized, digits=2, columns=columns),
         "",
         f"Median of each instance's smallest normalized column: "
         f"{summary['median min normalized']:.2f}; worst: {summary['worst']:.2f}; columns under "
@@ -158,6 +167,7 @@ def reproduce_robustness(
         out,
         seeds=list(seeds),
         sampled=sampled,
+        columns=columns,
         budget=budget,
         dr_config=dr.to_dict(),
     )
