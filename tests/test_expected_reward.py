@@ -39,6 +39,7 @@ def test_capture_odds_without_belief_is_the_capture():
     assert bool(info["captured"]) and float(info["capture_odds"]) == 1.0
 
 
+@pytest.mark.slow
 def test_capture_odds_match_the_captures_on_average():
     # Random play against the six drawn uniformly: the summed odds and the captures agree
     # within the captures' sampling noise (fixed seeds: the check is deterministic).

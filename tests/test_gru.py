@@ -118,6 +118,7 @@ def test_a_gru_run_trains_evaluates_and_plays_in_gymnasium(gru_run, capsys):
     assert np.allclose(policy.memory, 0.0)
 
 
+@pytest.mark.slow
 def test_commands_that_need_a_memoryless_patroller_say_so(gru_run, tmp_path, capsys):
     assert main(["replay", "--patroller", str(gru_run), "--out", str(tmp_path / "r.html")]) == 2
     assert "recurrent" in capsys.readouterr().err

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import gymnasium as gym
 import numpy as np
+import pytest
 from gymnasium.vector import AutoresetMode
 from gymnasium.wrappers.vector import RecordEpisodeStatistics
 
@@ -59,6 +60,7 @@ def test_seeding_is_deterministic_and_wrappers_accept_it():
     assert not np.array_equal(roll(3), roll(4))
 
 
+@pytest.mark.slow
 def test_sb3_adapter_conventions_and_ppo():
     from stable_baselines3 import PPO
 
