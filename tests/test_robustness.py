@@ -95,3 +95,10 @@ def test_robustness_quick_normalizes_the_sample_and_resumes(tmp_path, capsys):
     again = json.loads((out / "run.json").read_text())
     assert again["stage_seconds"]["train_dr"] < 5 and again["invocations"] == 2
     assert _table(out / "robustness.csv") == dr
+
+
+def test_a_table_of_no_rows_is_its_header():
+    from patrolrl.experiments.tables import table_md
+
+    # reproduce robustness --sample 0 has no specialists: their table is the header alone
+    assert table_md({}, columns=["MIA", "PA"]) == "| patroller | MIA | PA |\n|---|---|---|\n"

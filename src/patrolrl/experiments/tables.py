@@ -37,6 +37,10 @@ def normalize_by_specialists(means: dict[str, list[float]]) -> dict[str, list[fl
     return {n: (np.asarray(v) / best).tolist() for n, v in means.items()}
 
 
+def _md_header(columns: Sequence[str]) -> list[str]:
+    return ["| patroller | " + " | ".join(columns) + " |", "|---" * (len(columns) + 1) + "|"]
+
+
 def table_md(
     rows: dict[str, list[float]],
     errs: dict[str, list[float]] | None = None,
@@ -44,9 +48,11 @@ def table_md(
     columns: Sequence[str] = MODELS,
 ) -> str:
     names = list(rows)
-    table = np.array([rows[n] for n in names]).reshape(len(names), len(columns))
-    best = table.max(axis=0, initial=-np.inf)  # no rows (nothing sampled): the header alone
-    out = ["| patroller | " + " | ".join(columns) + " |", "|---" * (len(columns) + 1) + "|"]
+    if not names:  # nothing sampled: the header alone
+        return "\n".join(_md_header(columns)) + "\n"
+    table = np.array([rows[n] for n in names])
+    best = table.max(axis=0)
+    out = _md_header(columns)
     for i, name in enumerate(names):
         cells = []
         for j in range(len(columns)):
