@@ -6,11 +6,12 @@ import json
 import os
 import shutil
 import tempfile
+from collections import Counter
 from pathlib import Path
 
 # The tests' programs are tiny and run a few steps: compile them with XLA's backend (LLVM)
-# optimizations off, which roughly halves the compile that dominates the suite. The programs
-# (their HLO, and so every result) are the same; only the machine code is less optimized.
+# optimizations off, which roughly halves the compile that dominates the suite. The HLO
+# passes still run, so the programs are the same; only their machine code is less optimized.
 os.environ["XLA_FLAGS"] = " ".join(
     filter(None, (os.environ.get("XLA_FLAGS"), "--xla_backend_optimization_level=0"))
 )
@@ -19,7 +20,7 @@ import jax  # noqa: E402
 import jax.numpy as jnp
 import pytest
 
-from patrolrl.cache import enable_compile_cache
+from patrolrl.cache import cache_enabled_by_default, enable_compile_cache
 from patrolrl.game import ResetDraws, StepDraws, make_params, reset_from_draws, transition
 from patrolrl.instances import make_instance
 
@@ -124,7 +125,7 @@ def pytest_configure(config):
     evaluation) compiles once. It starts empty and goes at the end, so the suite stays
     hermetic (tests/test_cache.py checks the cache itself in folders of its own);
     ``PATROLRL_NO_CACHE=1`` runs the suite without it."""
-    if os.environ.get("PATROLRL_NO_CACHE", "") not in ("", "0"):
+    if not cache_enabled_by_default():
         return
     if not hasattr(config, "workerinput"):  # the controller (or the only process) makes it
         folder = tempfile.mkdtemp(prefix="patrolrl-test-cache-")
@@ -137,12 +138,8 @@ def pytest_configure(config):
 def pytest_collection_modifyitems(config, items):
     """The files with the most slow tests first: the two workers take whole files, and a
     heavy file left for last would run alone at the end."""
-    slow: dict[str, int] = {}
-    for item in items:
-        slow[item.nodeid.split("::")[0]] = slow.get(item.nodeid.split("::")[0], 0) + bool(
-            item.get_closest_marker("slow")
-        )
-    items.sort(key=lambda item: -slow[item.nodeid.split("::")[0]])  # stable within a file
+    slow = Counter(item.path for item in items if item.get_closest_marker("slow"))
+    items.sort(key=lambda item: -slow[item.path])  # stable: a file's tests stay in order
 
 
 def pytest_unconfigure(config):

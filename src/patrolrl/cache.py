@@ -41,6 +41,12 @@ def enable_compile_cache(path: str | os.PathLike[str] | None = None) -> Path | N
     return folder
 
 
+def switched_on(name: str) -> bool:
+    """Whether the environment variable ``name`` is set to something other than ``0`` or
+    empty (how ``PATROLRL_NO_CACHE`` and ``PATROLRL_NO_EXPORT`` are read)."""
+    return os.environ.get(name, "") not in ("", "0")
+
+
 def cache_enabled_by_default() -> bool:
     """False when ``PATROLRL_NO_CACHE`` is set to something other than ``0`` or empty."""
-    return os.environ.get("PATROLRL_NO_CACHE", "") in ("", "0")
+    return not switched_on("PATROLRL_NO_CACHE")

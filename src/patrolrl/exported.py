@@ -20,7 +20,6 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
-import os
 import re
 import warnings
 from collections.abc import Callable, Mapping
@@ -29,6 +28,7 @@ from typing import Any
 
 import jax
 
+from patrolrl.cache import switched_on
 from patrolrl.fileio import atomic_write_bytes, atomic_write_text
 
 
@@ -48,7 +48,7 @@ def export_dir() -> Path | None:
     it is off or ``PATROLRL_NO_EXPORT`` is set (to anything but ``0``): where most programs
     are built once, as in the test suite, exporting one costs more than it saves later."""
     folder = jax.config.jax_compilation_cache_dir
-    if not folder or os.environ.get("PATROLRL_NO_EXPORT", "") not in ("", "0"):
+    if not folder or switched_on("PATROLRL_NO_EXPORT"):
         return None
     return Path(folder).with_name(Path(folder).name + "-exported")
 

@@ -152,12 +152,11 @@ def reproduce_generalization(
         with runner.stage("train_specialists"):
             train_single(cfg, inst, run_dir, show_progress, runner.command)
         specialists[col] = run_dir
-    for m in held_out:
+    without = {m: out / "leave-one-out" / f"without-{m}" for m in held_out}
+    for m, run_dir in without.items():
         with runner.stage("train_leave_one_out"):
             cfg = leave_one_out_config(base, m, budget["dr_steps"])
-            train_single(
-                cfg, inst, out / "leave-one-out" / f"without-{m}", show_progress, runner.command
-            )
+            train_single(cfg, inst, run_dir, show_progress, runner.command)
 
     means: dict[str, list[float]] = {}
     errs: dict[str, list[float]] = {}
@@ -178,12 +177,8 @@ def reproduce_generalization(
             ceiling.append(cell["mean_return"])
             ceiling_err.append(cell["stderr"])
         loo = {
-            m: cells(
-                out / "cells" / "leave-one-out" / f"{m}.json",
-                out / "leave-one-out" / f"without-{m}",
-                [m],
-            )[0]
-            for m in held_out
+            m: cells(out / "cells" / "leave-one-out" / f"{m}.json", run_dir, [m])[0]
+            for m, run_dir in without.items()
         }
     means["specialist"], errs["specialist"] = ceiling, ceiling_err
     normalized = {n: over_ceiling(v, ceiling) for n, v in means.items()}
