@@ -22,10 +22,17 @@ import pytest
 
 from patrolrl.cache import cache_enabled_by_default, enable_compile_cache
 from patrolrl.game import ResetDraws, StepDraws, make_params, reset_from_draws, transition
+from patrolrl.game.belief import belief_posterior
+from patrolrl.game.env import observation, reset, step
 from patrolrl.instances import make_instance
 
-# One compiled transition serves every test (params are an argument, not a constant).
+# One compiled transition, reset and observation serve every test (params are an argument,
+# not a constant, so games that differ only in their data share the program).
 jit_transition = jax.jit(transition)
+jit_reset_from_draws = jax.jit(reset_from_draws)
+jit_observation = jax.jit(observation)
+jit_reset, jit_step = jax.jit(reset), jax.jit(step)
+jit_posterior = jax.jit(belief_posterior)
 
 # Exact games and reference maps, kept with the tests so that a fresh clone runs all of them.
 SHARED = Path(__file__).resolve().parent / "data"

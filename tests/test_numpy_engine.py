@@ -4,12 +4,13 @@ shared traces, and the same distribution of returns on every attacker."""
 from __future__ import annotations
 
 import json
+from functools import partial
 
 import gymnasium as gym
 import jax
 import numpy as np
 import pytest
-from conftest import TRACES
+from conftest import TRACES, jit_observation, jit_reset_from_draws, jit_transition
 
 from patrolrl.experiments.evaluate import evaluate
 from patrolrl.game import (
@@ -17,9 +18,6 @@ from patrolrl.game import (
     ResetDraws,
     StepDraws,
     make_params,
-    observation,
-    reset_from_draws,
-    transition,
 )
 from patrolrl.game.attackers import attacker_names
 from patrolrl.game.numpy_engine import NumpyGame
@@ -35,15 +33,15 @@ def test_same_transitions_as_jax_on_the_same_draws(attacker, pass_through):
     inst = generate_instance(7, 4) if not pass_through else load_instance("1r5", seed=2)
     with jax.enable_x64(True):
         params = make_params(inst, attacker, obs=BLOCKS, horizon=150, pass_through=pass_through)
-        step_fn = jax.jit(lambda s, a, d: transition(s, a, d, params))
-        obs_fn = jax.jit(lambda s: observation(s, params))
+        step_fn = partial(jit_transition, params=params)
+        obs_fn = partial(jit_observation, params=params)
         game = NumpyGame(params)
         rng = np.random.default_rng(11)
         state = None
         for i in range(400):
             if state is None:
                 u = rng.random(3)
-                state = reset_from_draws(ResetDraws(*u), params)
+                state = jit_reset_from_draws(ResetDraws(*u), params)
                 obs = game.reset(*u)
                 np.testing.assert_allclose(obs, obs_fn(state), rtol=1e-6)
             k = inst.num_vertices

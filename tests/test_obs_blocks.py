@@ -5,7 +5,7 @@ from __future__ import annotations
 import jax
 import numpy as np
 import pytest
-from conftest import Game, line
+from conftest import Game, jit_posterior, jit_reset, jit_step, line
 
 from patrolrl.game import ObsConfig, make_params, observation, reset, step
 from patrolrl.game.attackers import attacker_names
@@ -77,7 +77,7 @@ def test_belief_after_a_capture_by_hand():
 
 
 def _true_hypothesis_alive(state, params, model: int) -> bool:
-    b = state.belief
+    b = jax.device_get(state.belief)  # numpy: indexing it dispatches nothing
     d = np.asarray(params.deadlines)[: int(params.num_deadlines)]
     j = int(np.argmin(np.abs(float(b.spawn) + d - float(state.deadline))))
     if int(state.target) < 0:
@@ -94,11 +94,11 @@ def test_belief_never_rules_out_the_truth(model):
     inst = generate_instance(7, 3)
     params = make_params(inst, model, obs=ObsConfig(belief=True))
     m = MODELS.index(model)
-    step_fn = jax.jit(step)
+    step_fn = jit_step
     rng = np.random.default_rng(m)
     key = jax.random.key(m)
     captures = 0
-    _, state = reset(key, params)
+    _, state = jit_reset(key, params)
     for i in range(600):
         u = rng.random()  # mostly the idlest vertex (to make captures), sometimes a stay
         idle = np.where(np.arange(7) == int(state.pos), -1.0, np.asarray(state.idleness))
@@ -107,11 +107,11 @@ def test_belief_never_rules_out_the_truth(model):
         _, state, reward, term, trunc, _ = step_fn(sub, state, action, params)
         if bool(term | trunc):
             key, sub = jax.random.split(key)
-            _, state = reset(sub, params)
+            _, state = jit_reset(sub, params)
             continue
         captures += int(float(reward) > 0)
         assert _true_hypothesis_alive(state, params, m), f"step {i}"
-        post, _ = belief_posterior(state.belief, params)
+        post, _ = jit_posterior(state.belief, params)
         assert float(post[m]) > 1e-9, f"step {i}"
     assert captures >= 3  # the check saw captures, not only waiting
 

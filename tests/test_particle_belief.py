@@ -75,7 +75,7 @@ def test_block_length_does_not_depend_on_the_bank(particles):
     inst = generate_instance(7, 0)
     cfg = ObsConfig(belief=True, belief_mode="particles", particles=particles)
     params = make_params(inst, "dr", obs=cfg)
-    obs, _ = reset(jax.random.key(0), params)
+    obs, _ = jax.eval_shape(reset, jax.random.key(0), params)  # the shape, without playing
     assert obs.shape == (1 + 7 + 7 + 3 * 7 + 2,) == (params.observation_size,)
     assert len(hypothesis_names(params)) == 6 + 1 + 7 + particles
 
@@ -121,6 +121,11 @@ def _view(seed: int, k: int = 8) -> AttackerView:
     )
 
 
+# One compile for every example (the views and banks have one shape).
+_bank_distributions = jax.jit(particle_distributions)
+_member_distributions = jax.jit(jax.vmap(member_distribution, in_axes=(0, None)))
+
+
 @settings(max_examples=25, deadline=None)
 @given(st.integers(0, 10_000), st.integers(0, 3))
 def test_the_bank_plays_the_family_s_distributions(view_seed, bank_seed):
@@ -128,8 +133,8 @@ def test_the_bank_plays_the_family_s_distributions(view_seed, bank_seed):
     # features are positive (the particles' weights are the prior's, all positive).
     bank = draw_particles(16, bank_seed)
     view = _view(view_seed)
-    fast = particle_distributions(bank, view)
-    each = jax.vmap(member_distribution, in_axes=(0, None))(bank[:, :THETA_SIZE], view)
+    fast = _bank_distributions(bank, view)
+    each = _member_distributions(bank[:, :THETA_SIZE], view)
     np.testing.assert_allclose(fast, each * (1 - bank[:, THETA_SIZE:]), atol=2e-5)
 
 

@@ -2,18 +2,18 @@
 
 from __future__ import annotations
 
+from functools import partial
+
 import jax
 import numpy as np
 import pytest
+from conftest import jit_observation, jit_reset_from_draws, jit_transition
 
 from patrolrl.game import (
     ObsConfig,
     ResetDraws,
     StepDraws,
     make_params,
-    observation,
-    reset_from_draws,
-    transition,
 )
 from patrolrl.game.attackers import attacker_names
 from patrolrl.game.family import FAMILY, parse_member
@@ -29,8 +29,8 @@ def _compare(inst, attacker, seed, steps, horizon=1000, x64=True):
         names = params.models.names
         # The reference's models: names, and members of the scoring family as theta.
         models = tuple(parse_member(n) if n.startswith("score:") else n for n in names)
-        step_fn = jax.jit(lambda s, a, d: transition(s, a, d, params))
-        reset_fn = jax.jit(lambda d: reset_from_draws(d, params))
+        step_fn = partial(jit_transition, params=params)
+        reset_fn = partial(jit_reset_from_draws, params=params)
         rng = np.random.default_rng(seed)
         key = jax.random.key(seed)
         k = inst.num_vertices
@@ -82,7 +82,7 @@ def _compare(inst, attacker, seed, steps, horizon=1000, x64=True):
             assert np.asarray(state.history).tolist() == ref.history, ctx
             assert int(state.v_cap) == ref.v_cap, ctx
             assert float(state.t_cap) == pytest.approx(ref.t_cap, rel=rtol), ctx
-            obs = observation(state, blocks)[-(2 * k + 2) :]  # float32 by design
+            obs = jit_observation(state, blocks)[-(2 * k + 2) :]  # float32 by design
             np.testing.assert_allclose(
                 np.asarray(obs),
                 ref_extra_blocks(ref, k),

@@ -4,12 +4,21 @@ draw for draw (the shared traces included), and the JAX team against the plain r
 from __future__ import annotations
 
 import json
+from functools import partial
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import TRACES, line
+from conftest import (
+    TRACES,
+    jit_posterior,
+    jit_reset,
+    jit_reset_from_draws,
+    jit_step,
+    jit_transition,
+    line,
+)
 
 from patrolrl.errors import PatrolError
 from patrolrl.game import (
@@ -18,15 +27,11 @@ from patrolrl.game import (
     StepDraws,
     make_params,
     reset_from_draws,
-    transition,
 )
 from patrolrl.game.env import observation, reset
-from patrolrl.game.env import step as env_step
 from patrolrl.game.team import team_reset, team_transition
 from patrolrl.game.team_reference import ref_start_vertices, ref_team_reset, ref_team_step
 from patrolrl.instances import generate_instance, instance_from_dict
-
-jit_transition = jax.jit(transition)
 
 
 def _draws(u=(0.0, 0.5, 0.0, 0.0)):
@@ -113,7 +118,7 @@ def test_start_vertices_without_and_with_replacement():
 def test_one_patroller_is_the_single_game_draw_for_draw(attacker):
     inst = generate_instance(8, seed=4)
     params = make_params(inst, attacker)
-    single = jax.jit(transition)
+    single = jit_transition
     team = jax.jit(team_transition)
     rng = np.random.default_rng(0)
     for game in range(4):
@@ -156,8 +161,8 @@ def _compare_with_reference(inst, attacker, patrollers, seed, steps):
     with jax.enable_x64(True):
         params = make_params(inst, attacker, patrollers=patrollers, horizon=200)
         weights = [float(w) for w in params.attacker_weights]
-        step_fn = jax.jit(lambda s, a, d: transition(s, a, d, params))
-        reset_fn = jax.jit(lambda d: reset_from_draws(d, params))
+        step_fn = partial(jit_transition, params=params)
+        reset_fn = partial(jit_reset_from_draws, params=params)
         rng = np.random.default_rng(seed)
         k = inst.num_vertices
         ref = None
@@ -222,24 +227,22 @@ def test_a_team_refuses_the_graph_layout_and_a_team_of_none():
 
 @pytest.mark.parametrize("model", ["MIA", "AIA", "MISA", "SIA", "MVA", "PA"])
 def test_the_belief_of_a_team_never_rules_out_the_true_model(model):
-    from patrolrl.game.belief import belief_posterior
-
     inst = generate_instance(7, seed=5)
     obs = ObsConfig(belief=True, last_capture=True)
     params = make_params(inst, model, patrollers=3, obs=obs, horizon=150)
     k = inst.num_vertices
     assert params.observation_size == 1 + 5 * k + (k + 2) + (6 + k)
-    play = jax.jit(lambda key, s, a: env_step(key, s, a, params))
     rng = np.random.default_rng(0)
     truth = params.known.index(model)
     captures = 0
     for game in range(3):
-        obs_v, state = reset(jax.random.key(game), params)
+        obs_v, state = jit_reset(jax.random.key(game), params)
         for i in range(150):
             a = int(rng.integers(k))
-            obs_v, state, reward, term, trunc, _ = play(jax.random.key(1000 * game + i), state, a)
+            key = jax.random.key(1000 * game + i)
+            obs_v, state, reward, term, trunc, _ = jit_step(key, state, a, params)
             assert obs_v.shape == (params.observation_size,)
-            posterior, threat = belief_posterior(state.belief, params)
+            posterior, threat = jit_posterior(state.belief, params)
             assert float(posterior[truth]) > 0 and abs(float(posterior.sum()) - 1) < 1e-4
             captures += int(reward > 0)
             if term or trunc:
