@@ -226,6 +226,7 @@ def test_a_paused_trial_goes_on_from_another_runs_snapshot_under_new_settings(tm
 
 @pytest.mark.slow
 def test_a_2x2_grid_on_a_local_ray_and_its_resume(tmp_path, capsys):
+    import ray
     import ray.tune  # noqa: F401  (the dev extra brings it)
 
     spec = tmp_path / "sweep.yaml"
@@ -237,6 +238,7 @@ def test_a_2x2_grid_on_a_local_ray_and_its_resume(tmp_path, capsys):
     )
     out = tmp_path / "out"
     assert main(["sweep", str(spec), "--out", str(out), "--json", "--no-progress"]) == 0
+    assert not ray.is_initialized()  # the Ray it started, it shut down
     results = json.loads(capsys.readouterr().out)
     assert len(results) == 4 and all(r["status"] == "finished" for r in results)
     lines = (out / "sweep.csv").read_text().splitlines()
@@ -248,9 +250,14 @@ def test_a_2x2_grid_on_a_local_ray_and_its_resume(tmp_path, capsys):
     assert main(["sweep", str(spec), "--out", str(out), "--no-progress"]) == 2
     assert "--resume" in capsys.readouterr().err
     stamps = {p: p.stat().st_mtime for p in out.glob("trials/*/result.json")}
-    start = time.perf_counter()
-    assert main(["sweep", str(spec), "--out", str(out), "--resume", "--json"]) == 0
-    assert time.perf_counter() - start < 60
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)  # a user's own Ray
+    try:
+        start = time.perf_counter()
+        assert main(["sweep", str(spec), "--out", str(out), "--resume", "--json"]) == 0
+        assert time.perf_counter() - start < 60
+        assert ray.is_initialized()  # the sweep used it and left it running
+    finally:
+        ray.shutdown()
     assert json.loads(capsys.readouterr().out) == results
     assert {p: p.stat().st_mtime for p in out.glob("trials/*/result.json")} == stamps
 

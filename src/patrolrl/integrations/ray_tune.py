@@ -63,13 +63,14 @@ def require_ray(sweep: Sweep | None = None) -> None:
             raise PatrolError(OPTUNA_HINT) from None
 
 
-def start_ray(address: str | None, num_cpus: int | None = None) -> None:
+def start_ray(address: str | None, num_cpus: int | None = None) -> bool:
     """Connect to the Ray cluster at ``address``, or start a local one with ``num_cpus``
-    (default: every core), unless Ray is running already."""
+    (default: every core), unless Ray is running already. Whether it connected (a caller
+    that did shuts Ray down after its work; one that found Ray running leaves it be)."""
     import ray
 
     if ray.is_initialized():
-        return
+        return False
     # A local Ray runs its workers at niceness 15; trials are this command's main work,
     # and niced they lose their cores to anything else running (twice the wall time).
     os.environ.setdefault("RAY_worker_niceness", "0")
@@ -80,6 +81,7 @@ def start_ray(address: str | None, num_cpus: int | None = None) -> None:
         log_to_driver=False,
         configure_logging=False,
     )
+    return True
 
 
 def prepare_worker() -> None:
@@ -209,7 +211,7 @@ def run_sweep(
     os.environ.setdefault("TUNE_WARN_EXCESSIVE_EXPERIMENT_CHECKPOINT_SYNC_THRESHOLD_S", "0")
     cpus = os.cpu_count() or 1
     concurrent = workers or (None if address else cpus)
-    start_ray(address, max(cpus, concurrent or 1))
+    started = start_ray(address, max(cpus, concurrent or 1))
     max_t = max_steps(sweep)
     trainable = tune.with_resources(
         tune.with_parameters(
@@ -241,7 +243,8 @@ def run_sweep(
                 grid = tuner.fit()
         finally:
             callback.LIVE.pop(str(out), None)
-    ray.shutdown()
+            if started:  # a Ray the caller had started (a notebook's, a cluster) stays up
+                ray.shutdown()
     # the trials' ids, in Tune's order (a result's metrics may be another trial's, that PBT
     # cloned, so the ids come from Tune's records of the trials)
     trials = sorted(tune.ExperimentAnalysis(str(path)).trials, key=_created)
