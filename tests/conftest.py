@@ -26,6 +26,10 @@ from patrolrl.game.belief import belief_posterior
 from patrolrl.game.env import observation, reset, step
 from patrolrl.instances import make_instance
 
+# For the few tests whose running time, not their compile, dominates: the machine code
+# optimized as users get it (``jax.jit(f).lower(...).compile(OPTIMIZED)``).
+OPTIMIZED = {"xla_backend_optimization_level": 3}
+
 # One compiled transition, reset and observation serve every test (params are an argument,
 # not a constant, so games that differ only in their data share the program).
 jit_transition = jax.jit(transition)

@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import Game, line
+from conftest import OPTIMIZED, Game, line
 
 from patrolrl.errors import PatrolError
 from patrolrl.game import ObsConfig, make_params
@@ -58,7 +58,8 @@ def test_capture_odds_match_the_captures_on_average():
         _, (odds, caps) = jax.lax.scan(body, (s, key, jnp.array(True)), None, 200)
         return odds.sum(), caps.sum()
 
-    odds, caps = jax.jit(jax.vmap(play))(jax.random.split(jax.random.PRNGKey(0), 3000))
+    keys = jax.random.split(jax.random.PRNGKey(0), 3000)
+    odds, caps = jax.jit(jax.vmap(play)).lower(keys).compile(OPTIMIZED)(keys)  # it runs long
     total, captures = float(odds.sum()), float(caps.sum())
     assert captures > 200  # enough captures for the check to mean something
     assert abs(total - captures) < 3 * np.sqrt(captures)

@@ -52,7 +52,8 @@ def seventh():
 
 
 def _play(spec, episodes=16):
-    params = make_params(spec.instance, "dr", obs=spec.obs)
+    # Short games (200 time units): the check is bit-for-bit equality, whatever the length.
+    params = make_params(spec.instance, "dr", obs=spec.obs, horizon=200)
     cells = evaluate(spec, params, list(SPEC_MODELS), episodes, 0, show_progress=False)
     return params.observation_size, [c.mean_return for c in cells], [c.stderr for c in cells]
 
@@ -67,8 +68,9 @@ def test_a_model_registered_after_training_changes_nothing_for_the_policy(run, s
     assert attacker_names()[-1] == seventh
     after = _play(spec)
     assert before == after  # the same length and the same returns, bit for bit
+    assert max(before[1]) > 0  # of games that caught attacks, not only empty ones
     # The policy also plays the new model, its observation unchanged.
-    params = make_params(spec.instance, "dr", obs=spec.obs)
+    params = make_params(spec.instance, "dr", obs=spec.obs, horizon=200)
     assert params.num_models == 7 and len(params.known) == 6
     assert params.observation_size == before[0]
     (cell,) = evaluate(spec, params, [seventh], 16, 0, show_progress=False)
