@@ -18,7 +18,8 @@ def _train(out, cache, *extra):
     env.pop("PATROLRL_NO_CACHE", None)
     env.pop("PATROLRL_NO_EXPORT", None)  # the suite's own cache leaves the modules out
     cmd = [sys.executable, "-m", "patrolrl.cli.main", *extra, "train", "--vertices", "5"]
-    cmd += ["--steps", "4096", "--out", str(out), "--no-progress"]
+    # without the belief block, whose filter is most of the default program's compile
+    cmd += ["--steps", "4096", "--no-belief", "--out", str(out), "--no-progress"]
     subprocess.run(cmd, check=True, env=env, capture_output=True, timeout=600)
     with (out / "metrics.csv").open() as fh:
         return [{k: v for k, v in row.items() if k not in TIMING} for row in csv.DictReader(fh)]

@@ -145,7 +145,7 @@ from patrolrl.training.config import TrainConfig
 from patrolrl.training.run import train_run
 
 enable_compile_cache({cache!r})
-cfg = TrainConfig(attacker="USR", total_steps=2048, num_envs=32, num_steps=32)
+cfg = TrainConfig(attacker="USR", belief=False, total_steps=2048, num_envs=32, num_steps=32)
 train_run(cfg, generate_instance(5, seed=0), {out!r}, show_progress=False)
 """
 
