@@ -156,4 +156,4 @@ def test_train_defaults_for_dr(tmp_path, capsys, monkeypatch, flags, belief, las
     assert (cfg.belief, cfg.last_capture, cfg.dr_mode) == (belief, last_capture, dr_mode)
     if not flags:  # the command's defaults are TrainConfig's: the recommended DR patroller
         assert cfg == TrainConfig().replace(total_steps=cfg.total_steps)
-        assert cfg.total_steps >= TrainConfig().total_steps == 8_000_000
+        assert cfg.total_steps >= TrainConfig().total_steps == 24_000_000

@@ -82,8 +82,9 @@ def train(
         None,
         "--steps",
         help="Total environment steps, rounded up to a whole number of updates "
-        "(num_envs x num_steps each). Default 8M: what the recommended DR patroller needs on "
-        "a 10-vertex instance (about 3-5 minutes on 2 cores).",
+        "(num_envs x num_steps each). Default 24M: what the recommended DR patroller needs on "
+        "a 10-vertex instance (about 14 minutes on 2 cores; docs/dr.md compares it with 8M on "
+        "new instances).",
     ),
     seed: int | None = typer.Option(None, "--seed", help="Training seed."),
     out: Path | None = typer.Option(None, "--out", help="Run directory to create."),

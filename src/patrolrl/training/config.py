@@ -105,7 +105,7 @@ class TrainConfig:
     distill_coef: float = 1.0
     distill_when: str = "after-first-capture"
     # PPO
-    total_steps: int = 8_000_000  # what the recommended DR patroller needs (docs/dr.md)
+    total_steps: int = 24_000_000  # what the recommended DR patroller needs (docs/dr.md)
     num_envs: int = 256
     num_steps: int = 64
     update_epochs: int = 4
