@@ -51,9 +51,13 @@ def seventh():
     unregister_attacker("LVA")
 
 
+def _game(spec):
+    # Short games (200 time units): the checks are bit-for-bit equality, whatever the length.
+    return make_params(spec.instance, "dr", obs=spec.obs, horizon=200)
+
+
 def _play(spec, episodes=16):
-    # Short games (200 time units): the check is bit-for-bit equality, whatever the length.
-    params = make_params(spec.instance, "dr", obs=spec.obs, horizon=200)
+    params = _game(spec)
     cells = evaluate(spec, params, list(SPEC_MODELS), episodes, 0, show_progress=False)
     return params.observation_size, [c.mean_return for c in cells], [c.stderr for c in cells]
 
@@ -70,7 +74,7 @@ def test_a_model_registered_after_training_changes_nothing_for_the_policy(run, s
     assert before == after  # the same length and the same returns, bit for bit
     assert max(before[1]) > 0  # of games that caught attacks, not only empty ones
     # The policy also plays the new model, its observation unchanged.
-    params = make_params(spec.instance, "dr", obs=spec.obs, horizon=200)
+    params = _game(spec)
     assert params.num_models == 7 and len(params.known) == 6
     assert params.observation_size == before[0]
     (cell,) = evaluate(spec, params, [seventh], 16, 0, show_progress=False)

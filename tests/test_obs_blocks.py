@@ -94,7 +94,6 @@ def test_belief_never_rules_out_the_truth(model):
     inst = generate_instance(7, 3)
     params = make_params(inst, model, obs=ObsConfig(belief=True))
     m = MODELS.index(model)
-    step_fn = jit_step
     rng = np.random.default_rng(m)
     key = jax.random.key(m)
     captures = 0
@@ -104,7 +103,7 @@ def test_belief_never_rules_out_the_truth(model):
         idle = np.where(np.arange(7) == int(state.pos), -1.0, np.asarray(state.idleness))
         action = int(np.argmax(idle)) if u < 0.7 else int(rng.integers(7))
         key, sub = jax.random.split(key)
-        _, state, reward, term, trunc, _ = step_fn(sub, state, action, params)
+        _, state, reward, term, trunc, _ = jit_step(sub, state, action, params)
         if bool(term | trunc):
             key, sub = jax.random.split(key)
             _, state = jit_reset(sub, params)

@@ -33,6 +33,9 @@ from patrolrl.game.team import team_reset, team_transition
 from patrolrl.game.team_reference import ref_start_vertices, ref_team_reset, ref_team_step
 from patrolrl.instances import generate_instance, instance_from_dict
 
+# One compiled team transition for every test here (the params are an argument).
+jit_team_transition = jax.jit(team_transition)
+
 
 def _draws(u=(0.0, 0.5, 0.0, 0.0)):
     return StepDraws(*(jnp.float32(x) for x in u))
@@ -118,8 +121,6 @@ def test_start_vertices_without_and_with_replacement():
 def test_one_patroller_is_the_single_game_draw_for_draw(attacker):
     inst = generate_instance(8, seed=4)
     params = make_params(inst, attacker)
-    single = jit_transition
-    team = jax.jit(team_transition)
     rng = np.random.default_rng(0)
     for game in range(4):
         key = jax.random.key(game)
@@ -128,8 +129,8 @@ def test_one_patroller_is_the_single_game_draw_for_draw(attacker):
         for _ in range(400):
             a = int(rng.integers(8))
             d = StepDraws(*jnp.asarray(rng.random(4), jnp.float32))
-            s, r, te, tr, _ = single(s, a, d, params)
-            ts, r2, te2, tr2, _ = team(ts, a, d, params)
+            s, r, te, tr, _ = jit_transition(s, a, d, params)
+            ts, r2, te2, tr2, _ = jit_team_transition(ts, a, d, params)
             for f in ("t", "last", "avg", "target", "end", "deadline", "captures", "pos"):
                 np.testing.assert_array_equal(np.asarray(getattr(s, f)), np.asarray(getattr(ts, f)))
             assert (float(r), bool(te), bool(tr)) == (float(r2), bool(te2), bool(tr2))
@@ -145,9 +146,10 @@ def test_the_shared_traces_replay_through_the_team_code(path):
     k = inst.num_vertices
     draws = ResetDraws(jnp.float32((data["start"] + 0.5) / k), jnp.float32(0), jnp.float32(0))
     state = team_reset(reset_from_draws(draws, params), draws, params)
-    step = jax.jit(team_transition)
     for action, expected in zip(data["actions"], data["steps"], strict=True):
-        state, reward, term, trunc, _ = step(state, action, _draws((0.5,) * 4), params)
+        state, reward, term, trunc, _ = jit_team_transition(
+            state, action, _draws((0.5,) * 4), params
+        )
         assert float(state.t) == pytest.approx(expected["t"], abs=1e-6)
         assert (float(reward), bool(term), bool(trunc)) == (
             expected["reward"],
