@@ -9,10 +9,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import jit_reset, jit_step
 
 from patrolrl.cli.main import main
 from patrolrl.errors import PatrolError
-from patrolrl.game.env import make_params, reset, step, step_autoreset
+from patrolrl.game.env import make_params, step_autoreset
 from patrolrl.game.graph_obs import graph_feature_names, split_graph_observation
 from patrolrl.game.types import ObsConfig
 from patrolrl.instances import generate_instance, make_instance
@@ -29,9 +30,9 @@ F = len(graph_feature_names(OBS))
 
 def _played(params, moves=(3, 1, 4, 1, 5), seed=0):
     """The observation and state after a few fixed moves from a fixed reset."""
-    obs, state = reset(jax.random.key(seed), params)
+    obs, state = jit_reset(jax.random.key(seed), params)
     for i, a in enumerate(moves):
-        obs, state, *_ = step(jax.random.key(100 + i), state, jnp.asarray(a), params)
+        obs, state, *_ = jit_step(jax.random.key(100 + i), state, jnp.asarray(a), params)
     return obs, state
 
 
@@ -244,11 +245,11 @@ def test_games_on_a_stack_play_each_instance_exactly():
     games = Games(stacked)
     assert games.multi and games.num_instances == 3
     w = stacked.attacker_weights[0]
-    obs, state, idx = games.reset(jax.random.key(0), 64, w)
+    obs, state, idx = jax.jit(games.reset, static_argnums=1)(jax.random.key(0), 64, w)
     assert set(np.asarray(idx).tolist()) == {0, 1, 2}
     action = jnp.zeros(64, jnp.int32)
     key = jax.random.key(7)
-    obs2, state2, idx2, reward, term, trunc, _ = games.step(key, state, idx, action, w)
+    obs2, state2, idx2, reward, term, trunc, _ = jax.jit(games.step)(key, state, idx, action, w)
     keys = jax.random.split(jax.random.split(key)[0], 64)
     reference = jax.jit(step_autoreset)  # one compile: the instances share their shapes
     for e in range(64):

@@ -87,14 +87,19 @@ def train_group(
     present = [np.asarray(d.base_weights) > 0 for d in drs]
     env_params = env_params_for(cfg0, instance)
     init, update = make_learner(cfg0, env_params)
-    update_v = cached_update(
-        jax.vmap(update), "ppo-update-group", lambda: program_settings(cfg0, env_params, None)
+    update_v = cached_update(  # the runs' learners and settings are stacked; the game is one
+        lambda learners, data: jax.vmap(update, in_axes=(0, 0, None))(learners, *data),
+        "ppo-update-group",
+        lambda: program_settings(cfg0, env_params, None),
     )
     # Each run is initialized on its own and the learners stacked: on the CPU backend a
     # vmapped init of large batches of games was seen to wedge XLA's thread pool now and then.
     init_j = jax.jit(init)
     learners = stack_params(
-        [init_j(jax.random.key(c.seed), d) for c, d in zip(configs.values(), drs, strict=True)]
+        [
+            init_j(jax.random.key(c.seed), d, env_params)
+            for c, d in zip(configs.values(), drs, strict=True)
+        ]
     )
     files = RunFiles(out_dir, f"group-{group}.msgpack", f"group-{group}.json")
     status: dict[str, Any] = {"wall_time": 0.0, "finished": False}
@@ -138,7 +143,7 @@ def train_group(
     steps = cfg0.batch_size * len(names)  # of an update of the group
     train_loop(
         learners,
-        lambda learners: update_v(learners, settings),
+        lambda learners: update_v(learners, (settings, env_params)),
         files,
         status,
         num_updates=cfg0.num_updates,

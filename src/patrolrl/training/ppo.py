@@ -19,6 +19,7 @@ optimizer (:func:`optimizer`) also serve the attacker's trainer
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from typing import Any
@@ -242,26 +243,37 @@ def make_learner(
 ) -> tuple[
     Callable[[jax.Array, DRSetting], Learner], Callable[[Learner, DRSetting], tuple[Learner, dict]]
 ]:
-    """``(init(rng, dr), update(learner, dr))``: pure, jittable and vmappable.
+    """``(init(rng, dr, game=None), update(learner, dr, game=None))``: pure, jittable and
+    vmappable.
 
-    With ``teachers``, the loss adds the distillation term of
-    :mod:`patrolrl.training.distill`.
+    ``game`` is the game's params, of ``env_params``'s shapes and static fields; None plays
+    ``env_params`` itself, which the program then closes over. Given as an argument of the
+    jitted function (as :func:`patrolrl.training.run.train_run` does), the game is data, so
+    one compiled update trains every instance of one size and layout (and XLA does not
+    constant-fold the game's arrays). With ``teachers``, the loss adds the distillation term
+    of :mod:`patrolrl.training.distill`.
     """
     config.validate()
     n_envs, n_steps = config.num_envs, config.num_steps
     chunks = gradient_chunks(config, env_params.num_vertices)
-    games = Games(env_params)
-    if games.multi and teachers is not None:
+    if Games(env_params).multi and teachers is not None:
         raise PatrolError("distillation trains on one instance, not a set of instances")
     num_models = env_params.attacker_weights.shape[-1]
-    net = policy_network(config, games.template.num_vertices)
+    net = policy_network(config, Games(env_params).template.num_vertices)
     recurrent = config.policy == "gru"
     mem_size = config.memory_size if recurrent else 1
     tx = optimizer(config, config.lr_schedule, config.lr_decay_rate)
     normalizer = obs_normalizer(config)
-    policy = (Recurrent if recurrent else FeedForward)(net, normalizer.normalize, games.action_mask)
+    kind = Recurrent if recurrent else FeedForward
 
-    def init(rng: jax.Array, dr: DRSetting) -> Learner:
+    def played(game: EnvParams | None) -> tuple[EnvParams, Games, Any]:
+        """The game's params, its batch of games and the policy that plays them."""
+        game = env_params if game is None else game
+        games = Games(game)
+        return game, games, kind(net, normalizer.normalize, games.action_mask)
+
+    def init(rng: jax.Array, dr: DRSetting, game: EnvParams | None = None) -> Learner:
+        _, games, policy = played(game)
         rng, k_net, k_env = jax.random.split(rng, 3)
         obs_dim = games.template.observation_size
         net_params = policy.init(k_net, obs_dim, mem_size)
@@ -287,7 +299,7 @@ def make_learner(
             instance=instance,
         )
 
-    def loss_fn(params: Any, mb: dict[str, jax.Array]):
+    def loss_fn(policy: Any, params: Any, mb: dict[str, jax.Array]):
         logits, value, mb = policy.outputs(params, mb)
         total, logp_all, aux = ppo_objective(logits, value, mb, config)
         if teachers is not None:
@@ -298,9 +310,12 @@ def make_learner(
         aux.update(loss=total, distill_loss=distill, distill_share=jnp.mean(mb["distill_w"]))
         return total, aux
 
-    def update(learner: Learner, dr: DRSetting) -> tuple[Learner, dict[str, jax.Array]]:
+    def update(
+        learner: Learner, dr: DRSetting, game: EnvParams | None = None
+    ) -> tuple[Learner, dict[str, jax.Array]]:
+        game, games, policy = played(game)
         ts, obs_stats = learner.train_state, learner.obs_stats
-        params_env = env_params.replace(attacker_weights=learner.weights)
+        params_env = game.replace(attacker_weights=learner.weights)
         step = game_step(
             games,
             learner.weights,
@@ -327,7 +342,8 @@ def make_learner(
         obs = normalizer.normalize(obs_stats, traj["obs"])
         taught = {k: traj[k] for k in ("teacher_logp", "distill_w")}
         batch = policy.batch(samples(traj, obs, adv, targets, **taught), traj, learner.memory)
-        ts, rng, losses = run_epochs(ts, batch, loss_fn, seg.rng, config, policy.axis, chunks)
+        loss = functools.partial(loss_fn, policy)
+        ts, rng, losses = run_epochs(ts, batch, loss, seg.rng, config, policy.axis, chunks)
 
         # ---------------------------------------------------------- statistics
         stats, per_model = model_statistics(learner.model_stats, traj, num_models)

@@ -122,8 +122,10 @@ def start_from(learner: Learner, config: TrainConfig) -> Learner:
 
 
 def program_settings(config: TrainConfig, env_params: EnvParams, teachers: Any) -> dict:
-    """What fixes a run's update program, beyond its arguments: the settings (not the seed
-    or the bookkeeping), the game and the teachers it closes over."""
+    """What fixes a run's update program, beyond its arguments (the game's params among
+    them, whose static fields, the attackers' code included, are in their structure): the
+    settings (not the seed or the bookkeeping), and the teachers it closes over with the
+    game they were loaded for."""
     settings = config.to_dict()
     for k in ("seed", "log_every", "checkpoint_every_steps", "init"):
         settings.pop(k, None)
@@ -133,7 +135,8 @@ def program_settings(config: TrainConfig, env_params: EnvParams, teachers: Any) 
             None if p is None else {"config": p.config.to_dict(), "policy": p.tree}
             for p in teachers.policies
         ]
-    return {"config": settings, "game": tree_digest(env_params), "teachers": tree_digest(taught)}
+    game = tree_digest(env_params) if teachers is not None else None
+    return {"config": settings, "game": game, "teachers": tree_digest(taught)}
 
 
 def train_run(
@@ -175,10 +178,14 @@ def train_run(
     env_params = env_params if env_params is not None else training_params(config, instance)
     teachers = load_teachers(config.teachers, instance, env_params) if config.teachers else None
     init, update = make_learner(config, env_params, teachers)
+    # The game is an argument of both programs: a training on another instance of this size
+    # and layout (or a resume of this one) reuses their compiled code.
     update_j = cached_update(
-        update, "ppo-update", lambda: program_settings(config, env_params, teachers)
+        lambda learner, data: update(learner, *data),
+        "ppo-update",
+        lambda: program_settings(config, env_params, teachers),
     )
-    learner = jax.jit(init)(jax.random.key(config.seed), dr)
+    learner = jax.jit(init)(jax.random.key(config.seed), dr, env_params)
     if config.init and not (resume and files.has_checkpoint()):
         learner = start_from(learner, config)
     status: dict[str, Any] = {"wall_time": 0.0, "finished": False}
@@ -219,7 +226,7 @@ def train_run(
 
     learner, finished = train_loop(
         learner,
-        lambda learner: update_j(learner, dr),
+        lambda learner: update_j(learner, (dr, env_params)),
         files,
         status,
         num_updates=config.num_updates,
