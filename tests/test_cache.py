@@ -13,11 +13,12 @@ import pytest
 TIMING = {"wall_time", "sps"}
 
 
-def _train(out, cache, *extra):
+def _train(out, cache, *extra, instance_seed=0):
     env = dict(os.environ, PATROLRL_CACHE_DIR=str(cache))
     env.pop("PATROLRL_NO_CACHE", None)
     env.pop("PATROLRL_NO_EXPORT", None)  # the suite's own cache leaves the modules out
     cmd = [sys.executable, "-m", "patrolrl.cli.main", *extra, "train", "--vertices", "5"]
+    cmd += ["--instance-seed", str(instance_seed)]
     # without the belief block, whose filter is most of the default program's compile
     cmd += ["--steps", "4096", "--no-belief", "--out", str(out), "--no-progress"]
     subprocess.run(cmd, check=True, env=env, capture_output=True, timeout=600)
@@ -41,6 +42,11 @@ def test_second_process_hits_the_cache_and_gives_the_same_results(tmp_path):
     kept = os.listdir(tmp_path / "cache-exported")
     assert len(kept) == 2 and sum(k.endswith(".bin") for k in kept) == 1
     assert not (tmp_path / "unused-exported").exists()
+    # Another instance of the same size is data for the same programs: nothing new is
+    # compiled or kept, and it trains on its own game.
+    other = _train(tmp_path / "d", cache, instance_seed=1)
+    assert set(os.listdir(cache)) == entries and os.listdir(tmp_path / "cache-exported") == kept
+    assert other != first
 
 
 def _toy_update(calls):
