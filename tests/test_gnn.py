@@ -51,9 +51,16 @@ def _relabel(inst, perm):
     )
 
 
+class _Jitted:
+    """A network whose ``apply`` is jitted (one compile per observation shape)."""
+
+    def __init__(self, net):
+        self.apply = jax.jit(net.apply)
+
+
 def _net_and_params(obs):
     net = GraphActorCritic(F, width=16, layers=2)
-    return net, net.init(jax.random.key(1), obs)
+    return _Jitted(net), jax.jit(net.init)(jax.random.key(1), obs)
 
 
 def test_feature_names_follow_the_blocks():
@@ -286,7 +293,7 @@ def test_training_across_sizes_needs_the_graph_network(tmp_path):
 
     tuned = gnn.replace(instances="", init=str(tmp_path / "gnn"))
     init, _ = make_learner(tuned, env_params_for(tuned, generate_instance(15, 9)))
-    fresh = init(jax.random.key(3), DRSetting.from_config(tuned))
+    fresh = jax.jit(init)(jax.random.key(3), DRSetting.from_config(tuned))
     started = start_from(fresh, tuned)
     source = load_trained(tmp_path / "gnn").tree["params"]
     same = jax.tree.map(np.array_equal, started.train_state.params, source)

@@ -42,8 +42,9 @@ SMALL = {"num_envs": 32, "num_steps": 32, "num_minibatches": 2}
 @pytest.mark.slow
 def test_a_stalled_worker_is_restarted_and_finishes_the_same_run(tmp_path):
     # The worker hangs once after update 3 (checkpoints every update here), as a wedged XLA
-    # call would; the watchdog notices within 40 s (a restarted worker must also start and
-    # compile within it) and restarts it from its checkpoint (the process execs itself).
+    # call would; the watchdog notices within 25 s (a restarted worker must also start and
+    # compile within it: about 5 s here, from the suite's cache) and restarts it from its
+    # checkpoint (the process execs itself).
     cfg = tmp_path / "cfg.json"
     cfg.write_text(json.dumps({**SMALL, "checkpoint_every_steps": 1024}))
     stalled = _patrolrl(
@@ -53,7 +54,7 @@ def test_a_stalled_worker_is_restarted_and_finishes_the_same_run(tmp_path):
         "--out",
         str(tmp_path / "stalled"),
         "--watchdog",
-        "40",
+        "25",
         env_extra={"PATROLRL_FAULT_STALL_AFTER": "3"},
     )
     assert stalled.returncode == 0, stalled.stderr

@@ -218,7 +218,9 @@ def train_run(
             if on_log is not None:
                 on_log(last_row)
         played = [m for m, p in zip(models, present, strict=True) if p]
-        caps = np.nanmean([last_row.get(f"captures/{m}", np.nan) for m in played])
+        seen = [last_row.get(f"captures/{m}", np.nan) for m in played]
+        seen = [c for c in seen if not np.isnan(c)]  # a model no game has ended against yet
+        caps = np.mean(seen) if seen else np.nan
         return (
             f"{metrics['sps'] / 1e3:.0f}k steps/s  return {last_row['mean_return']:.1f}  "
             f"captures {caps:.2f}"
