@@ -9,23 +9,11 @@ import tempfile
 from collections import Counter
 from pathlib import Path
 
-# The tests' programs are tiny and run a few steps: compile them with XLA's backend (LLVM)
-# optimizations off, which roughly halves the compile that dominates the suite, and with the
-# CPU backend's older loop emitters for fusions instead of its MLIR fusion emitters, which
-# compile a PPO update about 2.5 times faster (3.7 s against 1.4 s on one core). The HLO
-# passes still run, so the programs are the same; only their machine code differs.
-os.environ["XLA_FLAGS"] = " ".join(
-    filter(
-        None,
-        (
-            os.environ.get("XLA_FLAGS"),
-            "--xla_backend_optimization_level=0",
-            "--xla_cpu_use_fusion_emitters=false",
-        ),
-    )
-)
+# XLA's settings for the suite, before JAX loads
+import xla_flags  # noqa: F401
 
-import jax  # noqa: E402
+# isort: split
+import jax
 import jax.numpy as jnp
 import pytest
 
