@@ -29,6 +29,14 @@ def _patrolrl(*args, env_extra=None, **kw):
     )
 
 
+def _start(*args):
+    """``patrolrl args`` started in the background, without the suite's watchdog setting."""
+    env = dict(os.environ)
+    env.pop("PATROLRL_WATCHDOG", None)
+    cmd = [sys.executable, "-m", "patrolrl.cli.main", *args]
+    return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
 def _metrics(run_dir):
     with (run_dir / "metrics.csv").open() as fh:
         return [{k: v for k, v in r.items() if k not in TIMING} for r in csv.DictReader(fh)]
@@ -47,6 +55,8 @@ def test_a_stalled_worker_is_restarted_and_finishes_the_same_run(tmp_path):
     # checkpoint (the process execs itself).
     cfg = tmp_path / "cfg.json"
     cfg.write_text(json.dumps({**SMALL, "checkpoint_every_steps": 1024}))
+    # The same run without a stall, trained while the stalled one waits for its watchdog.
+    ref = _start(*TRAIN, "--config", str(cfg), "--out", str(tmp_path / "ref"), "--watchdog", "0")
     stalled = _patrolrl(
         *TRAIN,
         "--config",
@@ -60,10 +70,8 @@ def test_a_stalled_worker_is_restarted_and_finishes_the_same_run(tmp_path):
     assert stalled.returncode == 0, stalled.stderr
     assert "watchdog: no progress" in stalled.stderr and "--resume" in stalled.stderr
     assert (tmp_path / "stalled" / ".fault-stalled").exists()
-    again = _patrolrl(
-        *TRAIN, "--config", str(cfg), "--out", str(tmp_path / "ref"), "--watchdog", "0"
-    )
-    assert again.returncode == 0
+    _, err = ref.communicate(timeout=600)
+    assert ref.returncode == 0, err
     assert _metrics(tmp_path / "stalled") == _metrics(tmp_path / "ref")
 
 
@@ -72,30 +80,9 @@ def test_ctrl_c_reaches_the_worker_through_the_watchdog(tmp_path):
     out = tmp_path / "run"
     cfg = tmp_path / "cfg.json"
     cfg.write_text(json.dumps(SMALL))
-    env = dict(os.environ)
-    env.pop("PATROLRL_WATCHDOG", None)
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "patrolrl.cli.main",
-            "train",
-            "--vertices",
-            "5",
-            "--steps",
-            "50000000",
-            "--config",
-            str(cfg),
-            "--out",
-            str(out),
-            "--no-progress",
-            "--watchdog",
-            "60",
-        ],
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
+    proc = _start(
+        *("train", "--vertices", "5", "--steps", "50000000", "--config", str(cfg)),
+        *("--out", str(out), "--no-progress", "--watchdog", "60"),
     )
     deadline = time.time() + 300
     while time.time() < deadline and not (
