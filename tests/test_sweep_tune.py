@@ -1,5 +1,6 @@
 """Sweeps in Tune's own terms: the search space Tune expands, a sweep with its progress bar in a
-terminal, an Optuna search and a population-based training, each on a local Ray."""
+terminal (a command that connects to a running Ray), an Optuna search and a population-based
+training, on one local Ray."""
 
 from __future__ import annotations
 
@@ -25,6 +26,20 @@ TINY = {
     "update_epochs": 2,
     "log_every": 1,
 }
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    """One local Ray for this file's sweeps, as a user's own: the in-process sweeps use it and
+    leave it running, and a command connects to it by its address (which it yields).
+    Starting one takes about 7 s. Its workers are not niced, as the sweep's own Ray's are
+    not (``integrations.ray_tune.start_ray``)."""
+    import ray
+
+    os.environ.setdefault("RAY_worker_niceness", "0")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    yield ray.get_runtime_context().gcs_address
+    ray.shutdown()
 
 
 def _yaml(path, extra, base=TINY):
@@ -69,12 +84,13 @@ def test_tune_expands_the_grid_the_draws_and_the_seeds():
 
 
 @pytest.mark.slow
-def test_a_sweep_with_its_progress_bar_in_a_terminal(tmp_path):
+def test_a_sweep_with_its_progress_bar_in_a_terminal(tmp_path, local_ray):
     spec = _yaml(tmp_path / "s.yaml", "")
     out = tmp_path / "out"
     leader, follower = pty.openpty()
+    cmd = ["sweep", str(spec), "--out", str(out), "--address", local_ray]  # a running cluster
     proc = subprocess.Popen(
-        [sys.executable, "-m", "patrolrl.cli.main", "sweep", str(spec), "--out", str(out)],
+        [sys.executable, "-m", "patrolrl.cli.main", *cmd],
         stdout=subprocess.PIPE,
         stderr=follower,
         env={**os.environ, "COLUMNS": "120"},
@@ -105,7 +121,7 @@ def test_a_sweep_with_its_progress_bar_in_a_terminal(tmp_path):
 
 
 @pytest.mark.slow
-def test_an_optuna_search(tmp_path, capsys):
+def test_an_optuna_search(tmp_path, capsys, local_ray):
     import optuna  # noqa: F401  (the dev extra brings it)
 
     spec = _yaml(
@@ -126,7 +142,7 @@ def test_an_optuna_search(tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_a_population_based_training(tmp_path, capsys):
+def test_a_population_based_training(tmp_path, capsys, local_ray):
     spec = _yaml(
         tmp_path / "s.yaml",
         "scheduler: pbt\npbt: {interval: 1024, quantile: 0.5}\n"
