@@ -240,9 +240,7 @@ def run_epochs(
 
 def make_learner(
     config: TrainConfig, env_params: EnvParams, teachers: Teachers | None = None
-) -> tuple[
-    Callable[[jax.Array, DRSetting], Learner], Callable[[Learner, DRSetting], tuple[Learner, dict]]
-]:
+) -> tuple[Callable[..., Learner], Callable[..., tuple[Learner, dict]]]:
     """``(init(rng, dr, game=None), update(learner, dr, game=None))``: pure, jittable and
     vmappable.
 
