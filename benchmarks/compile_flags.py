@@ -62,9 +62,9 @@ def measure(updates: int) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--updates", type=int, default=20, help="timed updates per setting")
-    ap.add_argument("--child", help=argparse.SUPPRESS)
+    ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
-    if args.child is not None:
+    if args.child:
         print(json.dumps(measure(args.updates)))
         return
     from patrolrl.provenance import git_commit, machine_info
@@ -73,7 +73,7 @@ def main() -> None:
     for name, flags in SETTINGS.items():
         env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
         env.update(XLA_FLAGS=flags, PATROLRL_NO_CACHE="1")
-        cmd = [sys.executable, __file__, "--child", name, "--updates", str(args.updates)]
+        cmd = [sys.executable, __file__, "--child", "--updates", str(args.updates)]
         done = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True)
         out[name] = {"xla_flags": flags, **json.loads(done.stdout.strip().splitlines()[-1])}
     base = out["default"]

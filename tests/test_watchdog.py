@@ -16,12 +16,17 @@ import pytest
 TIMING = {"wall_time", "sps"}
 
 
-def _patrolrl(*args, env_extra=None, **kw):
-    env = dict(os.environ, **(env_extra or {}))  # the suite's compilation cache, if on
+def _env(env_extra=None):
+    """The suite's environment (its compilation cache, if on) without its watchdog setting."""
+    env = dict(os.environ, **(env_extra or {}))
     env.pop("PATROLRL_WATCHDOG", None)
+    return env
+
+
+def _patrolrl(*args, env_extra=None, **kw):
     return subprocess.run(
         [sys.executable, "-m", "patrolrl.cli.main", *args],
-        env=env,
+        env=_env(env_extra),
         capture_output=True,
         text=True,
         timeout=600,
@@ -30,11 +35,10 @@ def _patrolrl(*args, env_extra=None, **kw):
 
 
 def _start(*args):
-    """``patrolrl args`` started in the background, without the suite's watchdog setting."""
-    env = dict(os.environ)
-    env.pop("PATROLRL_WATCHDOG", None)
+    """``patrolrl args`` started in the background."""
     cmd = [sys.executable, "-m", "patrolrl.cli.main", *args]
-    return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    pipe = subprocess.PIPE
+    return subprocess.Popen(cmd, env=_env(), stdout=pipe, stderr=pipe, text=True)
 
 
 def _metrics(run_dir):

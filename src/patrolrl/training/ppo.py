@@ -254,10 +254,11 @@ def make_learner(
     config.validate()
     n_envs, n_steps = config.num_envs, config.num_steps
     chunks = gradient_chunks(config, env_params.num_vertices)
-    if Games(env_params).multi and teachers is not None:
+    shapes = Games(env_params)  # what the static settings read; each call has its own game
+    if shapes.multi and teachers is not None:
         raise PatrolError("distillation trains on one instance, not a set of instances")
     num_models = env_params.attacker_weights.shape[-1]
-    net = policy_network(config, Games(env_params).template.num_vertices)
+    net = policy_network(config, shapes.template.num_vertices)
     recurrent = config.policy == "gru"
     mem_size = config.memory_size if recurrent else 1
     tx = optimizer(config, config.lr_schedule, config.lr_decay_rate)
