@@ -13,7 +13,10 @@ and reports its metric at every logged row, then evaluates against the attackers
 on. Under PBT it also hands Tune a snapshot of its run at every ``pbt.interval`` steps, and
 a trial PBT restarts from another's snapshot goes on from that run under its new settings.
 An interrupted sweep resumes with Tune's restore (``Tuner.restore``): the searcher's state
-and the unfinished trials, each from its run's last checkpoint. Ray is an optional extra:
+and the unfinished trials, each from its run's last checkpoint. A trial runs in the Ray
+worker of one that ended (Tune's ``reuse_actors``), so only the first trials pay for a
+worker's start and JAX's import (a 2x2 grid on 2 cores: 28 s instead of 44 s). Ray is an
+optional extra:
 ``pip install -e ".[ray]"``.
 """
 
@@ -283,6 +286,7 @@ def _new_tuner(sweep: Sweep, out: Path, trainable: Any, concurrent: int | None, 
             scheduler=_scheduler(sweep, max_t),
             num_samples=max(sweep.samples, 1),
             max_concurrent_trials=concurrent,
+            reuse_actors=True,
         ),
         run_config=tune.RunConfig(
             name=EXPERIMENT,
