@@ -15,9 +15,7 @@ a trial PBT restarts from another's snapshot goes on from that run under its new
 An interrupted sweep resumes with Tune's restore (``Tuner.restore``): the searcher's state
 and the unfinished trials, each from its run's last checkpoint. A trial runs in the Ray
 worker of one that ended (Tune's ``reuse_actors``), so only the first trials pay for a
-worker's start and JAX's import (a 2x2 grid on 2 cores: 28 s instead of 44 s). Ray is an
-optional extra:
-``pip install -e ".[ray]"``.
+worker's start and JAX's import. Ray is an optional extra: ``pip install -e ".[ray]"``.
 """
 
 from __future__ import annotations
