@@ -20,6 +20,10 @@ from patrolrl.game.family import FAMILY, parse_member
 from patrolrl.game.reference import ref_extra_blocks, ref_prior, ref_reset, ref_step
 from patrolrl.instances import generate_instance, load_instance
 
+# The draws as the engine makes them, one compiled call each (not one dispatch per operation)
+split = jax.jit(jax.random.split)
+sample_reset, sample_step = jax.jit(ResetDraws.sample), jax.jit(StepDraws.sample)
+
 
 def _compare(inst, attacker, seed, steps, horizon=1000, x64=True):
     with jax.enable_x64(x64):
@@ -39,8 +43,8 @@ def _compare(inst, attacker, seed, steps, horizon=1000, x64=True):
         games = 0
         for i in range(steps):
             if ref is None or ref.done:
-                key, sub = jax.random.split(key)
-                rd = ResetDraws.sample(sub)
+                key, sub = split(key)
+                rd = jax.device_get(sample_reset(sub))
                 state = reset_fn(rd)
                 ref = ref_reset(
                     inst,
@@ -59,9 +63,11 @@ def _compare(inst, attacker, seed, steps, horizon=1000, x64=True):
                     np.testing.assert_allclose(np.asarray(state.theta), ref.attacker, rtol=rtol)
             # A random policy that stays a quarter of the time.
             action = ref.pos if rng.random() < 0.25 else int(rng.integers(k))
-            key, sub = jax.random.split(key)
-            d = StepDraws.sample(sub)
+            key, sub = split(key)
+            d = jax.device_get(sample_step(sub))
             state, reward, term, trunc, info = step_fn(state, action, d)
+            obs = np.asarray(jit_observation(state, blocks)[-(2 * k + 2) :])  # float32 by design
+            s, reward, term, trunc = jax.device_get((state, reward, term, trunc))
             r_ref, term_ref, trunc_ref = ref_step(
                 ref,
                 inst,
@@ -70,28 +76,25 @@ def _compare(inst, attacker, seed, steps, horizon=1000, x64=True):
                 horizon=horizon,
             )
             ctx = f"step {i}, game {games}"
-            assert float(state.t) == pytest.approx(ref.t, rel=rtol, abs=1e-9), ctx
+            assert float(s.t) == pytest.approx(ref.t, rel=rtol, abs=1e-9), ctx
             assert (float(reward), bool(term), bool(trunc)) == (r_ref, term_ref, trunc_ref), ctx
-            assert int(state.target) == ref.target, ctx
+            assert int(s.target) == ref.target, ctx
             if ref.end is not None:
-                assert float(state.end) == pytest.approx(ref.end, rel=rtol), ctx
-            np.testing.assert_allclose(np.asarray(state.last), ref.last, rtol=rtol, err_msg=ctx)
+                assert float(s.end) == pytest.approx(ref.end, rel=rtol), ctx
+            np.testing.assert_allclose(s.last, ref.last, rtol=rtol, err_msg=ctx)
+            np.testing.assert_allclose(s.avg, ref.avg, rtol=max(rtol, 1e-9), atol=1e-6, err_msg=ctx)
+            assert s.history.tolist() == ref.history, ctx
+            assert int(s.v_cap) == ref.v_cap, ctx
+            assert float(s.t_cap) == pytest.approx(ref.t_cap, rel=rtol), ctx
             np.testing.assert_allclose(
-                np.asarray(state.avg), ref.avg, rtol=max(rtol, 1e-9), atol=1e-6, err_msg=ctx
-            )
-            assert np.asarray(state.history).tolist() == ref.history, ctx
-            assert int(state.v_cap) == ref.v_cap, ctx
-            assert float(state.t_cap) == pytest.approx(ref.t_cap, rel=rtol), ctx
-            obs = jit_observation(state, blocks)[-(2 * k + 2) :]  # float32 by design
-            np.testing.assert_allclose(
-                np.asarray(obs),
+                obs,
                 ref_extra_blocks(ref, k),
                 rtol=1e-6,
                 atol=1e-4,
                 err_msg=ctx,
             )
-            assert int(state.captures) == ref.captures, ctx
-            assert float(state.deadline) == pytest.approx(ref.deadline, rel=rtol), ctx
+            assert int(s.captures) == ref.captures, ctx
+            assert float(s.deadline) == pytest.approx(ref.deadline, rel=rtol), ctx
         return games
 
 
