@@ -66,7 +66,7 @@ def test_exported_update_is_the_same_program_and_is_not_traced_again(tmp_path, m
     import jax.numpy as jnp
     import numpy as np
 
-    from patrolrl.exported import cached_update, export_dir
+    from patrolrl.exported import cached_update, export_dir, forget_programs
 
     state = {"w": jnp.arange(3.0), "n": jnp.asarray(0)}
     before = jax.config.jax_compilation_cache_dir
@@ -79,7 +79,11 @@ def test_exported_update_is_the_same_program_and_is_not_traced_again(tmp_path, m
         assert len(calls) == 1 and len(os.listdir(tmp_path / "jax-exported")) == 2
         for a, b in zip(jax.tree.leaves(out), jax.tree.leaves(plain), strict=True):
             assert np.array_equal(a, b)
-        again: list[int] = []  # a new process: the module is read back, nothing traced
+        again: list[int] = []
+        same = cached_update(_toy_update(again), "toy", lambda: {"a": 1})
+        same(state, jnp.asarray(2.0))  # in this process: the first one's program
+        assert again == [] and len(os.listdir(tmp_path / "jax-exported")) == 2
+        forget_programs()  # a new process: the module is read back, nothing traced
         second = cached_update(_toy_update(again), "toy", lambda: {"a": 1})
         out2 = second(state, jnp.asarray(2.0))
         assert again == [] and set(out2[1]) == {"loss", "n"}

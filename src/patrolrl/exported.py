@@ -13,6 +13,11 @@ afresh). It is used only when the compilation cache is on (the CLI's default;
 ``--no-cache`` turns both off). The module is the same program, so results do not change
 (``tests/test_cache.py`` checks them bit for bit); where export fails, or the cache folder
 cannot be written, the plain ``jax.jit`` (or the module in memory) serves.
+
+Within one process, a program is built once under the same key (with the arguments'
+structure as it is, attacker functions and all, rather than as text): a second training of
+the same settings and shapes (another seed, another instance of the size, the next run of an
+experiment) calls the first one's compiled update. The last :data:`KEEP` programs are kept.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ import hashlib
 import json
 import re
 import warnings
+from collections import OrderedDict
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
@@ -95,36 +101,47 @@ def _key(name: str, settings: Mapping[str, Any], leaves: list[Any], tree: str) -
     return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()[:32]
 
 
+KEEP = 16  # programs kept in memory, the most recently used
+_PROGRAMS: OrderedDict[Any, Any] = OrderedDict()
+
+
+def forget_programs() -> None:
+    """Drop the programs kept in this process (as a new process starts)."""
+    _PROGRAMS.clear()
+
+
 def cached_update(
     update: Callable[[Any, Any], tuple[Any, dict[str, Any]]],
     name: str,
     settings: Callable[[], Mapping[str, Any]],
 ) -> Callable[[Any, Any], tuple[Any, dict[str, Any]]]:
     """A jitted ``update(state, data) -> (state, metrics)``, whose new state has the old
-    one's structure and whose metrics are a flat dict of arrays, kept on disk (module
-    docstring) under ``name`` and ``settings()`` (JSON-able: what fixes the program, asked
-    for only when the cache is on)."""
+    one's structure and whose metrics are a flat dict of arrays, kept in this process and on
+    disk (module docstring) under ``name`` and ``settings()`` (JSON-able: what fixes the
+    program, beyond the arguments)."""
     plain = jax.jit(update)
     folder = export_dir()
-    if folder is None:
-        return plain
     fixed = settings()
-    compiled: dict[Any, Any] = {}  # by the arguments' structure, shapes and dtypes
+    fixed_text = json.dumps(fixed, sort_keys=True, default=str)
 
     def call(state: Any, data: Any) -> tuple[Any, dict[str, Any]]:
         state_leaves, state_tree = jax.tree.flatten(state)
         leaves = state_leaves + jax.tree.leaves(data)
         signature = (state_tree, jax.tree.structure(data), *((x.shape, x.dtype) for x in leaves))
-        if signature not in compiled:  # the key (hashing, file reads) only on a new signature
-            tree = jax.tree.structure((state, data))
-            key = _key(name, fixed, leaves, _structure((state, data)))
-            compiled[signature] = _load(folder, key) or _export(
-                update, folder, key, state, data, tree
-            )
-        fn = compiled[signature]
-        if fn is None:
-            return plain(state, data)
-        program, metric_names = fn
+        memo = (name, fixed_text, folder, signature)
+        if memo not in _PROGRAMS:  # the key (hashing, file reads) only on a new program
+            found = None
+            if folder is not None:
+                tree = jax.tree.structure((state, data))
+                key = _key(name, fixed, leaves, _structure((state, data)))
+                found = _load(folder, key) or _export(update, folder, key, state, data, tree)
+            _PROGRAMS[memo] = found or (plain, None)
+            while len(_PROGRAMS) > KEEP:
+                _PROGRAMS.popitem(last=False)
+        _PROGRAMS.move_to_end(memo)
+        program, metric_names = _PROGRAMS[memo]
+        if metric_names is None:
+            return program(state, data)
         out = program(*leaves)
         n_state = len(state_leaves)
         new_state = jax.tree.unflatten(state_tree, out[:n_state])
