@@ -1,6 +1,6 @@
-"""Sweeps in Tune's own terms: the search space Tune expands, a sweep with its progress bar in a
-terminal (a command that connects to a running Ray), an Optuna search and a population-based
-training, on one local Ray."""
+"""Sweeps in Tune's own terms: the search space Tune expands, an Optuna search with its progress
+bar in a terminal (a command that connects to a running Ray) and a population-based training,
+on one local Ray."""
 
 from __future__ import annotations
 
@@ -84,8 +84,17 @@ def test_tune_expands_the_grid_the_draws_and_the_seeds():
 
 
 @pytest.mark.slow
-def test_a_sweep_with_its_progress_bar_in_a_terminal(tmp_path, local_ray):
-    spec = _yaml(tmp_path / "s.yaml", "")
+def test_an_optuna_search_with_its_progress_bar_in_a_terminal(tmp_path, local_ray):
+    """An Optuna search, run by a command in a terminal that connects to a running Ray."""
+    import optuna  # noqa: F401  (the dev extra brings it)
+
+    from patrolrl.experiments.sweep import read_results
+
+    spec = _yaml(
+        tmp_path / "s.yaml",
+        "search: optuna\nrandom:\n  samples: 2\n  lr: {loguniform: [0.0001, 0.01]}\n"
+        "  clip_eps: {choice: [0.1, 0.2]}\nmetric: return/MIA\n",
+    )
     out = tmp_path / "out"
     leader, follower = pty.openpty()
     cmd = ["sweep", str(spec), "--out", str(out), "--address", local_ray]  # a running cluster
@@ -115,23 +124,10 @@ def test_a_sweep_with_its_progress_bar_in_a_terminal(tmp_path, local_ray):
     os.close(leader)
     text = "".join(terminal)
     assert proc.returncode == 0, text[-3000:]
-    assert "pickle" not in text and "1/1" in text  # the bar, at its end
-    assert "| base | 1 |" in stdout.decode()
-    assert json.loads((out / "sweep.json").read_text())["trials"]
-
-
-@pytest.mark.slow
-def test_an_optuna_search(tmp_path, capsys, local_ray):
-    import optuna  # noqa: F401  (the dev extra brings it)
-
-    spec = _yaml(
-        tmp_path / "s.yaml",
-        "search: optuna\nrandom:\n  samples: 2\n  lr: {loguniform: [0.0001, 0.01]}\n"
-        "  clip_eps: {choice: [0.1, 0.2]}\nmetric: return/MIA\n",
-    )
-    out = tmp_path / "out"
-    assert main(["sweep", str(spec), "--out", str(out), "--json", "--no-progress"]) == 0
-    results = json.loads(capsys.readouterr().out)
+    assert "pickle" not in text and "2/2" in text  # the bar, at its end
+    assert stdout.decode().count("| lr=") == 2  # the table, a row per trial
+    names = json.loads((out / "sweep.json").read_text())["trials"]
+    results = read_results(out, names)
     assert len(results) == 2 and all(r["status"] == "finished" for r in results)
     assert all(1e-4 <= r["settings"]["lr"] <= 1e-2 for r in results)
     assert all(r["settings"]["clip_eps"] in (0.1, 0.2) for r in results)

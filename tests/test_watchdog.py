@@ -47,15 +47,16 @@ def _metrics(run_dir):
 
 
 TRAIN = ["train", "--vertices", "5", "--steps", "8192", "--no-progress"]  # 8 updates
-# Small updates, a checkpoint after each: these tests check the plumbing, not learning.
-SMALL = {"num_envs": 32, "num_steps": 32, "num_minibatches": 2}
+# Small updates without the belief block (most of a compile), a checkpoint after each: these
+# tests check the plumbing, not learning.
+SMALL = {"num_envs": 32, "num_steps": 32, "num_minibatches": 2, "belief": False}
 
 
 @pytest.mark.slow
 def test_a_stalled_worker_is_restarted_and_finishes_the_same_run(tmp_path):
     # The worker hangs once after update 3 (checkpoints every update here), as a wedged XLA
-    # call would; the watchdog notices within 25 s (a restarted worker must also start and
-    # compile within it: about 5 s here, from the suite's cache) and restarts it from its
+    # call would; the watchdog notices within 15 s (a restarted worker must also start and
+    # compile within it: about 4 s here, from the suite's cache) and restarts it from its
     # checkpoint (the process execs itself).
     cfg = tmp_path / "cfg.json"
     cfg.write_text(json.dumps({**SMALL, "checkpoint_every_steps": 1024}))
@@ -68,7 +69,7 @@ def test_a_stalled_worker_is_restarted_and_finishes_the_same_run(tmp_path):
         "--out",
         str(tmp_path / "stalled"),
         "--watchdog",
-        "25",
+        "15",
         env_extra={"PATROLRL_FAULT_STALL_AFTER": "3"},
     )
     assert stalled.returncode == 0, stalled.stderr

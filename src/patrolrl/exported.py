@@ -17,7 +17,9 @@ cannot be written, the plain ``jax.jit`` (or the module in memory) serves.
 Within one process, a program is built once under the same key (with the arguments'
 structure as it is, attacker functions and all, rather than as text): a second training of
 the same settings and shapes (another seed, another instance of the size, the next run of an
-experiment) calls the first one's compiled update. The last :data:`KEEP` programs are kept.
+experiment) calls the first one's compiled update, and :func:`cached_jit` does the same for
+a program that is not kept on disk (a learner's ``init``). The last :data:`KEEP` programs
+are kept.
 """
 
 from __future__ import annotations
@@ -110,6 +112,37 @@ def forget_programs() -> None:
     _PROGRAMS.clear()
 
 
+def _signature(*trees: Any) -> tuple:
+    """The structures (static fields included) and the leaves' shapes and dtypes."""
+    leaves, tree = jax.tree.flatten(trees)
+    return (tree, *((jax.numpy.shape(x), jax.numpy.result_type(x)) for x in leaves))
+
+
+def _kept(memo: Any, build: Callable[[], Any]) -> Any:
+    """The program kept under ``memo``, built (and the oldest dropped) if there is none."""
+    if memo not in _PROGRAMS:
+        _PROGRAMS[memo] = build()
+        while len(_PROGRAMS) > KEEP:
+            _PROGRAMS.popitem(last=False)
+    _PROGRAMS.move_to_end(memo)
+    return _PROGRAMS[memo]
+
+
+def cached_jit(
+    fn: Callable[..., Any], name: str, settings: Mapping[str, Any]
+) -> Callable[..., Any]:
+    """``jax.jit(fn)``, kept in this process: a later ``cached_jit`` under the same ``name``
+    and ``settings`` (what fixes the program beyond its arguments), called with arguments of
+    the same structure and shapes, runs the first one's compiled program."""
+    plain = jax.jit(fn)
+    fixed_text = json.dumps(settings, sort_keys=True, default=str)
+
+    def call(*args: Any) -> Any:
+        return _kept((name, fixed_text, _signature(*args)), lambda: plain)(*args)
+
+    return call
+
+
 def cached_update(
     update: Callable[[Any, Any], tuple[Any, dict[str, Any]]],
     name: str,
@@ -127,19 +160,18 @@ def cached_update(
     def call(state: Any, data: Any) -> tuple[Any, dict[str, Any]]:
         state_leaves, state_tree = jax.tree.flatten(state)
         leaves = state_leaves + jax.tree.leaves(data)
-        signature = (state_tree, jax.tree.structure(data), *((x.shape, x.dtype) for x in leaves))
-        memo = (name, fixed_text, folder, signature)
-        if memo not in _PROGRAMS:  # the key (hashing, file reads) only on a new program
-            found = None
+
+        def build() -> Any:  # the key (hashing, file reads) only for a new program
             if folder is not None:
                 tree = jax.tree.structure((state, data))
                 key = _key(name, fixed, leaves, _structure((state, data)))
                 found = _load(folder, key) or _export(update, folder, key, state, data, tree)
-            _PROGRAMS[memo] = found or (plain, None)
-            while len(_PROGRAMS) > KEEP:
-                _PROGRAMS.popitem(last=False)
-        _PROGRAMS.move_to_end(memo)
-        program, metric_names = _PROGRAMS[memo]
+                if found is not None:
+                    return found
+            return plain, None
+
+        memo = (name, fixed_text, folder, _signature(state, data))
+        program, metric_names = _kept(memo, build)
         if metric_names is None:
             return program(state, data)
         out = program(*leaves)

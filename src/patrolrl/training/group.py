@@ -18,7 +18,7 @@ import jax
 import numpy as np
 
 from patrolrl.errors import PatrolError
-from patrolrl.exported import cached_update
+from patrolrl.exported import cached_jit, cached_update
 from patrolrl.game.env import stack_params
 from patrolrl.instances import Instance
 from patrolrl.provenance import git_commit
@@ -94,7 +94,7 @@ def train_group(
     )
     # Each run is initialized on its own and the learners stacked: on the CPU backend a
     # vmapped init of large batches of games was seen to wedge XLA's thread pool now and then.
-    init_j = jax.jit(init)
+    init_j = cached_jit(init, "ppo-init", program_settings(cfg0, env_params, None))
     learners = stack_params(
         [
             init_j(jax.random.key(c.seed), d, env_params)

@@ -18,7 +18,7 @@ import jax
 import numpy as np
 
 from patrolrl.errors import PatrolError
-from patrolrl.exported import cached_update, tree_digest
+from patrolrl.exported import cached_jit, cached_update, tree_digest
 from patrolrl.game.types import EnvParams
 from patrolrl.instances import Instance
 from patrolrl.provenance import git_commit, machine_info
@@ -185,7 +185,8 @@ def train_run(
         "ppo-update",
         lambda: program_settings(config, env_params, teachers),
     )
-    learner = jax.jit(init)(jax.random.key(config.seed), dr, env_params)
+    init_j = cached_jit(init, "ppo-init", program_settings(config, env_params, None))
+    learner = init_j(jax.random.key(config.seed), dr, env_params)
     if config.init and not (resume and files.has_checkpoint()):
         learner = start_from(learner, config)
     status: dict[str, Any] = {"wall_time": 0.0, "finished": False}
