@@ -9,6 +9,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import pytest
@@ -46,6 +47,27 @@ def _metrics(run_dir):
         return [{k: v for k, v in r.items() if k not in TIMING} for r in csv.DictReader(fh)]
 
 
+def test_a_restart_watches_under_the_same_limit(monkeypatch):
+    from patrolrl import watchdog
+
+    seen = {}
+    restarted = threading.Event()
+
+    def execv(path, args):  # instead of replacing this process: note what it would run
+        seen.update(args=args, limit=os.environ[watchdog.TIMEOUT_ENV])
+        seen["restarts"] = os.environ[watchdog.RESTARTS_ENV]
+        restarted.set()
+        threading.Event().wait()  # the watchdog's (daemon) thread stops here for good
+
+    monkeypatch.setattr(watchdog.os, "execv", execv)
+    monkeypatch.setenv(watchdog.TIMEOUT_ENV, "900")  # the default a resume would otherwise get
+    monkeypatch.setenv(watchdog.RESTARTS_ENV, "0")
+    watchdog.start(0.2, ["train", "--resume", "RUN"], poll=0.05)  # and no heartbeat after
+    assert restarted.wait(10)
+    assert seen["args"][-3:] == ["train", "--resume", "RUN"]
+    assert (seen["limit"], seen["restarts"]) == ("0.2", "1")
+
+
 TRAIN = ["train", "--vertices", "5", "--steps", "8192", "--no-progress"]  # 8 updates
 # Small updates without the belief block (most of a compile), a checkpoint after each: these
 # tests check the plumbing, not learning.
@@ -55,8 +77,9 @@ SMALL = {"num_envs": 32, "num_steps": 32, "num_minibatches": 2, "belief": False}
 @pytest.mark.slow
 def test_a_stalled_worker_is_restarted_and_finishes_the_same_run(tmp_path):
     # The worker hangs once after update 3 (checkpoints every update here), as a wedged XLA
-    # call would; the watchdog notices within 15 s (a restarted worker must also start and
-    # compile within it: about 4 s here, from the suite's cache) and restarts it from its
+    # call would; the watchdog notices within 25 s (a restarted worker must also start and
+    # compile within it: about 4 s here, from the suite's cache, and the first start, beside
+    # the reference run and the other tests, took over 15 s once) and restarts it from its
     # checkpoint (the process execs itself).
     cfg = tmp_path / "cfg.json"
     cfg.write_text(json.dumps({**SMALL, "checkpoint_every_steps": 1024}))
@@ -69,7 +92,7 @@ def test_a_stalled_worker_is_restarted_and_finishes_the_same_run(tmp_path):
         "--out",
         str(tmp_path / "stalled"),
         "--watchdog",
-        "15",
+        "25",
         env_extra={"PATROLRL_FAULT_STALL_AFTER": "3"},
     )
     assert stalled.returncode == 0, stalled.stderr

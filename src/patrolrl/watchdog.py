@@ -22,6 +22,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 RESTARTS_ENV = "PATROLRL_WATCHDOG_RESTARTS"
+TIMEOUT_ENV = "PATROLRL_WATCHDOG"
 _last_beat = time.monotonic()
 
 
@@ -34,7 +35,7 @@ def heartbeat() -> None:
 def default_timeout() -> float:
     """The watchdog's limit in seconds: ``PATROLRL_WATCHDOG`` (0 turns it off), else 900."""
     try:
-        return float(os.environ.get("PATROLRL_WATCHDOG", "900"))
+        return float(os.environ.get(TIMEOUT_ENV, "900"))
     except ValueError:
         return 900.0
 
@@ -71,6 +72,9 @@ def start(
             )
             sys.stdout.flush()
             os.environ[RESTARTS_ENV] = str(restarts + 1)
+            # the restarted command watches under the same limit (its own arguments may not
+            # say it: a resume's are the run folder's)
+            os.environ[TIMEOUT_ENV] = f"{timeout:g}"
             os.execv(sys.executable, [sys.executable, "-m", "patrolrl.cli.main", *command])
 
     thread = threading.Thread(target=watch, name="patrolrl-watchdog", daemon=True)
