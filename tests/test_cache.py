@@ -126,3 +126,40 @@ def test_program_settings_digest_what_the_update_closes_over():
     assert base != program_settings(cfg, params, teachers([1.0, 3.0]))
     assert base != program_settings(cfg, make_params(generate_instance(5, 1)), teachers([1.0, 2.0]))
     assert base != program_settings(cfg.replace(lr=1e-3), params, teachers([1.0, 2.0]))
+
+
+def test_a_process_keeps_its_programs_by_settings_structure_and_shapes():
+    import jax
+    import jax.numpy as jnp
+    from flax import struct
+
+    from patrolrl.exported import cached_jit, forget_programs
+
+    @struct.dataclass
+    class Game:
+        w: jax.Array
+        rule: object = struct.field(pytree_node=False)  # static, as the attacker functions
+
+    traces: list[str] = []
+
+    def program(tag):
+        def fn(game, x):
+            traces.append(tag)  # counts the traces
+            return game.rule(x) * game.w
+
+        return fn
+
+    double, triple = (lambda x: 2 * x), (lambda x: 3 * x)
+    forget_programs()
+    x, game = jnp.ones(3), Game(jnp.asarray(1.0), double)
+    assert float(cached_jit(program("a"), "toy", {"lr": 1})(game, x)[0]) == 2.0
+    # another closure of the same settings, on other data of the same shapes: a's program
+    assert float(cached_jit(program("b"), "toy", {"lr": 1})(game.replace(w=2.0), x)[0]) == 4.0
+    assert traces == ["a"]
+    cached_jit(program("c"), "toy", {"lr": 2})(game, x)  # other settings
+    cached_jit(program("d"), "toy", {"lr": 1})(game, jnp.ones(4))  # other shapes
+    # another function in the static field (a model registered again under its name): another
+    # program, never the stale one
+    assert float(cached_jit(program("e"), "toy", {"lr": 1})(Game(game.w, triple), x)[0]) == 3.0
+    assert traces == ["a", "c", "d", "e"]
+    forget_programs()
