@@ -112,10 +112,15 @@ def forget_programs() -> None:
     _PROGRAMS.clear()
 
 
-def _signature(*trees: Any) -> tuple:
-    """The structures (static fields included) and the leaves' shapes and dtypes."""
-    leaves, tree = jax.tree.flatten(trees)
-    return (tree, *((jax.numpy.shape(x), jax.numpy.result_type(x)) for x in leaves))
+def _signature(tree: Any, leaves: list[Any]) -> tuple:
+    """Flattened arguments as a key: their structure (static fields included, as objects)
+    and each leaf's shape and dtype."""
+    return (tree, *((jax.numpy.shape(x), _dtype(x)) for x in leaves))
+
+
+def _dtype(x: Any) -> Any:
+    """An array's dtype, or a Python number's as JAX would make it (a float: float32)."""
+    return x.dtype if hasattr(x, "dtype") else jax.numpy.result_type(x)
 
 
 def _kept(memo: Any, build: Callable[[], Any]) -> Any:
@@ -138,7 +143,8 @@ def cached_jit(
     fixed_text = json.dumps(settings, sort_keys=True, default=str)
 
     def call(*args: Any) -> Any:
-        return _kept((name, fixed_text, _signature(*args)), lambda: plain)(*args)
+        leaves, tree = jax.tree.flatten(args)
+        return _kept((name, fixed_text, _signature(tree, leaves)), lambda: plain)(*args)
 
     return call
 
@@ -159,7 +165,8 @@ def cached_update(
 
     def call(state: Any, data: Any) -> tuple[Any, dict[str, Any]]:
         state_leaves, state_tree = jax.tree.flatten(state)
-        leaves = state_leaves + jax.tree.leaves(data)
+        data_leaves, data_tree = jax.tree.flatten(data)
+        leaves = state_leaves + data_leaves
 
         def build() -> Any:  # the key (hashing, file reads) only for a new program
             if folder is not None:
@@ -170,7 +177,7 @@ def cached_update(
                     return found
             return plain, None
 
-        memo = (name, fixed_text, folder, _signature(state, data))
+        memo = (name, fixed_text, folder, _signature((state_tree, data_tree), leaves))
         program, metric_names = _kept(memo, build)
         if metric_names is None:
             return program(state, data)
