@@ -74,27 +74,27 @@ def test_exported_update_is_the_same_program_and_is_not_traced_again(tmp_path, m
     try:
         jax.config.update("jax_compilation_cache_dir", str(tmp_path / "jax"))
         calls: list[int] = []
-        first = cached_update(_toy_update(calls), "toy", lambda: {"a": 1})
+        first = cached_update(_toy_update(calls), "toy", {"a": 1})
         out = first(state, jnp.asarray(2.0))
         assert len(calls) == 1 and len(os.listdir(tmp_path / "jax-exported")) == 2
         for a, b in zip(jax.tree.leaves(out), jax.tree.leaves(plain), strict=True):
             assert np.array_equal(a, b)
         again: list[int] = []
-        same = cached_update(_toy_update(again), "toy", lambda: {"a": 1})
+        same = cached_update(_toy_update(again), "toy", {"a": 1})
         same(state, jnp.asarray(2.0))  # in this process: the first one's program
         assert again == [] and len(os.listdir(tmp_path / "jax-exported")) == 2
         forget_programs()  # a new process: the module is read back, nothing traced
-        second = cached_update(_toy_update(again), "toy", lambda: {"a": 1})
+        second = cached_update(_toy_update(again), "toy", {"a": 1})
         out2 = second(state, jnp.asarray(2.0))
         assert again == [] and set(out2[1]) == {"loss", "n"}
         for a, b in zip(jax.tree.leaves(out2), jax.tree.leaves(plain), strict=True):
             assert np.array_equal(a, b)
-        other = cached_update(_toy_update(again), "toy", lambda: {"a": 2})  # other settings
+        other = cached_update(_toy_update(again), "toy", {"a": 2})  # other settings
         other(state, jnp.asarray(2.0))
         assert again == [1] and len(os.listdir(tmp_path / "jax-exported")) == 4
         jax.config.update("jax_compilation_cache_dir", None)  # the cache off: a plain jit
         assert export_dir() is None
-        cached_update(_toy_update(again), "toy", lambda: {"a": 1})(state, jnp.asarray(2.0))
+        cached_update(_toy_update(again), "toy", {"a": 1})(state, jnp.asarray(2.0))
         assert again == [1, 1] and len(os.listdir(tmp_path / "jax-exported")) == 4
         jax.config.update("jax_compilation_cache_dir", str(tmp_path / "jax"))
         monkeypatch.setenv("PATROLRL_NO_EXPORT", "1")  # the cache on, the modules off

@@ -152,16 +152,15 @@ def cached_jit(
 def cached_update(
     update: Callable[[Any, Any], tuple[Any, dict[str, Any]]],
     name: str,
-    settings: Callable[[], Mapping[str, Any]],
+    settings: Mapping[str, Any],
 ) -> Callable[[Any, Any], tuple[Any, dict[str, Any]]]:
     """A jitted ``update(state, data) -> (state, metrics)``, whose new state has the old
     one's structure and whose metrics are a flat dict of arrays, kept in this process and on
-    disk (module docstring) under ``name`` and ``settings()`` (JSON-able: what fixes the
+    disk (module docstring) under ``name`` and ``settings`` (JSON-able: what fixes the
     program, beyond the arguments)."""
     plain = jax.jit(update)
     folder = export_dir()
-    fixed = settings()
-    fixed_text = json.dumps(fixed, sort_keys=True, default=str)
+    fixed_text = json.dumps(settings, sort_keys=True, default=str)
 
     def call(state: Any, data: Any) -> tuple[Any, dict[str, Any]]:
         state_leaves, state_tree = jax.tree.flatten(state)
@@ -171,7 +170,7 @@ def cached_update(
         def build() -> Any:  # the key (hashing, file reads) only for a new program
             if folder is not None:
                 tree = jax.tree.structure((state, data))
-                key = _key(name, fixed, leaves, _structure((state, data)))
+                key = _key(name, settings, leaves, _structure((state, data)))
                 found = _load(folder, key) or _export(update, folder, key, state, data, tree)
                 if found is not None:
                     return found

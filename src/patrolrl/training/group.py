@@ -90,7 +90,7 @@ def train_group(
     update_v = cached_update(  # the runs' learners and settings are stacked; the game is one
         lambda learners, data: jax.vmap(update, in_axes=(0, 0, None))(learners, *data),
         "ppo-update-group",
-        lambda: program_settings(cfg0, env_params, None),
+        program_settings(cfg0, env_params, None),
     )
     # Each run is initialized on its own and the learners stacked: on the CPU backend a
     # vmapped init of large batches of games was seen to wedge XLA's thread pool now and then.

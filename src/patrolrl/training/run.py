@@ -183,7 +183,7 @@ def train_run(
     update_j = cached_update(
         lambda learner, data: update(learner, *data),
         "ppo-update",
-        lambda: program_settings(config, env_params, teachers),
+        program_settings(config, env_params, teachers),
     )
     init_j = cached_jit(init, "ppo-init", program_settings(config, env_params, None))
     learner = init_j(jax.random.key(config.seed), dr, env_params)
