@@ -141,9 +141,9 @@ def test_an_optuna_search_with_its_progress_bar_in_a_terminal(tmp_path, local_ra
 def test_a_population_based_training(tmp_path, capsys, local_ray):
     spec = _yaml(
         tmp_path / "s.yaml",
-        "scheduler: pbt\npbt: {interval: 4096, quantile: 0.5}\n"
+        "scheduler: pbt\npbt: {interval: 4096, quantile: 0.5, synch: true}\n"
         "random:\n  samples: 2\n  lr: {loguniform: [0.0001, 0.01]}\n",
-        {**TINY, "steps": 12288},  # three intervals of 4 updates: PBT decides twice
+        {**TINY, "steps": 6144},  # PBT decides once, when both trials reach 4 updates
     )
     out = tmp_path / "out"
     assert main(["sweep", str(spec), "--out", str(out), "--json", "--no-progress"]) == 0

@@ -60,7 +60,7 @@ class Sweep:
     episodes: int = 1000
     search: str = "basic"
     scheduler: str = "none"
-    pbt: dict[str, Any] = field(default_factory=dict)  # interval, quantile, resample
+    pbt: dict[str, Any] = field(default_factory=dict)  # interval, quantile, resample, synch
     reference: tuple[float, ...] | None = None
     sample_seed: int = 0
     source: dict[str, Any] = field(default_factory=dict)

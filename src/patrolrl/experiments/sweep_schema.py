@@ -135,6 +135,7 @@ class PBTOptions(BaseModel):
     interval: Positive | None = None  # env steps between PBT's decisions
     quantile: Annotated[float, Field(gt=0, le=0.5)] = 0.25
     resample: Annotated[float, Field(ge=0, le=1)] = 0.25
+    synch: bool = False  # decide when every trial has reached the interval, not as each does
 
 
 class SweepFile(BaseModel):

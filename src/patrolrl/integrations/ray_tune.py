@@ -145,6 +145,7 @@ def _scheduler(sweep: Sweep, max_t: int) -> Any:
             hyperparam_mutations=mutations,
             quantile_fraction=sweep.pbt["quantile"],
             resample_probability=sweep.pbt["resample"],
+            synch=sweep.pbt.get("synch", False),
             custom_explore_fn=functools.partial(clip_to_bounds, bounds),
         )
     return None
