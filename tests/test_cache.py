@@ -103,6 +103,33 @@ def test_exported_update_is_the_same_program_and_is_not_traced_again(tmp_path, m
         jax.config.update("jax_compilation_cache_dir", before)
 
 
+def test_a_first_state_from_init_runs_the_program_the_later_updates_run(tmp_path, monkeypatch):
+    """A first state is weakly typed and uncommitted where it comes from a jitted ``init``
+    (Flax's ``TrainState.create`` counts from a Python 0); the updates after it return strong,
+    committed leaves. All of them run one compiled program."""
+    monkeypatch.delenv("PATROLRL_NO_EXPORT", raising=False)
+    import jax
+    import jax.numpy as jnp
+
+    from patrolrl import exported
+
+    state = jax.jit(lambda: {"w": jnp.arange(3.0), "n": 0})()
+    assert state["n"].weak_type and not state["n"].committed
+    before = jax.config.jax_compilation_cache_dir
+    try:
+        jax.config.update("jax_compilation_cache_dir", str(tmp_path / "jax"))
+        exported.forget_programs()
+        update = exported.cached_update(_toy_update([]), "toy-init", {})
+        for _ in range(3):
+            state, metrics = update(state, jnp.asarray(0.5))
+        assert int(metrics["n"]) == 3
+        (program, names), = exported._PROGRAMS.values()
+        assert names is not None and program._cache_size() == 1
+    finally:
+        jax.config.update("jax_compilation_cache_dir", before)
+        exported.forget_programs()
+
+
 def test_program_settings_digest_what_the_update_closes_over():
     from types import SimpleNamespace
 

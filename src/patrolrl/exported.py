@@ -123,6 +123,17 @@ def _dtype(x: Any) -> Any:
     return x.dtype if hasattr(x, "dtype") else jax.numpy.result_type(x)
 
 
+def _strong(x: Any) -> Any:
+    """``x`` as the kept program returns its leaves: strongly typed and committed to its
+    device. A first state is often neither (Flax's ``TrainState.create`` counts ``step`` from
+    a Python 0, and ``init``'s outputs are not committed); without this, the second update
+    would trace and compile the program again."""
+    if getattr(x, "weak_type", not hasattr(x, "dtype")) or not getattr(x, "committed", True):
+        x = jax.numpy.asarray(x, dtype=_dtype(x))
+        return jax.device_put(x, next(iter(x.devices())))
+    return x
+
+
 def _kept(memo: Any, build: Callable[[], Any]) -> Any:
     """The program kept under ``memo``, built (and the oldest dropped) if there is none."""
     if memo not in _PROGRAMS:
@@ -165,13 +176,13 @@ def cached_update(
     def call(state: Any, data: Any) -> tuple[Any, dict[str, Any]]:
         state_leaves, state_tree = jax.tree.flatten(state)
         data_leaves, data_tree = jax.tree.flatten(data)
-        leaves = state_leaves + data_leaves
+        leaves = [_strong(x) for x in state_leaves + data_leaves]
 
         def build() -> Any:  # the key (hashing, file reads) only for a new program
             if folder is not None:
                 tree = jax.tree.structure((state, data))
                 key = _key(name, settings, leaves, _structure((state, data)))
-                found = _load(folder, key) or _export(update, folder, key, state, data, tree)
+                found = _load(folder, key) or _export(update, folder, key, leaves, tree)
                 if found is not None:
                     return found
             return plain, None
@@ -200,7 +211,7 @@ def _load(folder: Path, key: str):
     return jax.jit(exported.call), names
 
 
-def _export(update, folder: Path, key: str, state, data, tree):
+def _export(update, folder: Path, key: str, leaves: list[Any], tree):
     names: list[str] = []
 
     def flat(*leaves):
@@ -214,7 +225,7 @@ def _export(update, folder: Path, key: str, state, data, tree):
         return [*jax.tree.leaves(new), *(metrics[k] for k in names)]
 
     try:
-        exported = jax.export.export(jax.jit(flat))(*jax.tree.leaves((state, data)))
+        exported = jax.export.export(jax.jit(flat))(*leaves)
         blob = exported.serialize()
     except Exception as exc:  # the plain jit still works: say why, once
         warnings.warn(f"not keeping the update on disk ({exc})", stacklevel=3)
