@@ -123,7 +123,7 @@ def test_a_first_state_from_init_runs_the_program_the_later_updates_run(tmp_path
         for _ in range(3):
             state, metrics = update(state, jnp.asarray(0.5))
         assert int(metrics["n"]) == 3
-        (program, names), = exported._PROGRAMS.values()
+        ((program, names),) = exported._PROGRAMS.values()
         assert names is not None and program._cache_size() == 1
     finally:
         jax.config.update("jax_compilation_cache_dir", before)

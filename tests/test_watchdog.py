@@ -62,10 +62,30 @@ def test_a_restart_watches_under_the_same_limit(monkeypatch):
     monkeypatch.setattr(watchdog.os, "execv", execv)
     monkeypatch.setenv(watchdog.TIMEOUT_ENV, "900")  # the default a resume would otherwise get
     monkeypatch.setenv(watchdog.RESTARTS_ENV, "0")
-    watchdog.start(0.2, ["train", "--resume", "RUN"], poll=0.05)  # and no heartbeat after
+    watchdog.start(0.2, ["train", "--resume", "RUN"], poll=0.05, startup=30)
+    watchdog.heartbeat()  # the work has started; no heartbeat after
     assert restarted.wait(10)
     assert seen["args"][-3:] == ["train", "--resume", "RUN"]
     assert (seen["limit"], seen["restarts"]) == ("0.2", "1")
+    assert os.environ[watchdog.STARTUP_ENV] == "30"  # and under the same start's limit
+
+
+def test_a_start_has_its_own_limit_until_the_first_heartbeat(monkeypatch):
+    from patrolrl import watchdog
+
+    restarted = threading.Event()
+
+    def execv(path, args):
+        restarted.set()
+        threading.Event().wait()
+
+    monkeypatch.setattr(watchdog.os, "execv", execv)
+    monkeypatch.setenv(watchdog.RESTARTS_ENV, "0")
+    monkeypatch.delenv(watchdog.STARTUP_ENV, raising=False)
+    began = time.monotonic()
+    watchdog.start(0.1, ["train"], poll=0.05, startup=1.5)  # compiling: no heartbeat yet
+    assert not restarted.wait(1.0)  # ten times the limit, within the start's
+    assert restarted.wait(10) and time.monotonic() - began >= 1.5
 
 
 TRAIN = ["train", "--vertices", "5", "--steps", "8192", "--no-progress"]  # 8 updates
@@ -77,10 +97,9 @@ SMALL = {"num_envs": 32, "num_steps": 32, "num_minibatches": 2, "belief": False}
 @pytest.mark.slow
 def test_a_stalled_worker_is_restarted_and_finishes_the_same_run(tmp_path):
     # The worker hangs once after update 3 (checkpoints every update here), as a wedged XLA
-    # call would; the watchdog notices within 25 s (a restarted worker must also start and
-    # compile within it: about 4 s here, from the suite's cache, and the first start, beside
-    # the reference run and the other tests, took over 15 s once) and restarts it from its
-    # checkpoint (the process execs itself).
+    # call would; the watchdog notices within 5 s (its updates come every 0.05 s; a start,
+    # before the first update, has the start's limit) and restarts it from its checkpoint
+    # (the process execs itself).
     cfg = tmp_path / "cfg.json"
     cfg.write_text(json.dumps({**SMALL, "checkpoint_every_steps": 1024}))
     # The same run without a stall, trained while the stalled one waits for its watchdog.
@@ -92,7 +111,7 @@ def test_a_stalled_worker_is_restarted_and_finishes_the_same_run(tmp_path):
         "--out",
         str(tmp_path / "stalled"),
         "--watchdog",
-        "25",
+        "5",
         env_extra={"PATROLRL_FAULT_STALL_AFTER": "3"},
     )
     assert stalled.returncode == 0, stalled.stderr

@@ -4,7 +4,11 @@
 work calls :func:`heartbeat` after every training update and every evaluation chunk. When
 no heartbeat comes within the stated time, the monitor says so on stderr and replaces the
 process with the same command resuming from its last checkpoint (``os.execv``: the wedged
-threads go with the old image, the process id and the terminal stay). Every stage of both
+threads go with the old image, the process id and the terminal stay). Until the work's first
+heartbeat the limit is the start's (``PATROLRL_WATCHDOG_STARTUP``, default 600 s, or the
+limit itself if longer): a start imports JAX and compiles the first programs, which takes
+minutes on a large graph, and a short limit for a wedged update must not restart a start
+that is only compiling. Every stage of both
 commands resumes, so a restart costs at most the progress since the last checkpoint. After
 ``max_restarts`` restarts of one command it gives up with exit status 3.
 
@@ -23,13 +27,16 @@ from pathlib import Path
 
 RESTARTS_ENV = "PATROLRL_WATCHDOG_RESTARTS"
 TIMEOUT_ENV = "PATROLRL_WATCHDOG"
+STARTUP_ENV = "PATROLRL_WATCHDOG_STARTUP"
 _last_beat = time.monotonic()
+_beats = 0  # heartbeats since the watchdog started
 
 
 def heartbeat() -> None:
     """Tell the watchdog (if any) that the work progresses."""
-    global _last_beat
+    global _last_beat, _beats
     _last_beat = time.monotonic()
+    _beats += 1
 
 
 def default_timeout() -> float:
@@ -40,19 +47,36 @@ def default_timeout() -> float:
         return 900.0
 
 
+def startup_timeout() -> float:
+    """The limit before the work's first heartbeat: ``PATROLRL_WATCHDOG_STARTUP``, else 600."""
+    try:
+        return float(os.environ.get(STARTUP_ENV, "600"))
+    except ValueError:
+        return 600.0
+
+
 def start(
-    timeout: float, restart_argv: Sequence[str], max_restarts: int = 5, poll: float = 1.0
+    timeout: float,
+    restart_argv: Sequence[str],
+    max_restarts: int = 5,
+    poll: float = 1.0,
+    startup: float | None = None,
 ) -> threading.Thread:
     """Watch the heartbeat from a daemon thread; on ``timeout`` s of silence, restart as
-    ``patrolrl restart_argv`` (the process image is replaced)."""
-    heartbeat()
+    ``patrolrl restart_argv`` (the process image is replaced). Before the first heartbeat
+    the silence may last ``max(timeout, startup)`` s (``startup`` defaults to
+    :func:`startup_timeout`)."""
+    global _last_beat, _beats
+    _last_beat, _beats = time.monotonic(), 0
+    first = max(timeout, startup_timeout() if startup is None else startup)
     restarts = int(os.environ.get(RESTARTS_ENV, "0") or 0)
 
     def watch() -> None:
         while True:
             time.sleep(poll)
             idle = time.monotonic() - _last_beat
-            if idle <= timeout:
+            limit = timeout if _beats else first
+            if idle <= limit:
                 continue
             if restarts >= max_restarts:
                 print(
@@ -64,7 +88,7 @@ def start(
                 os._exit(3)
             command = list(restart_argv)
             print(
-                f"patrolrl: watchdog: no progress for {idle:.0f} s (limit {timeout:.0f} s); "
+                f"patrolrl: watchdog: no progress for {idle:.0f} s (limit {limit:.0f} s); "
                 f"restarting from the last checkpoint ({restarts + 1}/{max_restarts}): "
                 f"patrolrl {' '.join(command)}",
                 file=sys.stderr,
@@ -75,6 +99,7 @@ def start(
             # the restarted command watches under the same limit (its own arguments may not
             # say it: a resume's are the run folder's)
             os.environ[TIMEOUT_ENV] = f"{timeout:g}"
+            os.environ[STARTUP_ENV] = f"{first:g}"
             os.execv(sys.executable, [sys.executable, "-m", "patrolrl.cli.main", *command])
 
     thread = threading.Thread(target=watch, name="patrolrl-watchdog", daemon=True)

@@ -236,7 +236,8 @@ def current_argv() -> list[str]:
 
 WATCHDOG_HELP = (
     "Restart the work from its last checkpoint when no progress comes for this many seconds "
-    "(default 900, or PATROLRL_WATCHDOG); 0 turns the watchdog off."
+    "(default 900, or PATROLRL_WATCHDOG); 0 turns the watchdog off. Until the first update "
+    "the start (imports, compiles) may take PATROLRL_WATCHDOG_STARTUP s (default 600) if longer."
 )
 
 
