@@ -4,6 +4,7 @@
   floor any numpy env pays;
 - ``single_numpy``: ``gym.make("patrolrl/Patrol-v0")`` on its default numpy engine;
 - ``single_jax``: the same env with ``backend="jax"`` (one jitted call per step);
+- ``team4_numpy`` and ``team4_jax``: a team of 4 patrollers (SPEC section 7), on each engine;
 - ``vector_1024``: ``gym.make_vec(..., num_envs=1024, vectorization_mode="vector_entry_point")``;
 - with ``--sb3``: SB3 PPO at matched settings (32 envs, 256 steps, minibatch 2048, 4 epochs)
   on the batched adapter and on 32 single numpy envs in a ``DummyVecEnv``.
@@ -72,8 +73,8 @@ def minimal_numpy_step_rate(steps: int) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def single_env_rate(steps: int, backend: str) -> float:
-    env = gym.make("patrolrl/Patrol-v0", attacker="MIA", backend=backend)
+def single_env_rate(steps: int, backend: str, patrollers: int = 1) -> float:
+    env = gym.make("patrolrl/Patrol-v0", attacker="MIA", backend=backend, patrollers=patrollers)
     env.reset(seed=0)
     actions = np.random.default_rng(0).integers(10, size=steps)
     for a in actions[:200]:  # warm up (and compile, for JAX)
@@ -144,6 +145,8 @@ def main() -> None:
         "minimal_numpy_step": lambda: minimal_numpy_step_rate(args.steps),
         "single_numpy": lambda: single_env_rate(args.steps, "numpy"),
         "single_jax": lambda: single_env_rate(max(args.steps // 5, 1000), "jax"),
+        "team4_numpy": lambda: single_env_rate(args.steps, "numpy", 4),
+        "team4_jax": lambda: single_env_rate(max(args.steps // 5, 1000), "jax", 4),
         "vector_1024": lambda: vector_env_rate(1024, args.vector_steps),
     }
     all_rates: dict[str, list[float]] = {name: [] for name in measures}
@@ -156,6 +159,7 @@ def main() -> None:
     ratios = {
         "single_numpy / minimal_numpy_step": rates["single_numpy"] / rates["minimal_numpy_step"],
         "single_numpy / single_jax": rates["single_numpy"] / rates["single_jax"],
+        "team4_numpy / team4_jax": rates["team4_numpy"] / rates["team4_jax"],
         "vector_1024 / single_numpy": rates["vector_1024"] / rates["single_numpy"],
     }
     if args.sb3:

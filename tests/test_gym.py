@@ -107,8 +107,10 @@ def test_shared_traces_replay_through_gymnasium(name):
         )
 
 
-def test_a_team_in_the_gymnasium_env():
-    env = gym.make("patrolrl/Patrol-v0", patrollers=3, attacker="MIA", horizon=40)
+@pytest.mark.parametrize("backend", ["numpy", "jax"])
+def test_a_team_in_the_gymnasium_env(backend):
+    env = gym.make("patrolrl/Patrol-v0", patrollers=3, attacker="MIA", horizon=40, backend=backend)
+    assert env.unwrapped.backend == backend
     check_env(env.unwrapped, skip_render_check=True)
     obs, _ = env.reset(seed=2)
     assert obs.shape == (1 + 5 * 10,)

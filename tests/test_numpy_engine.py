@@ -21,6 +21,7 @@ from patrolrl.game import (
 )
 from patrolrl.game.attackers import attacker_names
 from patrolrl.game.numpy_engine import NumpyGame
+from patrolrl.game.numpy_team import NumpyTeam
 from patrolrl.instances import generate_instance, instance_from_dict, load_instance
 from patrolrl.patrollers import max_idleness_patroller
 
@@ -59,6 +60,57 @@ def test_same_transitions_as_jax_on_the_same_draws(attacker, pass_through):
             np.testing.assert_allclose(game.observation(), obs_fn(state), rtol=1e-6, err_msg=ctx)
             if term or trunc:
                 state = None
+
+
+@pytest.mark.parametrize(
+    ("attacker", "patrollers", "pass_through"),
+    [("MIA", 2, False), ("MVA", 3, False), ("PA", 3, True), ("dr", 2, True), ("MISA", 8, False)],
+)
+def test_the_team_game_as_jax_plays_it_on_the_same_draws(attacker, patrollers, pass_through):
+    # 8 patrollers on 7 vertices start with replacement; MVA and PA wait while a teammate
+    # holds their vertex; pass-through marks the vertices each patroller's path crosses.
+    inst = generate_instance(7, 4) if not pass_through else load_instance("1r5", seed=2)
+    with jax.enable_x64(True):
+        params = make_params(
+            inst, attacker, obs=BLOCKS, horizon=120, pass_through=pass_through,
+            patrollers=patrollers,
+        )  # fmt: skip
+        step_fn = partial(jit_transition, params=params)
+        obs_fn = partial(jit_observation, params=params)
+        game = NumpyTeam(params)
+        rng = np.random.default_rng(5)
+        state, games, captures = None, 0, 0
+        for i in range(600):
+            if state is None:
+                u = rng.random(3 + patrollers - 1)
+                draws = ResetDraws(*u[:3], None, np.asarray(u[3:]))
+                state = jit_reset_from_draws(draws, params)
+                obs = game.reset(*u)
+                np.testing.assert_array_equal(game.positions, state.positions)
+                np.testing.assert_allclose(obs, obs_fn(state), rtol=1e-6)
+                games += 1
+            here = int(game.positions[game.decider])
+            k = inst.num_vertices
+            action = here if rng.random() < 0.2 else int(rng.integers(k))
+            u = rng.random(4)
+            state, reward, term, trunc, info = step_fn(state, action, StepDraws(*u))
+            got = game.step(action, *u)
+            ctx = f"step {i}"
+            assert got[:4] == (float(reward), bool(term), bool(trunc), bool(info["captured"])), ctx
+            assert (game.decider, game.chosen, game.n) == (
+                int(state.decider), int(state.chosen), int(state.n)
+            ), ctx  # fmt: skip
+            assert game.t == pytest.approx(float(state.t), rel=1e-12), ctx
+            assert (game.target, game.captures) == (int(state.target), int(state.captures)), ctx
+            np.testing.assert_array_equal(game.positions, state.positions, err_msg=ctx)
+            np.testing.assert_array_equal(game.dest, state.dest, err_msg=ctx)
+            np.testing.assert_allclose(game.arrive_at, state.arrive, rtol=1e-12, err_msg=ctx)
+            np.testing.assert_allclose(game.last, state.last, rtol=1e-12, err_msg=ctx)
+            np.testing.assert_allclose(game.observation(), obs_fn(state), rtol=1e-6, err_msg=ctx)
+            if term or trunc:
+                captures += game.captures
+                state = None
+    assert games > 3 and captures > 0  # several games, and some captures in them
 
 
 @pytest.mark.parametrize("path", TRACES, ids=[p.stem for p in TRACES])

@@ -1,7 +1,8 @@
 """The Gymnasium interface: ``gymnasium.make("patrolrl/Patrol-v0", ...)``.
 
 A single game wrapped as a :class:`gymnasium.Env`. By default (``backend="numpy"``) it steps
-the plain-numpy engine (:mod:`patrolrl.game.numpy_engine`), with no JAX call per step; that
+the plain-numpy engine (:mod:`patrolrl.game.numpy_engine`, and for a team
+:mod:`patrolrl.game.numpy_team`), with no JAX call per step; that
 is what single-env users (SB3 with a ``DummyVecEnv``, say) want. ``backend="jax"`` steps the
 JAX engine instead: one jitted call and one device-to-host transfer per step. Both play the
 same game; the belief block needs the JAX engine, which ``backend="auto"`` then picks. For
@@ -23,6 +24,7 @@ import numpy as np
 from patrolrl.errors import PatrolError
 from patrolrl.game.env import AttackerSpec, make_params, observation, reset, step
 from patrolrl.game.numpy_engine import NumpyGame
+from patrolrl.game.numpy_team import NumpyTeam
 from patrolrl.game.types import ObsConfig
 from patrolrl.instances import Instance, generate_instance, load_instance
 
@@ -99,7 +101,7 @@ class PatrolEnv(gym.Env):
         patrollers: N, a team (SPEC section 7; default 1). The agent then acts for every
             patroller in turn: each step is the decision of the patroller the game picks
             (``info["decider"]``), observed from its place (:mod:`patrolrl.game.team`); the
-            reward is the team's. A team plays on the JAX engine.
+            reward is the team's.
         ``reset(options={"start": v})`` puts the patroller on vertex ``v``.
         Other keywords (``capture_reward``, ``failure_penalty``, ``horizon``, ``stay_scale``,
         ``pass_through``) are the game options of :func:`patrolrl.game.make_params`.
@@ -152,10 +154,10 @@ class PatrolEnv(gym.Env):
         self._names = list(self.params.models.names)
         if backend == "auto":
             backend = "jax" if obs_cfg.belief or self.params.models.draws_members else "numpy"
-        if patrollers > 1:
-            backend = "jax"  # the team game is the JAX engine's
         self.backend = backend
-        self._game = NumpyGame(self.params) if backend == "numpy" else None
+        self._game: NumpyGame | None = None
+        if backend == "numpy":
+            self._game = (NumpyTeam if patrollers > 1 else NumpyGame)(self.params)
         self._started = False
 
     def reset(
@@ -171,7 +173,8 @@ class PatrolEnv(gym.Env):
             )
         if self._game is not None:
             g = self._game
-            obs = g.reset(*self.np_random.random(3).tolist())  # the same draws as the JAX reset
+            # the same draws as the JAX reset's (and a team's other start vertices)
+            obs = g.reset(*self.np_random.random(2 + self.params.patrollers).tolist())
             if start is not None:
                 obs = g.place(int(start))
             self._started = True
@@ -198,6 +201,8 @@ class PatrolEnv(gym.Env):
                 "length": g.n,
                 "attacker": self._names[g.attacker],
             }
+            if isinstance(g, NumpyTeam):  # who decides next
+                info["decider"] = g.decider
             return g.observation(), reward, term, trunc, info
         if self._state is None:
             raise RuntimeError("call reset() before step()")

@@ -47,12 +47,12 @@ def _pick_sia(g: NumpyGame, allowed: np.ndarray, u: float) -> int | None:
 
 
 def _pick_mva(g: NumpyGame, allowed: np.ndarray, u: float) -> int | None:
-    return None if g.best_value == g.pos else g.best_value
+    return g.best_value if allowed[g.best_value] else None  # waits while it is occupied
 
 
 def _pick_pa(g: NumpyGame, allowed: np.ndarray, u: float) -> int | None:
     target = _inverse_cdf(u, g.pref_cdf, g.pref_last)
-    return None if target == g.pos else target
+    return target if allowed[target] else None
 
 
 PICKERS: dict[str, Callable[[NumpyGame, np.ndarray, float], int | None]] = {
@@ -117,6 +117,7 @@ class NumpyGame:
         ]
         self.preference = pref
         self._not_pos = [self.vertex_mask & (np.arange(self.k) != i) for i in range(self.k)]
+        self._occupied: np.ndarray | None = None  # a team's occupied vertices (None: pos)
         self.t = 0.0
         cfg = params.obs
         # The paper's state on an unpadded instance: written straight into one buffer.
@@ -147,6 +148,7 @@ class NumpyGame:
                 np.float32(u),
                 attack_times=g.attack_times,
                 dist=g.dist[g.pos],
+                occupied=g._occupied,
             )
             target, ok = fn(view)
             return int(target) if bool(ok) else None
@@ -156,6 +158,11 @@ class NumpyGame:
     # ------------------------------------------------------------- reset / step
     def reset(self, u_pos: float, u_deadline: float, u_attacker: float) -> np.ndarray:
         """Start a game from its three uniform draws; the observation."""
+        self.start(u_pos, u_deadline, u_attacker)
+        return self.observation()
+
+    def start(self, u_pos: float, u_deadline: float, u_attacker: float) -> None:
+        """The state at reset, from the reset's three draws."""
         self.pos = _index(u_pos, self.num_real)
         self.t = 0.0
         self.last = np.zeros(self.k)
@@ -169,7 +176,6 @@ class NumpyGame:
         self.captures = 0
         self.t_cap = 0.0
         self.v_cap = -1
-        return self.observation()
 
     def place(self, start: int) -> np.ndarray:
         """Put the patroller on ``start`` at reset (its history filled with it)."""
@@ -181,24 +187,39 @@ class NumpyGame:
         self, action: int, u_neighbour: float, u_stay: float, u_deadline: float, u_target: float
     ) -> tuple[float, bool, bool, bool, bool]:
         """One transition: ``(reward, terminated, truncated, captured, failed)``."""
-        j = int(action)
-        pos = self.pos
-        # 1. Move.
+        j, pos = int(action), self.pos
+        # 1. Move; then the arrival and what follows it (steps 2-5).
+        t = self.t + self.move_time(pos, j, u_neighbour, u_stay)
+        return self.arrive(pos, self.t, j, t, u_deadline, u_target, self._not_pos[j])
+
+    def move_time(self, pos: int, j: int, u_neighbour: float, u_stay: float) -> float:
+        """How long a move from ``pos`` to ``j`` takes (a stay: out along a drawn edge and
+        back)."""
         if j != pos:
-            dt = self.dist[pos, j]
-        else:
-            nbrs = self.neighbours[pos]
-            u = nbrs[_index(u_neighbour, nbrs.shape[0])]
-            dt = self.stay_scale * u_stay * self.weights[pos, u]
-        t_before = self.t
-        t = t_before + dt
+            return float(self.dist[pos, j])
+        nbrs = self.neighbours[pos]
+        u = nbrs[_index(u_neighbour, nbrs.shape[0])]
+        return self.stay_scale * u_stay * float(self.weights[pos, u])
+
+    def arrive(
+        self,
+        origin: int,
+        depart: float,
+        j: int,
+        t: float,
+        u_deadline: float,
+        u_target: float,
+        allowed: np.ndarray,
+    ) -> tuple[float, bool, bool, bool, bool]:
+        """A patroller that left ``origin`` at ``depart`` reaches ``j`` at ``t``, and SPEC
+        section 2's steps 2-5 follow; ``allowed`` are the vertices an attack may start on."""
         self.t = t
         self.n += 1
         last = self.last
         if self.pass_through:
-            off = self.pass_offsets[pos, j]
+            off = self.pass_offsets[origin, j]
             on_way = off >= 0
-            last[on_way] = t_before + off[on_way]
+            last[on_way] = np.maximum(last[on_way], depart + off[on_way])
         last[j] = t
         self.pos = j
         # 2. Idleness statistics.
@@ -216,7 +237,7 @@ class NumpyGame:
                 failed = True
         # 4. Start an attack.
         if not failed and self.target < 0 and t >= self.deadline:
-            picked = self.pickers[self.attacker](self, self._not_pos[j], u_target)
+            picked = self.pickers[self.attacker](self, allowed, u_target)
             if picked is not None:
                 self.target, self.end = picked, t + self.attack_times[picked]
         # 5. Truncation.
@@ -252,6 +273,12 @@ class NumpyGame:
                 parts.append(self.history)
         if cfg.include_idleness:
             parts.append(np.where(self.vertex_mask, self.t - self.last, 0.0))
+        return np.concatenate([*parts, *self.optional_blocks()]).astype(np.float32)
+
+    def optional_blocks(self) -> list[Any]:
+        """The layout's blocks after the patroller's state: last capture, mean idleness."""
+        cfg = self.obs_cfg
+        parts: list[Any] = []
         if cfg.last_capture:
             hot = np.zeros(self.k)
             if self.v_cap >= 0:
@@ -260,4 +287,4 @@ class NumpyGame:
             parts.append(hot)
         if cfg.mean_idleness:
             parts.append(np.where(self.vertex_mask, self.avg, 0.0))
-        return np.concatenate(parts).astype(np.float32)
+        return parts
