@@ -190,3 +190,50 @@ def test_a_process_keeps_its_programs_by_settings_structure_and_shapes():
     assert float(cached_jit(program("e"), "toy", {"lr": 1})(Game(game.w, triple), x)[0]) == 3.0
     assert traces == ["a", "c", "d", "e"]
     forget_programs()
+
+
+def test_trainings_that_differ_only_in_their_numeric_settings_run_one_update_program(tmp_path):
+    """lr, clip_eps and the other :data:`TUNABLE` settings are data of the update: a second
+    training under other values runs the first one's program, and trains as a program built
+    for its own config does (bit for bit)."""
+    import jax
+    import numpy as np
+    from flax.serialization import msgpack_restore
+
+    from patrolrl import exported
+    from patrolrl.instances import generate_instance
+    from patrolrl.training.config import TrainConfig
+    from patrolrl.training.run import POLICY, read_run, train_run
+    from patrolrl.training.tunables import TUNABLE
+
+    inst = generate_instance(5, 0)
+    base = TrainConfig(
+        attacker="MIA", num_envs=8, num_steps=16, num_minibatches=2, update_epochs=2,
+        total_steps=384, horizon=50, hidden=(16,),
+    )  # fmt: skip
+    other = base.replace(lr=1e-3, clip_eps=0.1, ent_coef=0.0, gamma=0.9, max_grad_norm=2.0)
+    assert {k for k in TUNABLE if getattr(base, k) != getattr(other, k)} == {
+        "lr", "clip_eps", "ent_coef", "gamma", "max_grad_norm"
+    }  # fmt: skip
+
+    def trained(cfg, name):
+        train_run(cfg, inst, tmp_path / name, show_progress=False)
+        saved = msgpack_restore((tmp_path / name / POLICY).read_bytes())
+        return jax.tree.leaves(saved)
+
+    exported.forget_programs()
+    try:
+        first = trained(base, "a")
+        kept = dict(exported._PROGRAMS)
+        second = trained(other, "b")
+        assert exported._PROGRAMS.keys() == kept.keys()  # no program built for the second
+        ((update, _),) = [v for k, v in exported._PROGRAMS.items() if k[0] == "ppo-update-tuned"]
+        assert update._cache_size() == 1  # and the one there traced once
+        exported.forget_programs()
+        alone = trained(other, "c")  # a program built for the second config
+    finally:
+        exported.forget_programs()
+    assert any(not np.array_equal(x, y) for x, y in zip(first, second, strict=True))
+    for x, y in zip(second, alone, strict=True):
+        np.testing.assert_array_equal(x, y)
+    assert read_run(tmp_path / "b")[0].lr == 1e-3

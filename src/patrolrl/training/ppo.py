@@ -47,6 +47,7 @@ from patrolrl.training.gae import rollout_gae
 from patrolrl.training.games import Games
 from patrolrl.training.normalization import RewardScaler, RunningStats
 from patrolrl.training.rollouts import FeedForward, Recurrent, Segment, game_step
+from patrolrl.training.tunables import Tuned
 
 # DR_MODES, DRSetting and env_params_for are imported from here by many callers.
 __all__ = ["DR_MODES", "DRSetting", "Learner", "env_params_for", "make_learner", "make_train"]
@@ -209,12 +210,14 @@ def run_epochs(
     config: Any,
     axis: int = 0,
     chunks: int = 1,
+    tx: optax.GradientTransformation | None = None,
 ) -> tuple[TrainState, jax.Array, dict[str, jax.Array]]:
     """``config.update_epochs`` passes over ``batch`` in ``config.num_minibatches`` shuffled
     minibatches: ``(train state, rng, losses)``. The samples lie along ``axis`` of every
     leaf: 0 for flat samples, 1 for a recurrent policy's ``(T, envs, ...)`` sequences, whose
     minibatches are whole sequences of some of the envs. Each minibatch's gradient is
-    accumulated over ``chunks`` parts (:func:`accumulated`)."""
+    accumulated over ``chunks`` parts (:func:`accumulated`). ``tx`` (default: the train
+    state's own) is the optimizer that applies the gradients, of the train state's structure."""
     grad_fn = accumulated(jax.value_and_grad(loss_fn, has_aux=True), chunks, axis)
     size = jax.tree.leaves(batch)[0].shape[axis]
 
@@ -229,7 +232,11 @@ def run_epochs(
 
         def minibatch(ts, mb):
             (_, aux), grads = grad_fn(ts.params, mb)
-            return ts.apply_gradients(grads=grads), aux
+            if tx is None:
+                return ts.apply_gradients(grads=grads), aux
+            updates, opt_state = tx.update(grads, ts.opt_state, ts.params)
+            params = optax.apply_updates(ts.params, updates)
+            return ts.replace(step=ts.step + 1, params=params, opt_state=opt_state), aux
 
         ts, aux = jax.lax.scan(minibatch, ts, mbs)
         return (ts, rng), aux
@@ -298,9 +305,9 @@ def make_learner(
             instance=instance,
         )
 
-    def loss_fn(policy: Any, params: Any, mb: dict[str, jax.Array]):
+    def loss_fn(policy: Any, cfg: Any, params: Any, mb: dict[str, jax.Array]):
         logits, value, mb = policy.outputs(params, mb)
-        total, logp_all, aux = ppo_objective(logits, value, mb, config)
+        total, logp_all, aux = ppo_objective(logits, value, mb, cfg)
         if teachers is not None:
             distill = jnp.mean(mb["distill_w"] * kl_to_teacher(mb["teacher_logp"], logp_all))
             total = total + config.distill_coef * distill
@@ -310,9 +317,12 @@ def make_learner(
         return total, aux
 
     def update(
-        learner: Learner, dr: DRSetting, game: EnvParams | None = None
+        learner: Learner, dr: DRSetting, game: EnvParams | None = None, tuned: Any = None
     ) -> tuple[Learner, dict[str, jax.Array]]:
         game, games, policy = played(game)
+        # tuned: the numeric settings as data (training.tunables), else the config's own
+        cfg = config if tuned is None else Tuned(config, tuned)
+        tx_now = None if tuned is None else optimizer(cfg, config.lr_schedule, config.lr_decay_rate)
         ts, obs_stats = learner.train_state, learner.obs_stats
         params_env = game.replace(attacker_weights=learner.weights)
         step = game_step(
@@ -331,18 +341,18 @@ def make_learner(
         # ---------------------------------------------------------- advantages
         if config.normalize_reward:
             rewards = learner.reward_scaler.scale(traj["reward"])
-            scaler = learner.reward_scaler.update(traj["reward"], traj["done"], config.gamma)
+            scaler = learner.reward_scaler.update(traj["reward"], traj["done"], cfg.gamma)
         else:
             rewards, scaler = traj["reward"], learner.reward_scaler
-        adv, targets = rollout_gae(traj, next_values, config, rewards)
+        adv, targets = rollout_gae(traj, next_values, cfg, rewards)
         adv = normalized_advantages(adv, traj["attacker"], num_models, dr.per_model_advantages)
 
         # ---------------------------------------------------------- update epochs
         obs = normalizer.normalize(obs_stats, traj["obs"])
         taught = {k: traj[k] for k in ("teacher_logp", "distill_w")}
         batch = policy.batch(samples(traj, obs, adv, targets, **taught), traj, learner.memory)
-        loss = functools.partial(loss_fn, policy)
-        ts, rng, losses = run_epochs(ts, batch, loss, seg.rng, config, policy.axis, chunks)
+        loss = functools.partial(loss_fn, policy, cfg)
+        ts, rng, losses = run_epochs(ts, batch, loss, seg.rng, cfg, policy.axis, chunks, tx_now)
 
         # ---------------------------------------------------------- statistics
         stats, per_model = model_statistics(learner.model_stats, traj, num_models)

@@ -38,6 +38,7 @@ from patrolrl.training.policy import (
     resolve_run,
 )
 from patrolrl.training.ppo import Learner, make_learner
+from patrolrl.training.tunables import Tunables, without_tunables
 
 __all__ = ["CHECKPOINT", "POLICY", "RunResult", "policy_tree", "read_run", "train_run"]
 
@@ -121,12 +122,17 @@ def start_from(learner: Learner, config: TrainConfig) -> Learner:
     return learner.replace(train_state=ts.replace(params=params))
 
 
-def program_settings(config: TrainConfig, env_params: EnvParams, teachers: Any) -> dict:
+def program_settings(
+    config: TrainConfig, env_params: EnvParams, teachers: Any, tuned: bool = False
+) -> dict:
     """What fixes a run's update program, beyond its arguments (the game's params among
     them, whose static fields, the attackers' code included, are in their structure): the
-    settings (not the seed or the bookkeeping), and the teachers it closes over with the
-    game they were loaded for."""
+    settings (not the seed or the bookkeeping; with ``tuned``, not the numbers the program
+    takes as data, :mod:`patrolrl.training.tunables`), and the teachers it closes over with
+    the game they were loaded for."""
     settings = config.to_dict()
+    if tuned:
+        settings = without_tunables(settings)
     for k in ("seed", "log_every", "checkpoint_every_steps", "init"):
         settings.pop(k, None)
     taught = None
@@ -178,14 +184,16 @@ def train_run(
     env_params = env_params if env_params is not None else training_params(config, instance)
     teachers = load_teachers(config.teachers, instance, env_params) if config.teachers else None
     init, update = make_learner(config, env_params, teachers)
-    # The game is an argument of both programs: a training on another instance of this size
-    # and layout (or a resume of this one) reuses their compiled code.
+    # The game and the numeric settings are arguments of both programs: a training on
+    # another instance of this size and layout, under another lr or clip_eps (a sweep's
+    # trials), or a resume of this one reuses their compiled code.
+    tunables = Tunables.from_config(config)
     update_j = cached_update(
         lambda learner, data: update(learner, *data),
-        "ppo-update",
-        program_settings(config, env_params, teachers),
+        "ppo-update-tuned",
+        program_settings(config, env_params, teachers, tuned=True),
     )
-    init_j = cached_jit(init, "ppo-init", program_settings(config, env_params, None))
+    init_j = cached_jit(init, "ppo-init-tuned", program_settings(config, env_params, None, True))
     learner = init_j(jax.random.key(config.seed), dr, env_params)
     if config.init and not (resume and files.has_checkpoint()):
         learner = start_from(learner, config)
@@ -229,7 +237,7 @@ def train_run(
 
     learner, finished = train_loop(
         learner,
-        lambda learner: update_j(learner, (dr, env_params)),
+        lambda learner: update_j(learner, (dr, env_params, tunables)),
         files,
         status,
         num_updates=config.num_updates,
