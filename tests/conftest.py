@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import signal
 import tempfile
 from collections import Counter
 from pathlib import Path
@@ -124,6 +125,12 @@ def load_trace():
 
 # Commands run in-process here, without the watchdog; tests/test_watchdog.py turns it on.
 os.environ.setdefault("PATROLRL_WATCHDOG", "0")
+
+# A suite started in the background by a script (``pytest &``, nohup) ignores SIGINT, and a
+# command it starts inherits that, so the tests that press Ctrl-C on one would wait on it
+# forever. Handled (not ignored) here, it is back to its default in every command started.
+if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 _CACHE_ROOT = pytest.StashKey[str]()
 
 
