@@ -1,7 +1,9 @@
 """Steps per second against the graph's size (10, 50, 100, 200 vertices), in one run on one
 machine: the game alone (random moves, 256 games in one vmapped call) with the paper's
 vector observation and with the graph layout, and PPO training of the MLP and of the graph
-network at the DR defaults (belief and last-capture blocks). Training uses a smaller batch
+network at the DR defaults (belief and last-capture blocks), the graph network also with
+sparse messages (``gnn_degree``: each vertex's edges in as many slots as the graph's largest
+degree, instead of the ``K x K`` weights). Training uses a smaller batch
 than the trainer's default (``--envs`` x ``--steps``, default 64 x 32), so that a 200-vertex
 graph network's rollout (a 200 x 200 weight block per observation) fits in memory. Also
 reports the GNN's training speed over the MLP's at 10 vertices with the trainer's defaults
@@ -28,6 +30,11 @@ from patrolrl.training.factories import obs_config
 from patrolrl.training.ppo import DRSetting, env_params_for, make_learner
 
 PRETRAINED_SETTINGS = Path(__file__).resolve().parents[1] / "scripts" / "pretrained_gnn.json"
+
+
+def max_degree(k: int) -> int:
+    """The largest number of edges at a vertex of the ``k``-vertex benchmark instance."""
+    return int((generate_instance(k, 0).weights > 0).sum(axis=1).max())
 
 
 def game_steps_per_second(config: TrainConfig, k: int, games: int = 256, length: int = 64):
@@ -82,11 +89,17 @@ def main() -> None:
     small = base.replace(num_envs=args.envs, num_steps=args.steps)
     rows = []
     for k in (int(s) for s in args.sizes.split(",")):
-        row: dict = {"vertices": k}
-        for policy in ("mlp", "gnn"):
-            cfg = small.replace(policy=policy)
-            row[f"game_{policy}_layout_sps"] = game_steps_per_second(cfg, k)
-            row[f"train_{policy}_sps"] = train_steps_per_second(cfg, k, args.updates)
+        row: dict = {"vertices": k, "max_degree": max_degree(k)}
+        variants = {
+            "mlp": small.replace(policy="mlp"),
+            "gnn": small.replace(policy="gnn"),
+            "gnn_sparse": small.replace(policy="gnn", gnn_degree=row["max_degree"]),
+        }
+        for name, cfg in variants.items():
+            row[f"game_{name}_layout_sps"] = game_steps_per_second(cfg, k)
+            row[f"train_{name}_sps"] = train_steps_per_second(cfg, k, args.updates)
+        for name in ("gnn", "gnn_sparse"):
+            row[f"train_{name}_over_mlp"] = row[f"train_{name}_sps"] / row["train_mlp_sps"]
         rows.append(row)
     default = {
         p: train_steps_per_second(base.replace(policy=p), 10, args.updates) for p in ("mlp", "gnn")

@@ -165,6 +165,12 @@ def train(
     memory_size: int | None = typer.Option(
         None, "--memory-size", help="--policy gru: the GRU's units (default 64)."
     ),
+    gnn_degree: int | None = typer.Option(
+        None,
+        "--gnn-degree",
+        help="--policy gnn: pass messages over each vertex's edges, at most this many, instead "
+        "of the K x K weights (for maps of a hundred vertices and more; default 0, the weights).",
+    ),
     instances: str | None = typer.Option(
         None,
         "--instances",
@@ -307,6 +313,7 @@ def train(
         "oracle_model": oracle_model,
         "policy": policy,
         "memory_size": memory_size,
+        "gnn_degree": gnn_degree,
         "instances": instances,
         "init": str(Path(init).resolve()) if init and init.lower() != "pretrained" else init,
         "teachers": [str(t.resolve()) for t in teachers] if teachers else None,

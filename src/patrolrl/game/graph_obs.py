@@ -16,7 +16,11 @@ flat vector, so that every rollout, evaluator and buffer carries it unchanged::
   model's odds of attacking ``v`` if an attack started now (model-aware, like the belief: a
   function of the patroller's own knowledge); ``oracle_model`` the model's one-hot (the
   same on every vertex).
-- ``weights[u, v]``: the original graph's edge weight, 0 without an edge.
+- ``weights[u, v]``: the original graph's edge weight, 0 without an edge; or, with the
+  layout's ``graph_degree`` D (for large maps, where ``K^2`` numbers a step would be most of
+  the cost), ``[neighbours (K, D), weights (K, D)]``: row ``v`` holds ``v``'s neighbours in
+  index order, then non-edges (weight 0), and the weight of each. :func:`edge_table` is the
+  table, built once per game (``EnvParams.neighbours``).
 
 Every time and distance is divided by the instance's ``m`` (the mean shortest-path distance
 over pairs of real vertices, SPEC section 1), so a map drawn in other units gives the same
@@ -27,6 +31,7 @@ history says about each vertex, and ``t`` grows without bound.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -38,6 +43,8 @@ from patrolrl.game.types import graph_feature_names as feature_names
 
 __all__ = [
     "BASE_FEATURES",
+    "edge_table",
+    "graph_size",
     "graph_feature_names",
     "graph_observation",
     "graph_observation_size",
@@ -62,6 +69,19 @@ def mean_distance(params: EnvParams) -> jax.Array:
     """``m``: the mean shortest-path distance over pairs of real vertices (SPEC section 1)."""
     n = jnp.sum(params.vertex_mask).astype(params.dist.dtype)
     return jnp.sum(params.dist) / jnp.maximum(n * (n - 1.0), 1.0)
+
+
+def edge_table(weights: jax.Array, degree: int) -> jax.Array:
+    """``(..., K, D)``: each vertex's ``D`` first neighbours (``weights > 0``) in index
+    order, then non-edges, for weights ``(..., K, K)`` (no self-loops, so a vertex's own
+    index, repeated, fills a row past ``K``)."""
+    order = jnp.argsort(weights <= 0, axis=-1, stable=True)[..., :degree].astype(jnp.int32)
+    short = degree - order.shape[-1]
+    if short > 0:
+        own = jnp.broadcast_to(jnp.arange(weights.shape[-1], dtype=jnp.int32)[:, None],
+                               order.shape[:-1] + (short,))  # fmt: skip
+        order = jnp.concatenate([order, own], axis=-1)
+    return order
 
 
 def graph_observation(state: EnvState, params: EnvParams) -> jax.Array:
@@ -109,18 +129,43 @@ def graph_observation(state: EnvState, params: EnvParams) -> jax.Array:
         model = jax.nn.one_hot(state.attacker, params.num_models, dtype=fdt)
         cols += [each(jnp.where(shown, p, 0.0)) for p in model]
     features = jnp.stack(cols, axis=-1)
-    weights = params.weights / scale
-    return jnp.concatenate([features.reshape(-1), weights.reshape(-1)]).astype(jnp.float32)
+    if not cfg.graph_degree:
+        edges = [(params.weights / scale).reshape(-1)]
+    else:
+        table = params.neighbours
+        if table is None:  # params made for another layout, given this one
+            table = edge_table(params.weights, cfg.graph_degree)
+        weights = jnp.take_along_axis(params.weights, table, axis=-1) / scale
+        edges = [table.astype(fdt).reshape(-1), weights.reshape(-1)]
+    return jnp.concatenate([features.reshape(-1), *edges]).astype(jnp.float32)
 
 
-def split_graph_observation(obs: jax.Array, num_features: int) -> tuple[jax.Array, jax.Array]:
-    """``(features (..., K, F), weights (..., K, K))`` of flat graph observations ``obs``."""
-    length = obs.shape[-1]
-    # length = K F + K^2: K is the positive root.
-    k = int(round((-num_features + (num_features**2 + 4 * length) ** 0.5) / 2))
-    if k * (num_features + k) != length:
-        raise ValueError(f"{length} is not a graph observation with {num_features} features")
+def graph_size(length: int, num_features: int, degree: int = 0) -> int:
+    """``K``, the vertices of a flat graph observation of ``length`` with ``num_features``
+    features per vertex and a table of ``degree`` edge slots (0: the ``K x K`` weights)."""
+    if degree:
+        k = length // (num_features + 2 * degree)
+    else:  # length = K F + K^2: K is the positive root.
+        k = int(round((-num_features + (num_features**2 + 4 * length) ** 0.5) / 2))
+    if k * (num_features + (2 * degree if degree else k)) != length:
+        raise ValueError(
+            f"{length} is not a graph observation with {num_features} features"
+            + (f" and {degree} edge slots" if degree else "")
+        )
+    return k
+
+
+def split_graph_observation(
+    obs: jax.Array, num_features: int, degree: int = 0
+) -> tuple[jax.Array, Any]:
+    """``(features (..., K, F), weights)`` of flat graph observations ``obs``: the weights
+    ``(..., K, K)``, or with ``degree`` D the table ``(neighbours (..., K, D) int32,
+    weights (..., K, D))``."""
+    k = graph_size(obs.shape[-1], num_features, degree)
     lead = obs.shape[:-1]
-    features = obs[..., : k * num_features].reshape(lead + (k, num_features))
-    weights = obs[..., k * num_features :].reshape(lead + (k, k))
-    return features, weights
+    cut = k * num_features
+    features = obs[..., :cut].reshape(lead + (k, num_features))
+    if not degree:
+        return features, obs[..., cut:].reshape(lead + (k, k))
+    table = obs[..., cut : cut + k * degree].reshape(lead + (k, degree)).astype(jnp.int32)
+    return features, (table, obs[..., cut + k * degree :].reshape(lead + (k, degree)))

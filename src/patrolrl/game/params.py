@@ -17,6 +17,7 @@ from patrolrl.errors import PatrolError
 from patrolrl.game.attackers import AttackerSet, attacker_set, canonical_name
 from patrolrl.game.belief import draw_particles
 from patrolrl.game.family import FAMILY, is_member_name
+from patrolrl.game.graph_obs import edge_table
 from patrolrl.game.types import EnvParams, ObsConfig
 from patrolrl.instances import Instance
 
@@ -179,7 +180,23 @@ def make_params(
         particles=draw_particles(obs.particles)
         if obs.belief and obs.belief_mode == "particles"
         else None,
+        neighbours=_neighbours(pad(instance.weights), obs.graph_degree),
     )
+
+
+def _neighbours(weights: np.ndarray, degree: int) -> jax.Array | None:
+    """The graph layout's table of edges (:func:`~patrolrl.game.graph_obs.edge_table`), or
+    None without one; a vertex with more edges than the table's slots is refused."""
+    if not degree:
+        return None
+    edges = np.sum(weights > 0, axis=1)
+    if edges.max() > degree:
+        v = int(np.argmax(edges))
+        raise PatrolError(
+            f"graph_degree: vertex {v} has {int(edges[v])} edges, more than the table's "
+            f"{degree} slots (train with a gnn_degree of at least {int(edges.max())})"
+        )
+    return edge_table(jnp.asarray(weights), degree)
 
 
 def stack_params(params: Sequence[EnvParams]) -> EnvParams:

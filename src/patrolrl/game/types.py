@@ -51,7 +51,9 @@ class ObsConfig:
 
     ``layout="graph"`` (beyond the SPEC, for graph networks) replaces the vector by per-vertex
     features and the graph's weights (:mod:`patrolrl.game.graph_obs`); the blocks above then
-    become per-vertex features, and ``t`` and the history are left out. ``targets`` (graph
+    become per-vertex features, and ``t`` and the history are left out. Its weights are the
+    ``K x K`` matrix, or with ``graph_degree`` D a table of each vertex's edges in ``D``
+    slots (neighbour and weight), whose length grows with ``K D``, not ``K^2``. ``targets`` (graph
     layout only, model-aware like ``belief``) adds, per vertex, the odds that each registered
     model would attack it if an attack started now: a function of what the patroller knows.
 
@@ -78,6 +80,7 @@ class ObsConfig:
     known: tuple[str, ...] | None = None  # the model-aware blocks' models; None: the game's
     belief_mode: str = "models"  # models (A + K: the posterior) or particles (3K + 2)
     particles: int = 64  # particles mode: members of the scoring family the filter weighs
+    graph_degree: int = 0  # graph layout: 0, the K x K weights; D, each vertex's edges in D slots
 
     def __post_init__(self) -> None:
         if self.known is not None:
@@ -90,6 +93,13 @@ class ObsConfig:
             from patrolrl.errors import PatrolError
 
             raise PatrolError("targets: a block of the graph layout (layout='graph')")
+        if self.graph_degree < 0 or (self.graph_degree and self.layout != "graph"):
+            from patrolrl.errors import PatrolError
+
+            raise PatrolError(
+                f"graph_degree: {self.graph_degree} edge slots per vertex; a table of the "
+                "graph layout (layout='graph') has at least 1, and 0 is the K x K weights"
+            )
         if self.belief_mode not in BELIEF_MODES:
             from patrolrl.errors import PatrolError
 
@@ -112,7 +122,8 @@ class ObsConfig:
         ``num_models`` attacker models."""
         if self.layout == "graph":
             features = graph_feature_names(self, [str(i) for i in range(num_models)])
-            return num_vertices * (len(features) + num_vertices)
+            edges = 2 * self.graph_degree if self.graph_degree else num_vertices
+            return num_vertices * (len(features) + edges)
         m = self.history_length or num_vertices
         hist = m * (num_vertices if self.one_hot_history else 1)
         return (
@@ -192,6 +203,9 @@ class EnvParams:
         horizon: H, the number of transitions after which a game is truncated.
         obs: the observation layout (static).
         pass_through: whether vertices on a shortest path count as visited (static).
+        neighbours: ``(K, D)`` each vertex's neighbours in index order, then non-edges, for
+            a graph layout of ``graph_degree`` D (:mod:`patrolrl.game.graph_obs`); None
+            otherwise.
         particles: ``(P, THETA_SIZE + 1)`` the members of the scoring family (and their
             hesitations) a ``particles`` belief weighs (:mod:`patrolrl.game.belief`); None
             otherwise.
@@ -222,6 +236,7 @@ class EnvParams:
     horizon: jax.Array
     attacker_policy_params: Any = None
     particles: Any = None  # (P, PARTICLE_SIZE) the belief's family members (game.belief)
+    neighbours: Any = None  # (K, D) the graph layout's table of edges (graph_degree D)
     obs: ObsConfig = struct.field(pytree_node=False, default=ObsConfig())
     pass_through: bool = struct.field(pytree_node=False, default=False)
     attacker_policy: Any = struct.field(pytree_node=False, default=None)

@@ -129,6 +129,10 @@ class TrainConfig:
     memory_size: int = 64  # the GRU's units (see docs/training.md for the speed)
     gnn_width: int = 32  # the graph network's units per vertex
     gnn_layers: int = 2  # its rounds of message passing
+    # its messages over each vertex's edges in this many slots of the observation (for large
+    # maps: K D numbers a step, not K^2); 0: the K x K weights. Not a network setting: a
+    # network plays and fine-tunes with either
+    gnn_degree: int = 0
     # the graph network normalizes each per-vertex feature by running statistics over real
     # vertices (with normalize_obs), and its readout reads the current vertex's state; runs
     # saved before these settings existed did neither
@@ -206,6 +210,8 @@ class TrainConfig:
         check_choice(self.policy, POLICIES, "config: policy")
         if self.policy == "gnn" and (self.gnn_width < 1 or self.gnn_layers < 0):
             raise PatrolError("config: gnn_width must be >= 1 and gnn_layers >= 0")
+        if self.gnn_degree < 0 or (self.gnn_degree and self.policy != "gnn"):
+            raise PatrolError("config: gnn_degree is >= 0, and a setting of --policy gnn")
         if self.targets and self.policy != "gnn":
             raise PatrolError("config: targets is a block of the graph network's observation")
         if self.policy == "gnn" and self.teachers:

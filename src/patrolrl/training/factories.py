@@ -46,6 +46,7 @@ def obs_config(config: TrainConfig) -> ObsConfig:
         layout="graph" if config.policy == "gnn" else "flat",
         targets=config.targets,
         known=tuple(config.known_models),
+        graph_degree=config.gnn_degree if config.policy == "gnn" else 0,
     )
 
 
@@ -101,7 +102,7 @@ def obs_normalizer(config: TrainConfig) -> ObsNormalizer:
     if not config.normalizes_obs:
         return ObsNormalizer("none", clip=config.obs_clip)
     if config.policy == "gnn":
-        return ObsNormalizer("graph", graph_features(config), config.obs_clip)
+        return ObsNormalizer("graph", graph_features(config), config.obs_clip, config.gnn_degree)
     return ObsNormalizer("flat", clip=config.obs_clip)
 
 
@@ -114,6 +115,7 @@ def policy_network(config: TrainConfig, num_vertices: int) -> Any:
             config.gnn_width,
             config.gnn_layers,
             config.gnn_ego,
+            config.gnn_degree,
         )
     if config.policy == "gru":
         return GRUActorCritic(

@@ -10,8 +10,10 @@ the number of vertices, so one network plays every instance.
   a feature), averaged over the neighbours: ``h_v += act(W [h_v, mean_u k_1(w_uv) h_u, ...,
   mean_u k_C(w_uv) h_u])``. Written as ``(K C, K) @ (K, H)`` products, a layer costs
   ``O(C K^2 H)`` and never builds a ``(K, K, H)`` tensor; a dense adjacency is the simple
-  choice up to a few hundred
-  vertices (200 vertices: a 160 KB matrix per game), where sparse gathers would not pay.
+  choice for small graphs. With ``degree`` D (the observation's table of each vertex's
+  edges, ``gnn_degree``), the same messages are gathered over the table's slots instead, in
+  ``O(C K D H)``: the network and its parameters are the same, so one trained on either
+  observation plays the other.
 - **Per-vertex logits**: the action is a vertex, so the number of actions follows the
   graph. Each vertex's logit reads its own state and a pooled summary of the graph: the
   mean and the max of the vertex states and (``ego``, the default) the state of the vertex
@@ -34,6 +36,7 @@ transposed kernel built alongside the kernel rather than by XLA's transpose of t
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import flax.linen as nn
 import jax
@@ -128,28 +131,61 @@ def edge_kernels(w: jax.Array, real: jax.Array) -> tuple[jax.Array, jax.Array]:
     return kernels, kernels_t
 
 
+def slot_kernels(table: jax.Array, w: jax.Array, real: jax.Array) -> jax.Array:
+    """``(..., K, D, C)``: the message kernels ``exp(-w / s_c) / deg(v)`` of a table of
+    edge slots (``table (..., K, D)`` neighbours, ``w (..., K, D)`` weights, 0 off an edge),
+    over edges between real vertices."""
+    lead, (k, d) = table.shape[:-2], table.shape[-2:]
+    there = jnp.take_along_axis(real, table.reshape(lead + (k * d,)), axis=-1)
+    edge = (w > 0) & real[..., :, None] & there.reshape(table.shape)
+    deg = jnp.maximum(jnp.sum(edge, axis=-1, keepdims=True), 1).astype(w.dtype)
+    return jnp.stack([jnp.where(edge, jnp.exp(-w / s), 0.0) / deg for s in KERNEL_SCALES], -1)
+
+
+def gathered(kernels: jax.Array, table: jax.Array, h: jax.Array) -> jax.Array:
+    """The messages ``(..., K, C H)`` over a table of edge slots: kernel by kernel,
+    ``sum_d kernels[v, d, c] h[table[v, d]]``, as the dense product orders them."""
+    lead, (k, d) = h.shape[:-2], table.shape[-2:]
+    flat = jnp.broadcast_to(table, lead + (k, d)).reshape(lead + (k * d, 1))
+    near = jnp.take_along_axis(h, flat, axis=-2).reshape(lead + (k, d, h.shape[-1]))
+    agg = [jnp.sum(kernels[..., c, None] * near, axis=-2) for c in range(kernels.shape[-1])]
+    return jnp.concatenate(agg, axis=-1)
+
+
 class GraphTrunk(nn.Module):
     """Vertex states ``(..., K, H)`` after ``layers`` rounds of message passing, and the
     pooled graph state: the mean and the max of the vertex states and, with ``ego``, the
-    current vertex's state (``(..., 3H)``, else ``(..., 2H)``)."""
+    current vertex's state (``(..., 3H)``, else ``(..., 2H)``). ``w`` is the weights
+    ``(..., K, K)`` or a table of edge slots ``(neighbours, weights)``."""
 
     width: int = 32
     layers: int = 2
     ego: bool = True
 
     @nn.compact
-    def __call__(self, x: jax.Array, w: jax.Array, real: jax.Array):
+    def __call__(self, x: jax.Array, w: Any, real: jax.Array):
         c, k = len(KERNEL_SCALES), x.shape[-2]
         lead = x.shape[:-2]
-        kernels, kernels_t = edge_kernels(w, real)
+        if isinstance(w, tuple):
+            table, slots = w[0], slot_kernels(*w, real)
+
+            def messages(h: jax.Array) -> jax.Array:
+                return gathered(slots, table, h)
+        else:
+            kernels, kernels_t = edge_kernels(w, real)
+
+            def messages(h: jax.Array) -> jax.Array:
+                # One batched (K C, K) @ (K, H) product per graph, whose rows (vertex,
+                # kernel) make the messages (..., K, C H) without a transposing copy.
+                return aggregate(kernels, kernels_t, h).reshape(lead + (k, c * self.width))
+
         keep = real[..., None].astype(x.dtype)
         embed = VertexDense(self.width, orthogonal(np.sqrt(2)), name="embed")
         h = nn.tanh(embed(x)) * keep
         for layer in range(self.layers):
-            # One batched (K C, K) @ (K, H) product per graph, whose rows (vertex, kernel)
-            # make the messages (..., K, C H) without a transposing copy.
-            agg = aggregate(kernels, kernels_t, h).reshape(lead + (k, c * self.width))
-            upd = MessageUpdate(self.width, orthogonal(1.0), name=f"update_{layer}")(h, agg)
+            upd = MessageUpdate(self.width, orthogonal(1.0), name=f"update_{layer}")(
+                h, messages(h)
+            )
             h = (h + nn.tanh(upd)) * keep
         count = jnp.maximum(jnp.sum(keep, axis=-2), 1.0)
         mean = jnp.sum(h, axis=-2) / count
@@ -184,16 +220,18 @@ class VertexGraphDense(nn.Module):
 
 class GraphActorCritic(nn.Module):
     """``(logits (..., K), value (...))`` of flat graph observations of ``num_features``
-    features per vertex; ``action_mask`` (optional) is applied on top of the padding mask."""
+    features per vertex (and a table of ``degree`` edge slots, 0: the weights);
+    ``action_mask`` (optional) is applied on top of the padding mask."""
 
     num_features: int
     width: int = 32
     layers: int = 2
     ego: bool = True
+    degree: int = 0
 
     @nn.compact
     def __call__(self, obs: jax.Array, action_mask: jax.Array | None = None):
-        x, w = split_graph_observation(obs, self.num_features)
+        x, w = split_graph_observation(obs, self.num_features, self.degree)
         real = x[..., 0] > 0.5
         h, pooled = GraphTrunk(self.width, self.layers, self.ego, name="trunk")(x, w, real)
 

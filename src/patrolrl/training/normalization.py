@@ -86,12 +86,14 @@ class ObsNormalizer:
     """How observations are normalized: ``mode`` is ``"none"``, ``"flat"`` (each entry by
     its own statistics) or ``"graph"`` (each of ``num_features`` per-vertex features by
     statistics over the real vertices of every game; the ``real`` feature, which masks the
-    padding, and the edge weights, already in units of ``m``, are left as they are; padding
-    stays 0). Values are clipped to ``[-clip, clip]``."""
+    padding, and the edge weights, already in units of ``m``, or the table of ``degree``
+    edge slots, are left as they are; padding stays 0). Values are clipped to
+    ``[-clip, clip]``."""
 
     mode: Literal["none", "flat", "graph"] = "none"
     num_features: int = 0
     clip: float = 10.0
+    degree: int = 0  # the graph layout's edge slots (0: the K x K weights)
 
     def create(self, obs_dim: int) -> RunningStats:
         """Fresh statistics for observations of length ``obs_dim`` (of size 1, unused,
@@ -104,12 +106,13 @@ class ObsNormalizer:
             return obs
         if self.mode == "flat":
             return stats.normalize(obs, self.clip)
-        x, w = split_graph_observation(obs, self.num_features)
+        x, _ = split_graph_observation(obs, self.num_features, self.degree)
         real = x[..., :1]
         z = jnp.where(real > 0.5, stats.normalize(x, self.clip), 0.0)
         z = jnp.concatenate([real, z[..., 1:]], axis=-1)
         lead = obs.shape[:-1]
-        return jnp.concatenate([z.reshape(lead + (-1,)), w.reshape(lead + (-1,))], axis=-1)
+        edges = obs[..., z.shape[-2] * self.num_features :]
+        return jnp.concatenate([z.reshape(lead + (-1,)), edges], axis=-1)
 
     def update(self, stats: RunningStats, batch: jax.Array) -> RunningStats:
         """Fold a batch of observations (leading axes are samples) into ``stats``."""
@@ -117,5 +120,5 @@ class ObsNormalizer:
             return stats
         if self.mode == "flat":
             return stats.update(batch)
-        x, _ = split_graph_observation(batch, self.num_features)
+        x, _ = split_graph_observation(batch, self.num_features, self.degree)
         return stats.update(x, x[..., 0] > 0.5)
