@@ -183,9 +183,7 @@ class GraphTrunk(nn.Module):
         embed = VertexDense(self.width, orthogonal(np.sqrt(2)), name="embed")
         h = nn.tanh(embed(x)) * keep
         for layer in range(self.layers):
-            upd = MessageUpdate(self.width, orthogonal(1.0), name=f"update_{layer}")(
-                h, messages(h)
-            )
+            upd = MessageUpdate(self.width, orthogonal(1.0), name=f"update_{layer}")(h, messages(h))
             h = (h + nn.tanh(upd)) * keep
         count = jnp.maximum(jnp.sum(keep, axis=-2), 1.0)
         mean = jnp.sum(h, axis=-2) / count
