@@ -25,7 +25,8 @@ import jax
 from patrolrl.game.env import make_params, reset, step
 from patrolrl.instances import generate_instance
 from patrolrl.provenance import git_commit, machine_info
-from patrolrl.training.config import DR_DEFAULTS, TrainConfig, load_config_file
+from patrolrl.training.config import DR_DEFAULTS, TrainConfig
+from patrolrl.training.config_files import load_config_file
 from patrolrl.training.factories import obs_config
 from patrolrl.training.ppo import DRSetting, env_params_for, make_learner
 
