@@ -25,7 +25,8 @@ TINY = [
 
 def test_a_team_config_refuses_what_a_team_does_not_train_with():
     TrainConfig(patrollers=2).validate()  # the recommended blocks, belief included
-    for other in ({"policy": "gru"}, {"policy": "gnn"}, {"instances": "8:0-3"}):
+    TrainConfig(patrollers=2, policy="gnn").validate()  # one graph network for the team
+    for other in ({"policy": "gru"}, {"instances": "8:0-3"}):
         with pytest.raises(PatrolError, match="team"):
             TrainConfig(patrollers=2, **other).validate()
     with pytest.raises(PatrolError, match="patrollers"):
@@ -70,3 +71,23 @@ def test_train_evaluate_and_replay_a_team(tmp_path, capsys):
     assert main(argv) == 0
     game = json.loads(out.read_text())["games"][0]
     assert len(game["team"]["positions"][0]) == 3
+
+
+@pytest.mark.slow
+def test_a_graph_network_team_trains_and_plays_in_another_team_size(tmp_path, capsys):
+    """``--patrollers N --policy gnn``: one graph network for every patroller, each on its
+    own view with its teammates as vertex features; it plays any team of 2 or more."""
+    settings = tmp_path / "tiny.json"
+    small = {"num_envs": 8, "num_steps": 16, "num_minibatches": 2, "horizon": 40}
+    settings.write_text(json.dumps({**small, "update_epochs": 1, "gnn_width": 8}))
+    run = tmp_path / "team"
+    argv = ["train", "--patrollers", "2", "--policy", "gnn", "--out", str(run), "--steps"]
+    argv += ["256", "--attacker", "dr", "--vertices", "6", "--no-progress"]
+    assert main([*argv, "--config", str(settings)]) == 0
+    config = json.loads((run / "config.json").read_text())["config"]
+    assert (config["patrollers"], config["policy"]) == (2, "gnn")
+    capsys.readouterr()
+    argv = ["evaluate", "--patroller", str(run), "--episodes", "4", "--json", "--no-progress"]
+    assert main([*argv, "--attacker", "MIA", "--patrollers", "3"]) == 0
+    (cell,) = json.loads(capsys.readouterr().out)
+    assert cell["patroller"].endswith("x3") and cell["episodes"] == 4

@@ -15,7 +15,11 @@ flat vector, so that every rollout, evaluator and buffer carries it unchanged::
   the posterior over the known models (the same on every vertex); ``targets`` adds each known
   model's odds of attacking ``v`` if an attack started now (model-aware, like the belief: a
   function of the patroller's own knowledge); ``oracle_model`` the model's one-hot (the
-  same on every vertex).
+  same on every vertex); ``teammates`` (a team's, SPEC section 7) adds the decider's view of
+  the other patrollers, as the team's vector layout has it (:mod:`patrolrl.game.team`): how
+  many stand at ``v``, how many head to it, and the time until the first of them arrives
+  (0 if none); zeros in a one-patroller game. ``current`` and ``distance`` are the
+  decider's.
 - ``weights[u, v]``: the original graph's edge weight, 0 without an edge; or, with the
   layout's ``graph_degree`` D (for large maps, where ``K^2`` numbers a step would be most of
   the cost), ``[neighbours (K, D), weights (K, D)]``: row ``v`` holds ``v``'s neighbours in
@@ -38,6 +42,7 @@ import jax.numpy as jnp
 
 from patrolrl.game.attackers import attacker_names, view_of_state
 from patrolrl.game.belief import belief_block
+from patrolrl.game.team import teammates
 from patrolrl.game.types import BASE_FEATURES, EnvParams, EnvState, ObsConfig
 from patrolrl.game.types import graph_feature_names as feature_names
 
@@ -128,6 +133,12 @@ def graph_observation(state: EnvState, params: EnvParams) -> jax.Array:
         shown = jnp.asarray(True) if cfg.oracle_model == "always" else state.captures > 0
         model = jax.nn.one_hot(state.attacker, params.num_models, dtype=fdt)
         cols += [each(jnp.where(shown, p, 0.0)) for p in model]
+    if cfg.teammates:
+        if params.patrollers > 1:
+            at, heading, soonest = teammates(state, params)
+            cols += [each(at), each(heading), each(soonest / scale)]
+        else:
+            cols += [jnp.zeros(k, fdt)] * 3
     features = jnp.stack(cols, axis=-1)
     if not cfg.graph_degree:
         edges = [(params.weights / scale).reshape(-1)]

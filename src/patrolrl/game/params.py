@@ -131,8 +131,11 @@ def make_params(
         raise PatrolError(f"horizon must be >= 1, got {horizon}")
     if patrollers < 1:
         raise PatrolError(f"patrollers: a team of at least 1, got {patrollers}")
-    if patrollers > 1 and obs.layout != "flat":
-        raise PatrolError("patrollers: a team observes the team layout (game.team), not a graph's")
+    if patrollers > 1 and obs.layout != "flat" and not obs.teammates:
+        raise PatrolError(
+            "patrollers: a team observes the team layout (game.team), or the graph layout "
+            "with its teammates' features (teammates=True)"
+        )
     nd = instance.deadlines.shape[0]
     dsize = pad_deadlines_to or nd
 

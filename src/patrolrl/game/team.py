@@ -149,22 +149,24 @@ def team_transition(
     )
 
 
-def team_observation(state: TeamState, params: EnvParams) -> jax.Array:
-    """The decider's view (module docstring, before the optional blocks): ``1 + 5K``
-    numbers, float32."""
+def teammates(state: TeamState, params: EnvParams) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """The decider's view of the other patrollers, per vertex ``(K,)``: how many stand there,
+    how many head there, and the time until the first of them heading there arrives (0 if
+    none)."""
     k = params.num_vertices
-    mask = params.vertex_mask
     others = jnp.arange(params.patrollers) != state.decider
     at = jnp.zeros(k).at[state.positions].add(others.astype(jnp.float32))
     heading = jnp.zeros(k).at[state.dest].add(others.astype(jnp.float32))
     left = jnp.where(others, state.arrive - state.t, jnp.inf)
     soonest = jnp.full(k, jnp.inf).at[state.dest].min(left)
-    blocks = [
-        state.t - state.last,
-        jax.nn.one_hot(state.pos, k),
-        at,
-        heading,
-        jnp.where(jnp.isfinite(soonest), soonest, 0.0),
-    ]
+    return at, heading, jnp.where(jnp.isfinite(soonest), soonest, 0.0)
+
+
+def team_observation(state: TeamState, params: EnvParams) -> jax.Array:
+    """The decider's view (module docstring, before the optional blocks): ``1 + 5K``
+    numbers, float32."""
+    k = params.num_vertices
+    mask = params.vertex_mask
+    blocks = [state.t - state.last, jax.nn.one_hot(state.pos, k), *teammates(state, params)]
     per_vertex = [jnp.where(mask, b, 0.0).astype(jnp.float32) for b in blocks]
     return jnp.concatenate([state.t[None].astype(jnp.float32), *per_vertex])

@@ -53,7 +53,9 @@ class ObsConfig:
     features and the graph's weights (:mod:`patrolrl.game.graph_obs`); the blocks above then
     become per-vertex features, and ``t`` and the history are left out. Its weights are the
     ``K x K`` matrix, or with ``graph_degree`` D a table of each vertex's edges in ``D``
-    slots (neighbour and weight), whose length grows with ``K D``, not ``K^2``. ``targets`` (graph
+    slots (neighbour and weight), whose length grows with ``K D``, not ``K^2``. A team's
+    graph layout has ``teammates``: three more features per vertex, the decider's view of
+    the others (:mod:`patrolrl.game.graph_obs`). ``targets`` (graph
     layout only, model-aware like ``belief``) adds, per vertex, the odds that each registered
     model would attack it if an attack started now: a function of what the patroller knows.
 
@@ -81,6 +83,7 @@ class ObsConfig:
     belief_mode: str = "models"  # models (A + K: the posterior) or particles (3K + 2)
     particles: int = 64  # particles mode: members of the scoring family the filter weighs
     graph_degree: int = 0  # graph layout: 0, the K x K weights; D, each vertex's edges in D slots
+    teammates: bool = False  # graph layout: a team's per-vertex features (graph_obs)
 
     def __post_init__(self) -> None:
         if self.known is not None:
@@ -93,6 +96,10 @@ class ObsConfig:
             from patrolrl.errors import PatrolError
 
             raise PatrolError("targets: a block of the graph layout (layout='graph')")
+        if self.teammates and self.layout != "graph":
+            from patrolrl.errors import PatrolError
+
+            raise PatrolError("teammates: features of the graph layout (layout='graph')")
         if self.graph_degree < 0 or (self.graph_degree and self.layout != "graph"):
             from patrolrl.errors import PatrolError
 
@@ -159,6 +166,11 @@ BASE_FEATURES = (
 )
 
 
+# A team's graph features (ObsConfig.teammates): how many other patrollers stand at the
+# vertex, how many head to it, and when the first of them arrives (0 if none).
+TEAMMATE_FEATURES = ("teammates_at", "teammates_heading", "teammate_arrival")
+
+
 def graph_feature_names(cfg: ObsConfig, models: Sequence[str]) -> tuple[str, ...]:
     """The names of the graph layout's per-vertex features, in order, in a game of
     ``models``; the model-aware blocks name the layout's ``known`` models."""
@@ -176,6 +188,8 @@ def graph_feature_names(cfg: ObsConfig, models: Sequence[str]) -> tuple[str, ...
         names += [f"target/{m}" for m in known]
     if cfg.oracle_model != "none":
         names += [f"model/{m}" for m in models]
+    if cfg.teammates:
+        names += list(TEAMMATE_FEATURES)
     return tuple(names)
 
 
@@ -260,7 +274,7 @@ class EnvParams:
 
     @property
     def observation_size(self) -> int:
-        if self.patrollers > 1:  # the team's observation (game.team), then the blocks
+        if self.patrollers > 1 and self.obs.layout == "flat":  # the team's (game.team), blocks
             k = self.num_vertices
             return 1 + TEAM_BLOCKS * k + self.obs.blocks_size(k, self.num_models)
         return self.obs.size(self.num_vertices, self.num_models)

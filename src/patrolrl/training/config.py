@@ -197,10 +197,10 @@ class TrainConfig:
         if self.patrollers < 1:
             raise PatrolError(f"config: patrollers must be >= 1, got {self.patrollers}")
         alone = ("teachers", "instances", "init")  # what a team does not train with yet
-        if self.patrollers > 1 and (self.policy != "mlp" or any(getattr(self, f) for f in alone)):
+        if self.patrollers > 1 and (self.policy == "gru" or any(getattr(self, f) for f in alone)):
             raise PatrolError(
-                "config: a team (patrollers > 1) trains one MLP on the team layout, without "
-                "teachers, instance sets or init"
+                "config: a team (patrollers > 1) trains one MLP on the team layout or one graph "
+                "network (--policy gnn), without teachers, instance sets or init"
             )
         if self.dr_reference is not None:
             n = len(self.model_names)

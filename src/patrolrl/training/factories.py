@@ -47,6 +47,7 @@ def obs_config(config: TrainConfig) -> ObsConfig:
         targets=config.targets,
         known=tuple(config.known_models),
         graph_degree=config.gnn_degree if config.policy == "gnn" else 0,
+        teammates=config.policy == "gnn" and config.patrollers > 1,
     )
 
 
