@@ -169,3 +169,9 @@ def test_backends_and_the_belief_block():
         gym.make("patrolrl/Patrol-v0", obs={"belief": True}, backend="numpy")
     with pytest.raises(ValueError, match="backend"):
         gym.make("patrolrl/Patrol-v0", backend="torch")
+    # The graph layout too: a clear line on numpy (it once stepped the vector layout's code
+    # into the graph's observation space and failed deep inside), the JAX engine on auto.
+    with pytest.raises(Exception, match="graph layout needs the JAX engine"):
+        gym.make("patrolrl/Patrol-v0", obs={"layout": "graph"}, backend="numpy")
+    env = gym.make("patrolrl/Patrol-v0", obs={"layout": "graph"}, backend="auto").unwrapped
+    assert env.backend == "jax" and env.reset(seed=0)[0].shape == env.observation_space.shape

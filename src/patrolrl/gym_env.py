@@ -5,7 +5,8 @@ the plain-numpy engine (:mod:`patrolrl.game.numpy_engine`, and for a team
 :mod:`patrolrl.game.numpy_team`), with no JAX call per step; that
 is what single-env users (SB3 with a ``DummyVecEnv``, say) want. ``backend="jax"`` steps the
 JAX engine instead: one jitted call and one device-to-host transfer per step. Both play the
-same game; the belief block needs the JAX engine, which ``backend="auto"`` then picks. For
+same game; the belief block and the graph layout need the JAX engine, which ``backend="auto"``
+then picks. For
 many games at once, ``gymnasium.make_vec("patrolrl/Patrol-v0", num_envs=N,
 vectorization_mode="vector_entry_point")`` steps all of them in one jitted call
 (:mod:`patrolrl.vector_env`).
@@ -97,7 +98,8 @@ class PatrolEnv(gym.Env):
         obs: the observation layout (:class:`ObsConfig` or a dict of its fields).
         render_mode: ``None`` or ``"rgb_array"``.
         backend: ``"numpy"`` (the default), ``"jax"``, or ``"auto"`` (numpy unless the
-            observation has the belief block).
+            observation has the belief block or the graph layout, or the attacker is the
+            family under its prior).
         patrollers: N, a team (SPEC section 7; default 1). The agent then acts for every
             patroller in turn: each step is the decision of the patroller the game picks
             (``info["decider"]``), observed from its place (:mod:`patrolrl.game.team`); the
@@ -153,7 +155,8 @@ class PatrolEnv(gym.Env):
         self._state = None
         self._names = list(self.params.models.names)
         if backend == "auto":
-            backend = "jax" if obs_cfg.belief or self.params.models.draws_members else "numpy"
+            numpy_plays = not obs_cfg.belief and obs_cfg.layout == "flat"
+            backend = "numpy" if numpy_plays and not self.params.models.draws_members else "jax"
         self.backend = backend
         self._game: NumpyGame | None = None
         if backend == "numpy":

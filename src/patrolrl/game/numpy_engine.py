@@ -8,8 +8,8 @@ The Gymnasium env uses it by default; it is what an SB3 user with one env steps.
 
 The six models have numpy versions here. A model registered later (a JAX function), or
 a member of the scoring family, is called as it is, on numpy inputs: correct, only slower.
-The belief block and the family under its prior (a member drawn per game) need the JAX
-engine.
+The belief block, the graph layout and the family under its prior (a member drawn per game)
+need the JAX engine.
 """
 
 from __future__ import annotations
@@ -81,6 +81,8 @@ class NumpyGame:
     def __init__(self, params: EnvParams) -> None:
         if params.obs.belief:
             raise PatrolError("the belief block needs the JAX engine (backend='jax')")
+        if params.obs.layout != "flat":
+            raise PatrolError("the graph layout needs the JAX engine (backend='jax')")
         p = {k: np.asarray(v) for k, v in vars(params).items() if k not in ("obs", "pass_through")}
         self.obs_cfg = params.obs
         self.pass_through = params.pass_through
