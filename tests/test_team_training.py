@@ -66,6 +66,20 @@ def test_train_evaluate_and_replay_a_team(tmp_path, capsys):
     # Not alone: its observation is the team's.
     assert main(["evaluate", "--patroller", str(run), "--patrollers", "1"]) == 2
     assert "trained in a team of 3" in capsys.readouterr().err
+    # In `reproduce teams` beside a baseline, as a team (not alone); its cells are its policy's.
+    table = tmp_path / "table"
+    argv = ["reproduce", "teams", "--out", str(table), "--instances", "6:0", "--patrollers"]
+    argv += ["1,2", "--strategies", "cyclic", "--run", f"learned={run}", "--episodes", "4"]
+    assert main([*argv, "--no-progress"]) == 0
+    (summary,) = json.loads((table / "summary.json").read_text()).values()
+    assert set(summary["learned"]) == {"2"} and set(summary["Cyclic"]) == {"1", "2"}
+    record = json.loads((table / "run.json").read_text())
+    assert record["runs"] == {"learned": str(run)} and len(record["skipped"]) == 1
+    assert record["skipped"][0].startswith("learned on ") and record["skipped"][0].endswith("N = 1")
+    (cell,) = (table / "cells").glob("*run-learned-N2*")
+    from patrolrl.experiments.stages import policy_digest
+
+    assert json.loads(cell.read_text())["policy"] == policy_digest(run)
     out = tmp_path / "team.json"
     argv = ["replay", "--patroller", str(run), "--games", "1", "--horizon", "20", "--out", str(out)]
     assert main(argv) == 0

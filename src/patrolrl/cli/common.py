@@ -356,3 +356,16 @@ def report(table: Path, record: dict[str, Any]) -> None:
     """An experiment's end: its table on stdout, where it wrote and how long it took."""
     typer.echo(table.read_text())
     stderr(f"wrote {table.parent} in {record['wall_seconds']:.0f} s")
+
+
+def parse_runs(items: list[str]) -> dict[str, Path]:
+    """``--run NAME=RUN_DIR`` options (repeatable) as ``{name: run directory}``."""
+    runs = {}
+    for item in items:
+        name, sep, path = item.partition("=")
+        if not sep or not name.strip() or not path.strip():
+            raise PatrolError(f"--run: expected NAME=RUN_DIR, got {item!r}")
+        if not (Path(path) / "config.json").exists():
+            raise PatrolError(f"--run: {path} is not a run directory (no config.json)")
+        runs[name.strip()] = Path(path)
+    return runs

@@ -19,25 +19,13 @@ from patrolrl.cli.common import (
     check_given_positive,
     command_line,
     interrupted,
+    parse_runs,
     report,
     text_progress,
     watch,
 )
-from patrolrl.errors import PatrolError
 
 ROW_NAMES = "paper-DR, DR-PPO, DR-particles, DR-family-particles, GRU-family"
-
-
-def _runs(items: list[str]) -> dict[str, Path]:
-    runs = {}
-    for item in items:
-        name, sep, path = item.partition("=")
-        if not sep or not name.strip() or not path.strip():
-            raise PatrolError(f"--run: expected NAME=RUN_DIR, got {item!r}")
-        if not (Path(path) / "config.json").exists():
-            raise PatrolError(f"--run: {path} is not a run directory (no config.json)")
-        runs[name.strip()] = Path(path)
-    return runs
 
 
 def generalization(
@@ -83,7 +71,7 @@ def generalization(
         (dr_steps, "--dr-steps"), (steps, "--specialist-steps"), (episodes, "--episodes")
     )
     names = [] if rows.strip().lower() == "none" else [r.strip() for r in rows.split(",") if r]
-    runs = _runs(run)
+    runs = parse_runs(run)
     lines = text_progress(progress, progress_every)
     watch(watchdog)  # a restart reruns the same command, which resumes
     from patrolrl.choices import split_attackers

@@ -14,6 +14,7 @@ from patrolrl.cli.common import (
     check_positive,
     command_line,
     interrupted,
+    parse_runs,
     parse_seeds,
     report,
     text_progress,
@@ -33,7 +34,16 @@ def teams(
         "1,2,4,8", "--patrollers", help="Team sizes N, a comma list of numbers or ranges."
     ),
     strategies: str = typer.Option(
-        "mip,hcr,cyclic", "--strategies", help="Team strategies, a comma list of mip, hcr, cyclic."
+        "mip,hcr,cyclic",
+        "--strategies",
+        help="Team baselines, a comma list of mip, hcr, cyclic; none for none.",
+    ),
+    run: list[str] = typer.Option(
+        [],
+        "--run",
+        help="NAME=RUN_DIR: a learned team (or one-patroller run) as one more strategy, played "
+        "where it can: a team in teams of 2 or more, an MLP on instances of its size "
+        "(repeatable).",
     ),
     episodes: int = typer.Option(500, "--episodes", help="Games per cell."),
     seed: int = SEED_OPTION,
@@ -43,19 +53,23 @@ def teams(
     progress: bool = PROGRESS_OPTION,
     progress_every: float = PROGRESS_EVERY_OPTION,
 ) -> None:
-    """The team baselines (MI-P team, HCR, Cyclic) for each team size N on every instance
-    of a set: the return against the six models and the idleness with no attacker. Writes
-    teams.csv, teams.md, teams.png and summary.json; running it again resumes."""
+    """The team baselines (MI-P team, HCR, Cyclic), and learned teams (--run), for each team
+    size N on every instance of a set: the return against the six models and the idleness
+    with no attacker. Writes teams.csv, teams.md, teams.png and summary.json; running it
+    again resumes."""
     from patrolrl.patrollers import TEAM_BASELINES
 
     check_positive(episodes, "--episodes")
-    names = [s.strip().lower() for s in strategies.split(",") if s.strip()]
+    names = [
+        s.strip().lower() for s in strategies.split(",") if s.strip().lower() not in ("", "none")
+    ]
     for name in names:
         if name not in TEAM_BASELINES:
             raise PatrolError(
                 f"--strategies: {name!r} is not a team strategy ({', '.join(TEAM_BASELINES)})"
             )
-    if not names:
+    runs = parse_runs(run)
+    if not names and not runs:
         raise PatrolError("--strategies: give at least one of " + ", ".join(TEAM_BASELINES))
     team_sizes = parse_seeds(sizes, "--patrollers")
     if any(n < 1 for n in team_sizes):
@@ -75,6 +89,7 @@ def teams(
                 seed=seed,
                 show_progress=progress,
                 command=command_line(),
+                runs=runs,
             )
     except KeyboardInterrupt:
         raise interrupted() from None

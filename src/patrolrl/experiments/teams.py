@@ -4,11 +4,13 @@ size ``N``, each team strategy's return against the six models and its idleness 
 attacker (SPEC section 7's metrics).
 
 The strategies are the team baselines (:mod:`patrolrl.patrollers.team`): the MI-P team, HCR
-and Cyclic. Each (instance, strategy, N) cell is saved as it is played, so an interrupted
-run keeps what it played and a rerun resumes. It writes ``teams.csv`` (one row per instance,
-strategy, N and attacker), ``teams.md`` (per instance, a table of strategies by N),
-``teams.png`` (per instance: the mean return over the six, and the worst idleness, against
-N, one line per strategy) and ``summary.json``.
+and Cyclic, and any learned team runs given (``runs``, by name), each where it can play: a
+team run in teams of 2 or more (a one-patroller run alone), an MLP on instances of its size,
+a graph network on any. Each (instance, strategy, N) cell is saved as it is played, so an
+interrupted run keeps what it played and a rerun resumes. It writes ``teams.csv`` (one row
+per instance, strategy, N and attacker), ``teams.md`` (per instance, a table of strategies
+by N), ``teams.png`` (per instance: the mean return over the six, and the worst idleness,
+against N, one line per strategy) and ``summary.json``.
 """
 
 from __future__ import annotations
@@ -17,17 +19,18 @@ import csv
 import dataclasses
 import io
 import json
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from patrolrl.experiments.evaluate import evaluate
-from patrolrl.experiments.stages import Stages
+from patrolrl.experiments.stages import Stages, policy_digest
 from patrolrl.experiments.tables import MODELS
 from patrolrl.fileio import atomic_write_text
 from patrolrl.game.env import make_params
+from patrolrl.game.types import ObsConfig
 from patrolrl.instances import Instance
 from patrolrl.instances.sets import parse_instance_set
 from patrolrl.patrollers import DISPLAY_NAMES, TEAM_BASELINES, bind, get_patroller
@@ -40,32 +43,45 @@ FIELDS = ("mean_return", "stderr", "mean_idleness", "worst_idleness", "mean_leng
 
 def team_cells(
     inst: Instance,
-    strategy: str,
+    strategy: str | Path,
     patrollers: int,
     episodes: int,
     seed: int,
     path: Path,
     show_progress: bool = False,
-) -> list[dict[str, Any]]:
-    """The cells of ``strategy`` in a team of ``patrollers`` on ``inst``, against the six
-    models and no attacker: read from ``path`` where an earlier run left them, else played
-    and written there."""
+    name: str | None = None,
+) -> list[dict[str, Any]] | None:
+    """The cells of ``strategy`` (a team baseline, or a learned run's directory) in a team
+    of ``patrollers`` on ``inst``, against the six models and no attacker: read from ``path``
+    where an earlier run left them (of the same policy), else played and written there. None
+    where a learned run cannot play that team or instance."""
     attackers = [*MODELS, ALONE]
+    learned = isinstance(strategy, Path)
+    digest = policy_digest(strategy) if learned else str(strategy)
     if path.exists():
         saved = json.loads(path.read_text())
         rows = saved.get("cells", [])
-        if saved.get("seed") == seed and [r["attacker"] for r in rows] == attackers:
+        same = saved.get("seed") == seed and saved.get("policy", digest) == digest
+        if same and [r["attacker"] for r in rows] == attackers:
             if all(r["episodes"] == episodes for r in rows):
                 return rows
-    params = make_params(inst, "MIA", models=[*MODELS, ALONE], patrollers=patrollers)
-    spec = bind(get_patroller(strategy), params)
-    name = f"{DISPLAY_NAMES[strategy]} x{patrollers}"
+    spec = get_patroller(str(strategy))
+    if learned and ((spec.patrollers or 1) > 1) != (patrollers > 1):
+        return None  # a team plays in teams, a one-patroller run alone
+    params = make_params(
+        inst, "MIA", models=attackers, patrollers=patrollers, obs=spec.obs or ObsConfig()
+    )
+    spec = bind(spec, params)
+    if spec.observation_size not in (None, params.observation_size):
+        return None  # an MLP on an instance of another size
+    label = f"{name or DISPLAY_NAMES[str(strategy)]} x{patrollers}"
     cells = evaluate(
-        spec, params, attackers, episodes, seed, name=name, show_progress=show_progress
+        spec, params, attackers, episodes, seed, name=label, show_progress=show_progress
     )
     rows = [dataclasses.asdict(c) for c in cells]
     path.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(path, json.dumps({"seed": seed, "cells": rows}, indent=1) + "\n")
+    text = json.dumps({"seed": seed, "policy": digest, "cells": rows}, indent=1)
+    atomic_write_text(path, text + "\n")
     return rows
 
 
@@ -138,31 +154,39 @@ def reproduce_teams(
     seed: int = 0,
     show_progress: bool = True,
     command: str | None = None,
+    runs: Mapping[str, Path] | None = None,
 ) -> dict[str, Any]:
-    """Play every (instance, strategy, N) cell; write the tables, the figure and
-    ``run.json`` (returned)."""
+    """Play every (instance, strategy, N) cell, the baselines ``strategies`` and the learned
+    ``runs`` ({name: run directory}); write the tables, the figure and ``run.json``
+    (returned, with the cells a run could not play)."""
     from patrolrl.experiments.plots import plot_teams
 
     out = Path(out)
     stages = Stages(command)
     insts = parse_instance_set(instances)
+    players: dict[str, str | Path] = {DISPLAY_NAMES[s]: s for s in strategies}
+    players.update({name: Path(run) for name, run in (runs or {}).items()})
     rows: list[dict[str, Any]] = []
+    skipped: list[str] = []
     with stages.stage("evaluate"):
         for inst in insts:
-            for strategy in strategies:
+            for label, player in players.items():
+                key = player if isinstance(player, str) else f"run-{label}"
                 for n in sizes:
-                    path = (
-                        out
-                        / "cells"
-                        / f"{inst.name}-{strategy}-N{n}-{episodes}games-seed{seed}.json"
+                    cell = f"{inst.name}-{key}-N{n}-{episodes}games-seed{seed}.json"
+                    got = team_cells(
+                        inst, player, n, episodes, seed, out / "cells" / cell, show_progress, label
                     )
-                    for r in team_cells(inst, strategy, n, episodes, seed, path, show_progress):
+                    if got is None:
+                        skipped.append(f"{label} on {inst.name}, N = {n}")
+                        continue
+                    for r in got:
                         rows.append(
                             {
                                 **r,
                                 "instance": inst.name,
                                 "vertices": inst.num_vertices,
-                                "strategy": DISPLAY_NAMES[strategy],
+                                "strategy": label,
                                 "patrollers": n,
                             }
                         )
@@ -177,6 +201,8 @@ def reproduce_teams(
         instances=instances,
         sizes=list(sizes),
         strategies=list(strategies),
+        runs={name: str(run) for name, run in (runs or {}).items()},
+        skipped=skipped,
         episodes=episodes,
         seed=seed,
     )
