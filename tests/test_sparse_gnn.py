@@ -102,34 +102,3 @@ def test_sparse_messages_give_the_dense_networks_outputs_and_gradients(pad_to):
     xz = split_graph_observation(z, F, degree)[0]
     assert np.allclose(xz, norm.normalize(stats, sparse)[..., : k * F].reshape(5, k, F))
     assert not np.allclose(xz[..., 1:], split_graph_observation(sparse, F, degree)[0][..., 1:])
-
-
-@pytest.mark.slow
-def test_a_sparse_run_starts_from_a_dense_one_and_plays(tmp_path, capsys):
-    """``--gnn-degree``: a run fine-tunes a dense run's network on the table of edges (the
-    parameters are the same), and evaluates; a table too small for the map is one line."""
-    import json
-
-    from patrolrl.cli.main import main
-
-    cfg = tmp_path / "small.json"
-    small = dict(num_envs=8, num_steps=16, num_minibatches=2, update_epochs=1, horizon=40)
-    cfg.write_text(json.dumps({**small, "gnn_width": 8}))
-    base = ["train", "--vertices", "7", "--attacker", "MIA", "--policy", "gnn"]
-    base += ["--steps", "256", "--config", str(cfg), "--no-progress"]
-    assert main([*base, "--out", str(tmp_path / "dense")]) == 0
-    tuned = [*base, "--init", str(tmp_path / "dense"), "--out", str(tmp_path / "sparse")]
-    assert main([*tuned, "--gnn-degree", "6"]) == 0
-    saved = json.loads((tmp_path / "sparse" / "config.json").read_text())["config"]
-    assert saved["gnn_degree"] == 6 and saved["gnn_width"] == 8
-    capsys.readouterr()
-    play = ["evaluate", "--patroller", str(tmp_path / "sparse"), "--attacker", "MIA"]
-    assert main([*play, "--episodes", "4", "--json", "--no-progress"]) == 0
-    (row,) = json.loads(capsys.readouterr().out)
-    assert row["episodes"] == 4 and row["mean_return"] >= 0
-    assert main([*base, "--gnn-degree", "1", "--out", str(tmp_path / "bad")]) == 2
-    err = capsys.readouterr().err
-    assert "graph_degree: vertex" in err and "Traceback" not in err
-    mlp = [a if a != "gnn" else "mlp" for a in base]
-    assert main([*mlp, "--gnn-degree", "2", "--out", str(tmp_path / "mlp")]) == 2
-    assert "gnn_degree" in capsys.readouterr().err

@@ -88,20 +88,30 @@ def test_train_evaluate_and_replay_a_team(tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_a_graph_network_team_trains_and_plays_in_another_team_size(tmp_path, capsys):
-    """``--patrollers N --policy gnn``: one graph network for every patroller, each on its
-    own view with its teammates as vertex features; it plays any team of 2 or more."""
+def test_a_graph_network_team_with_sparse_messages_trains_and_plays_in_another_size(
+    tmp_path, capsys
+):
+    """``--patrollers N --policy gnn --gnn-degree D``: one graph network for every patroller,
+    each on its own view with its teammates as vertex features, its messages over each
+    vertex's edges; it plays any team of 2 or more. A table too small for the map, or the
+    option without the graph network, is one line."""
     settings = tmp_path / "tiny.json"
     small = {"num_envs": 8, "num_steps": 16, "num_minibatches": 2, "horizon": 40}
     settings.write_text(json.dumps({**small, "update_epochs": 1, "gnn_width": 8}))
     run = tmp_path / "team"
-    argv = ["train", "--patrollers", "2", "--policy", "gnn", "--out", str(run), "--steps"]
-    argv += ["256", "--attacker", "dr", "--vertices", "6", "--no-progress"]
-    assert main([*argv, "--config", str(settings)]) == 0
+    argv = ["train", "--patrollers", "2", "--policy", "gnn", "--steps", "256", "--attacker"]
+    argv += ["dr", "--vertices", "7", "--no-progress", "--config", str(settings)]
+    assert main([*argv, "--gnn-degree", "6", "--out", str(run)]) == 0
     config = json.loads((run / "config.json").read_text())["config"]
-    assert (config["patrollers"], config["policy"]) == (2, "gnn")
+    assert (config["patrollers"], config["policy"], config["gnn_degree"]) == (2, "gnn", 6)
     capsys.readouterr()
-    argv = ["evaluate", "--patroller", str(run), "--episodes", "4", "--json", "--no-progress"]
-    assert main([*argv, "--attacker", "MIA", "--patrollers", "3"]) == 0
+    play = ["evaluate", "--patroller", str(run), "--episodes", "4", "--json", "--no-progress"]
+    assert main([*play, "--attacker", "MIA", "--patrollers", "3"]) == 0
     (cell,) = json.loads(capsys.readouterr().out)
     assert cell["patroller"].endswith("x3") and cell["episodes"] == 4
+    assert main([*argv, "--gnn-degree", "1", "--out", str(tmp_path / "bad")]) == 2
+    err = capsys.readouterr().err
+    assert "graph_degree: vertex" in err and "Traceback" not in err
+    mlp = [a if a != "gnn" else "mlp" for a in argv]
+    assert main([*mlp, "--gnn-degree", "2", "--out", str(tmp_path / "mlp")]) == 2
+    assert "gnn_degree" in capsys.readouterr().err
