@@ -82,23 +82,25 @@ def test_sparse_messages_give_the_dense_networks_outputs_and_gradients(pad_to):
 
     def loss(net, v, obs):
         logits, value = net.apply(v, obs)
-        return jnp.sum(jax.nn.log_softmax(logits) * jnp.arange(logits.shape[-1])) + jnp.sum(
-            value**2
-        )
+        ranked = jax.nn.log_softmax(logits) * jnp.arange(logits.shape[-1])
+        return jnp.sum(ranked) + jnp.sum(value**2)
 
-    (ld, vd), (ls, vs) = net_d.apply(variables, dense), net_s.apply(variables, sparse)
+    (ld, vd), (ls, vs) = (
+        jax.jit(net_d.apply)(variables, dense),
+        jax.jit(net_s.apply)(variables, sparse),
+    )
     real = np.asarray(split_graph_observation(dense, F)[0][..., 0] > 0.5)
     assert np.allclose(np.asarray(ld)[real], np.asarray(ls)[real], atol=1e-5)
     assert np.allclose(vd, vs, atol=1e-5)
-    gd = jax.grad(lambda v: loss(net_d, v, dense))(variables)
-    gs = jax.grad(lambda v: loss(net_s, v, sparse))(variables)
+    gd = jax.jit(jax.grad(lambda v: loss(net_d, v, dense)))(variables)
+    gs = jax.jit(jax.grad(lambda v: loss(net_s, v, sparse)))(variables)
     close = jax.tree.map(lambda a, b: np.allclose(a, b, rtol=1e-4, atol=1e-5), gd, gs)
     assert all(jax.tree.leaves(close))
-    # The normalizer scales the features and leaves the table as it is.
-    norm = ObsNormalizer("graph", F, degree=degree)
-    stats = norm.update(norm.create(sparse.shape[-1]), sparse)
-    z = norm.normalize(stats, sparse)
+    # The normalizer scales the features as the dense layout's does, and leaves the table.
+    norm, norm_d = ObsNormalizer("graph", F, degree=degree), ObsNormalizer("graph", F)
+    z = norm.normalize(norm.update(norm.create(sparse.shape[-1]), sparse), sparse)
+    zd = norm_d.normalize(norm_d.update(norm_d.create(dense.shape[-1]), dense), dense)
     assert np.array_equal(z[..., k * F :], sparse[..., k * F :])
     xz = split_graph_observation(z, F, degree)[0]
-    assert np.allclose(xz, norm.normalize(stats, sparse)[..., : k * F].reshape(5, k, F))
+    assert np.allclose(xz, split_graph_observation(zd, F)[0], atol=1e-6)
     assert not np.allclose(xz[..., 1:], split_graph_observation(sparse, F, degree)[0][..., 1:])
