@@ -62,6 +62,7 @@ def test_a_restart_watches_under_the_same_limit(monkeypatch):
     monkeypatch.setattr(watchdog.os, "execv", execv)
     monkeypatch.setenv(watchdog.TIMEOUT_ENV, "900")  # the default a resume would otherwise get
     monkeypatch.setenv(watchdog.RESTARTS_ENV, "0")
+    monkeypatch.delenv(watchdog.STARTUP_ENV, raising=False)  # what the restart sets goes after
     watchdog.start(0.2, ["train", "--resume", "RUN"], poll=0.05, startup=30)
     watchdog.heartbeat()  # the work has started; no heartbeat after
     assert restarted.wait(10)
@@ -81,11 +82,34 @@ def test_a_start_has_its_own_limit_until_the_first_heartbeat(monkeypatch):
 
     monkeypatch.setattr(watchdog.os, "execv", execv)
     monkeypatch.setenv(watchdog.RESTARTS_ENV, "0")
+    # The restart sets these for the command it starts: they go after the test (left set,
+    # every later in-process command of this worker ran under a 0.1 s watchdog)
     monkeypatch.delenv(watchdog.STARTUP_ENV, raising=False)
+    monkeypatch.delenv(watchdog.TIMEOUT_ENV, raising=False)
     began = time.monotonic()
     watchdog.start(0.1, ["train"], poll=0.05, startup=1.5)  # compiling: no heartbeat yet
     assert not restarted.wait(1.0)  # ten times the limit, within the start's
     assert restarted.wait(10) and time.monotonic() - began >= 1.5
+
+
+def test_a_commands_watchdog_ends_with_the_command(monkeypatch):
+    """A process that runs commands one after another (a notebook, this suite) is not
+    restarted later by the watchdog of a command that has finished."""
+    from patrolrl import watchdog
+    from patrolrl.cli.common import watch
+    from patrolrl.cli.main import main
+
+    calls = []
+    monkeypatch.setattr(watchdog.os, "execv", lambda *args: calls.append(args))
+    for name in (watchdog.TIMEOUT_ENV, watchdog.STARTUP_ENV, watchdog.RESTARTS_ENV):
+        monkeypatch.delenv(name, raising=False)
+    before = set(threading.enumerate())
+    watch(5.0)  # as a command starts its watchdog
+    watchdog.heartbeat()
+    (thread,) = [t for t in set(threading.enumerate()) - before if t.name == "patrolrl-watchdog"]
+    assert main(["instance", "maps"]) == 0
+    thread.join(3)  # it polls every second
+    assert not thread.is_alive() and calls == []
 
 
 TRAIN = ["train", "--vertices", "5", "--steps", "8192", "--no-progress"]  # 8 updates

@@ -10,7 +10,10 @@ limit itself if longer): a start imports JAX and compiles the first programs, wh
 minutes on a large graph, and a short limit for a wedged update must not restart a start
 that is only compiling. Every stage of both
 commands resumes, so a restart costs at most the progress since the last checkpoint. After
-``max_restarts`` restarts of one command it gives up with exit status 3.
+``max_restarts`` restarts of one command it gives up with exit status 3. A command's
+watchdog ends with it (:func:`stop`, which :func:`patrolrl.cli.main.main` calls), so a
+process that runs commands one after another (a notebook, a test suite) is not restarted
+later by the watchdog of one that has finished.
 
 This guards against XLA's CPU runtime wedging (as it did before patrolrl stopped calling
 LAPACK's QR under vmap; see ``benchmarks/stall_stress.py``) and anything else that hangs.
@@ -30,6 +33,7 @@ TIMEOUT_ENV = "PATROLRL_WATCHDOG"
 STARTUP_ENV = "PATROLRL_WATCHDOG_STARTUP"
 _last_beat = time.monotonic()
 _beats = 0  # heartbeats since the watchdog started
+_stop = threading.Event()  # set: the current watchdog ends
 
 
 def heartbeat() -> None:
@@ -66,14 +70,15 @@ def start(
     ``patrolrl restart_argv`` (the process image is replaced). Before the first heartbeat
     the silence may last ``max(timeout, startup)`` s (``startup`` defaults to
     :func:`startup_timeout`)."""
-    global _last_beat, _beats
-    _last_beat, _beats = time.monotonic(), 0
+    global _last_beat, _beats, _stop
+    stop()  # one watchdog at a time: the one it replaces ends
+    _last_beat, _beats, _stop = time.monotonic(), 0, threading.Event()
     first = max(timeout, startup_timeout() if startup is None else startup)
     restarts = int(os.environ.get(RESTARTS_ENV, "0") or 0)
+    stopped = _stop
 
     def watch() -> None:
-        while True:
-            time.sleep(poll)
+        while not stopped.wait(poll):
             idle = time.monotonic() - _last_beat
             limit = timeout if _beats else first
             if idle <= limit:
@@ -105,6 +110,11 @@ def start(
     thread = threading.Thread(target=watch, name="patrolrl-watchdog", daemon=True)
     thread.start()
     return thread
+
+
+def stop() -> None:
+    """End the current watchdog (if any): its command has finished."""
+    _stop.set()
 
 
 def injected_stall(updates: int, run_dir: Path) -> None:

@@ -167,6 +167,16 @@ def main(argv: list[str] | None = None) -> int:
     """Run the CLI; bad input gives one line on stderr and exit status 2."""
     set_argv(sys.argv[1:] if argv is None else argv)
     try:
+        return _run(argv)
+    finally:
+        from patrolrl import watchdog
+
+        watchdog.stop()  # a command's watchdog ends with it
+
+
+def _run(argv: list[str] | None) -> int:
+    """:func:`main`'s command and its exit status."""
+    try:
         # Without standalone mode, click returns the code of a typer.Exit instead of raising.
         code = app(args=argv, prog_name="patrolrl", standalone_mode=False)
     except _NO_ARGS as exc:
