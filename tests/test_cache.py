@@ -192,6 +192,7 @@ def test_a_process_keeps_its_programs_by_settings_structure_and_shapes():
     forget_programs()
 
 
+@pytest.mark.slow
 def test_trainings_that_differ_only_in_their_numeric_settings_run_one_update_program(tmp_path):
     """lr, clip_eps and the other :data:`TUNABLE` settings are data of the update: a second
     training under other values runs the first one's program, and trains as a program built

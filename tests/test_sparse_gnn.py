@@ -67,6 +67,7 @@ def test_the_table_holds_each_vertexs_edges_in_order_and_its_weights():
         ObsConfig(graph_degree=3)  # a setting of the graph layout
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("pad_to", [13])
 def test_sparse_messages_give_the_dense_networks_outputs_and_gradients(pad_to):
     """One network's parameters, on the dense and the sparse observation of the same games:
