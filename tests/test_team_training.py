@@ -76,6 +76,8 @@ def test_train_evaluate_and_replay_a_team(tmp_path, capsys):
     record = json.loads((table / "run.json").read_text())
     assert record["runs"] == {"learned": str(run)} and len(record["skipped"]) == 1
     assert record["skipped"][0].startswith("learned on ") and record["skipped"][0].endswith("N = 1")
+    assert main([*argv, "--run", f"Cyclic={run}", "--no-progress"]) == 2
+    assert "'Cyclic' is a baseline's name" in capsys.readouterr().err
     (cell,) = (table / "cells").glob("*run-learned-N2*")
     from patrolrl.experiments.stages import policy_digest
 

@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from patrolrl.errors import PatrolError
 from patrolrl.experiments.evaluate import evaluate
 from patrolrl.experiments.stages import Stages, policy_digest
 from patrolrl.experiments.tables import MODELS
@@ -165,6 +166,9 @@ def reproduce_teams(
     stages = Stages(command)
     insts = parse_instance_set(instances)
     players: dict[str, str | Path] = {DISPLAY_NAMES[s]: s for s in strategies}
+    taken = sorted(set(players) & set(runs or {}))
+    if taken:  # one name, one line of the tables
+        raise PatrolError(f"--run: {taken[0]!r} is a baseline's name; name the run otherwise")
     players.update({name: Path(run) for name, run in (runs or {}).items()})
     rows: list[dict[str, Any]] = []
     skipped: list[str] = []

@@ -320,9 +320,11 @@ def make_learner(
         learner: Learner, dr: DRSetting, game: EnvParams | None = None, tuned: Any = None
     ) -> tuple[Learner, dict[str, jax.Array]]:
         game, games, policy = played(game)
-        # tuned: the numeric settings as data (training.tunables), else the config's own
+        # tuned: the numeric settings as data (training.tunables), else the config's own; the
+        # optimizer is built from them (a train state's own may be another run's, whose
+        # program this one shares)
         cfg = config if tuned is None else Tuned(config, tuned)
-        tx_now = None if tuned is None else optimizer(cfg, config.lr_schedule, config.lr_decay_rate)
+        tx_now = optimizer(cfg, config.lr_schedule, config.lr_decay_rate)
         ts, obs_stats = learner.train_state, learner.obs_stats
         params_env = game.replace(attacker_weights=learner.weights)
         step = game_step(
