@@ -38,7 +38,7 @@ DEADLINES_HELP = (
 ATTACKER_MODELS: tuple[str, ...] = ("MIA", "AIA", "MISA", "SIA", "MVA", "PA")
 
 # Attacker names that the game's own parser reads (the scoring family, patrolrl.game.family).
-PASSED_ON: tuple[str, ...] = ("family", "none")
+PASSED_ON: tuple[str, ...] = ("family", "priority", "none")
 
 # What ``--patroller`` names besides a directory: the baselines of patrolrl.patrollers
 # (BASELINES) and the shipped graph network (patrolrl.patrollers.pretrained.PRETRAINED);

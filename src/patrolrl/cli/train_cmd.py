@@ -135,6 +135,13 @@ def train(
     particles: int | None = typer.Option(
         None, "--particles", help="--belief-mode particles: the family members it weighs (64)."
     ),
+    pair_hypotheses: bool | None = typer.Option(
+        None,
+        "--pair-hypotheses/--no-pair-hypotheses",
+        help="--belief-mode particles: also weigh every intruder of fixed priorities (a "
+        "favourite vertex and a fallback, K (K - 1) hypotheses; off by default). Train with "
+        "'priority' among the attackers to meet them.",
+    ),
     idleness_cost: float | None = typer.Option(
         None,
         "--idleness-cost",
@@ -307,6 +314,7 @@ def train(
         "belief": belief,
         "belief_mode": belief_mode,
         "particles": particles,
+        "pair_hypotheses": pair_hypotheses,
         "reward_signal": reward_signal,
         "idleness_cost": idleness_cost,
         "targets": targets,

@@ -32,10 +32,13 @@ from patrolrl.errors import PatrolError
 from patrolrl.game.family import (
     FAMILY,
     PREFIX,
+    PRIORITY,
+    THETA_SIZE,
     member_distribution,
     member_name,
     member_pick,
     parse_member,
+    priority_pick,
 )
 from patrolrl.game.types import categorical_from_uniform, occupied_by
 
@@ -192,9 +195,15 @@ class AttackerSet:
 
     @property
     def draws_members(self) -> bool:
-        """Whether a game may face the family under its prior (``FAMILY``), whose member is
-        drawn at reset."""
-        return FAMILY in self.names
+        """Whether a game may face the family under its prior (``FAMILY``) or an intruder of
+        fixed priorities (``PRIORITY``), whose member is drawn at reset."""
+        return FAMILY in self.names or PRIORITY in self.names
+
+    @property
+    def draws_priorities(self) -> bool:
+        """Whether a game may face an intruder of fixed priorities (``PRIORITY``): its pair
+        follows the family's member in the game's ``theta``."""
+        return PRIORITY in self.names
 
     def index(self, name: str) -> int:
         """The index of model ``name`` (case-insensitive) in this set."""
@@ -228,6 +237,8 @@ def canonical_name(name: str) -> str:
     text = str(name).strip()
     if text.lower() == FAMILY.lower():
         return FAMILY
+    if text.lower() == PRIORITY.lower():
+        return PRIORITY
     if text.lower().startswith(PREFIX):
         return member_name(parse_member(text))
     return text.upper()
@@ -236,6 +247,12 @@ def canonical_name(name: str) -> str:
 def _game_member_pick(view: AttackerView) -> tuple[jax.Array, jax.Array]:
     """The family under its prior: the member drawn for this game (``view.theta``)."""
     return member_pick(view.theta, view)
+
+
+def _game_priority_pick(view: AttackerView) -> tuple[jax.Array, jax.Array]:
+    """An intruder of fixed priorities: the pair drawn for this game (``view.theta``, after
+    the family's member)."""
+    return priority_pick(view.theta[THETA_SIZE:], view)
 
 
 @functools.cache
@@ -254,18 +271,21 @@ def _member(theta: tuple[float, ...]) -> tuple[AttackerFn, DistributionFn]:
 def _entry(key: str) -> tuple[AttackerFn, DistributionFn | None]:
     if key == FAMILY:
         return _game_member_pick, None
+    if key == PRIORITY:
+        return _game_priority_pick, None
     if key.startswith(PREFIX):
         return _member(parse_member(key))
     if key not in _REGISTRY:
-        choices = ", ".join([*_REGISTRY, "family", "score:..."])
+        choices = ", ".join([*_REGISTRY, "family", "priority", "score:..."])
         raise PatrolError(f"unknown attacker {key!r} (choose from {choices})")
     return _REGISTRY[key], _DISTRIBUTIONS.get(key)
 
 
 def attacker_set(names: Sequence[str] | AttackerSet | None = None) -> AttackerSet:
     """The models ``names`` (all the registered ones, in index order, by default): registered
-    names, members of the scoring family (``score:...``) and ``family`` (a member drawn per
-    game from the family's prior)."""
+    names, members of the scoring family (``score:...``), ``family`` (a member drawn per
+    game from the family's prior) and ``priority`` (an intruder of fixed priorities drawn
+    per game, :data:`~patrolrl.game.family.PRIORITY`)."""
     if isinstance(names, AttackerSet):
         return names
     if names is None:

@@ -37,8 +37,11 @@ slot and keeps that slot's end.
   vertex, one *fixed-target* hypothesis per vertex (an intruder after one asset), and
   ``ObsConfig.particles`` members of the scoring family drawn from its prior
   (:func:`draw_particles`), half of them *hesitant* (at each chance they start with
-  probability ``1 - h``). Its block has a length that does not depend on the bank's size
-  (``3K + 2``): the threat map, the expected fraction of each threatened attack's time left,
+  probability ``1 - h``), and with ``ObsConfig.pair_hypotheses`` every intruder of fixed
+  priorities (``game.family.PRIORITY``): one *pair* hypothesis per ordered pair of distinct
+  real vertices (``first``, or ``second`` while ``first`` is occupied), the pairs together
+  weighing as much as the fixed targets. Its block has a length that does not depend on
+  the bank's size (``3K + 2``): the threat map, the expected fraction of each threatened attack's time left,
   the posterior's predicted target if an attack started now, the catch-all's posterior and
   the posterior's normalized entropy. Its attacks under way are held per (hypothesis, vertex)
   over all deadlines (attacks started together on a vertex end together), so it is exact
@@ -106,6 +109,9 @@ def hypothesis_names(params) -> list[str]:
     if params.obs.belief_mode == "particles":
         names += ["catch-all"] + [f"fixed/{v}" for v in range(params.num_vertices)]
         names += [f"particle/{p}" for p in range(params.particles.shape[0])]
+        if params.obs.pair_hypotheses:
+            k = params.num_vertices
+            names += [f"pair/{x}>{y}" for x in range(k) for y in range(k)]
     return names
 
 
@@ -116,9 +122,13 @@ def _log_prior(params) -> jax.Array:
     if params.obs.belief_mode != "particles":
         return jnp.zeros(a, fdt)
     fixed = jnp.where(params.vertex_mask, 0.0, _IMPOSSIBLE).astype(fdt)
-    return jnp.concatenate(
-        [jnp.zeros(a + 1, fdt), fixed, jnp.zeros(params.particles.shape[0], fdt)]
-    )
+    parts = [jnp.zeros(a + 1, fdt), fixed, jnp.zeros(params.particles.shape[0], fdt)]
+    if params.obs.pair_hypotheses:  # x != y, both real; each 1/(n - 1): as much as a fixed one
+        real = params.vertex_mask
+        ok = real[:, None] & real[None, :] & ~jnp.eye(real.shape[-1], dtype=bool)
+        share = -jnp.log(jnp.maximum(jnp.sum(real) - 1, 1).astype(fdt))
+        parts.append(jnp.where(ok, share, _IMPOSSIBLE).reshape(-1).astype(fdt))
+    return jnp.concatenate(parts)
 
 
 def hypothesis_distributions(view: AttackerView, params) -> jax.Array:
@@ -132,7 +142,20 @@ def hypothesis_distributions(view: AttackerView, params) -> jax.Array:
     catch_all = allowed / jnp.maximum(jnp.sum(allowed), 1.0)
     fixed = jnp.diag(allowed)
     members = particle_distributions(params.particles, view)
-    return jnp.concatenate([probs, catch_all[None], fixed, members.astype(fdt)])
+    rows = [probs, catch_all[None], fixed, members.astype(fdt)]
+    if params.obs.pair_hypotheses:
+        rows.append(pair_distributions(allowed))
+    return jnp.concatenate(rows)
+
+
+def pair_distributions(allowed: jax.Array) -> jax.Array:
+    """``(K * K, K)``: the pair hypothesis ``(x, y)`` (row ``x K + y``) attacks ``x`` if it is
+    ``allowed`` (a float mask), else ``y`` if that is, else waits."""
+    k = allowed.shape[-1]
+    eye = jnp.eye(k, dtype=allowed.dtype)
+    first = eye[:, None, :] * allowed[:, None, None]  # (x, y, K)
+    second = eye[None, :, :] * ((1.0 - allowed)[:, None, None] * allowed[None, :, None])
+    return (first + second).reshape(k * k, k)
 
 
 def particle_distributions(particles: jax.Array, view: AttackerView) -> jax.Array:

@@ -21,7 +21,7 @@ import jax.numpy as jnp
 from patrolrl.game.attackers import view_of_state
 from patrolrl.game.belief import belief_block, init_belief
 from patrolrl.game.dynamics import arrive, move_time
-from patrolrl.game.family import PRIOR_DRAWS, prior_theta
+from patrolrl.game.family import PRIOR_DRAWS, prior_theta, priority_pair
 from patrolrl.game.graph_obs import graph_observation
 from patrolrl.game.params import (  # re-exported: the game's parameters
     AttackerSpec,
@@ -136,12 +136,16 @@ def reset_from_draws(draws: ResetDraws, params: EnvParams) -> EnvState:
 
 def _reset_theta(draws: ResetDraws, params: EnvParams) -> jax.Array | None:
     """The game's member of the scoring family, drawn from its prior (SPEC section 3), when
-    the game's models include the family under its prior."""
+    the game's models include the family under its prior, followed by an intruder's pair of
+    fixed priorities (``game.family.PRIORITY``) when they include those."""
     if not params.models.draws_members:
         return None
     fdt = params.dist.dtype
-    u = draws.family if draws.family is not None else jnp.full(PRIOR_DRAWS, 0.5, fdt)
-    return prior_theta(jnp.asarray(u, fdt))
+    u = jnp.asarray(draws.family if draws.family is not None else jnp.full(PRIOR_DRAWS, 0.5), fdt)
+    theta = prior_theta(u)
+    if params.models.draws_priorities:
+        theta = jnp.concatenate([theta, priority_pair(u, jnp.sum(params.vertex_mask))])
+    return theta
 
 
 def reset(key: jax.Array, params: EnvParams) -> tuple[jax.Array, EnvState]:

@@ -15,6 +15,15 @@ occupied=avoid``): :func:`parse_member` reads a name, :func:`member_name` writes
 canonical one. :data:`FAMILY` names the whole family under its default prior
 (:func:`prior_theta`), a member drawn per game at reset. Every function here is jittable and
 reads a member as data, so a batch of games can each face a different one.
+
+Beyond the SPEC, :data:`PRIORITY` names a second kind of attacker drawn per game: an
+intruder with fixed preferences over the assets, whatever the idleness. It attacks its
+favourite vertex ``first``, or while a patroller stands there its fallback ``second``; a
+quarter of them have no fallback and wait instead (a fixed target). With one patroller these
+two vertices are the whole of any fixed priority order (only one vertex is ever occupied), so
+the ``K (K - 1)`` pairs and ``K`` fixed targets are every intruder of that kind; the least
+valuable vertex, or a member of the family that reads only the static arrays, is one of them.
+A game's pair follows its family member in ``theta`` (:func:`priority_pair`).
 """
 
 from __future__ import annotations
@@ -29,11 +38,14 @@ from patrolrl.errors import PatrolError
 from patrolrl.game.types import categorical_from_uniform
 
 FAMILY = "FAMILY"
+PRIORITY = "PRIORITY"
 PREFIX = "score:"
 THETA_SIZE = 7
 WEIGHTS = ("idle", "avg", "value", "pref")
 # Uniform draws a prior member takes (prior_theta).
 PRIOR_DRAWS = 9
+# theta's entries after the member's in a game that may face PRIORITY: first, second (-1: none)
+PRIORITY_SIZE = 2
 
 # The six models as members (SPEC section 3): a member at one of these points plays the
 # same game as the model, draw for draw.
@@ -48,9 +60,11 @@ SIX: dict[str, tuple[float, ...]] = {
 
 
 def is_member_name(name: str) -> bool:
-    """Whether ``name`` names a member (``score:...``) or the family (``family``)."""
+    """Whether ``name`` names a member (``score:...``), the family (``family``) or the
+    intruders of fixed priorities (``priority``), drawn per game like the family's members:
+    ``dr`` draws none of them."""
     text = name.strip().lower()
-    return text.startswith(PREFIX) or text == FAMILY.lower()
+    return text.startswith(PREFIX) or text in (FAMILY.lower(), PRIORITY.lower())
 
 
 def parse_member(text: str) -> tuple[float, ...]:
@@ -189,3 +203,28 @@ def prior_theta(u: jax.Array) -> jax.Array:
     subset = (u[5] < 0.25).astype(u.dtype)
     wait = (u[8] < 0.25).astype(u.dtype)
     return jnp.concatenate([weights, jnp.stack([subset, beta, wait])]).astype(u.dtype)
+
+
+def priority_pair(u: jax.Array, num_real: jax.Array) -> jax.Array:
+    """``(first, second)`` of an intruder of fixed priorities (:data:`PRIORITY`) drawn with
+    three of the member's uniforms ``u``: ``first`` uniform over the ``num_real`` real
+    vertices, ``second`` uniform over the others, or ``-1`` (none: it waits while ``first``
+    is occupied) with probability 1/4."""
+    u = jnp.asarray(u)
+    n = jnp.asarray(num_real, jnp.int32)
+    first = jnp.minimum(jnp.floor(u[0] * n), n - 1).astype(jnp.int32)
+    other = jnp.minimum(jnp.floor(u[1] * (n - 1)), n - 2).astype(jnp.int32)
+    second = jnp.where(other >= first, other + 1, other)
+    second = jnp.where((u[2] < 0.25) | (n < 2), -1, second)
+    return jnp.stack([first, second]).astype(u.dtype)
+
+
+def priority_pick(pair: jax.Array, view: Any) -> tuple[jax.Array, jax.Array]:
+    """The intruder ``pair = (first, second)``'s ``(target, can_pick)``: ``first`` unless it
+    is occupied, then ``second`` (none: it waits)."""
+    first = jnp.asarray(pair[0]).astype(jnp.int32)
+    second = jnp.asarray(pair[1]).astype(jnp.int32)
+    allowed = view.allowed
+    fallback = (second >= 0) & allowed[jnp.maximum(second, 0)]
+    target = jnp.where(allowed[first], first, jnp.maximum(second, 0))
+    return target, allowed[first] | fallback

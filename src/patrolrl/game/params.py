@@ -16,7 +16,7 @@ from patrolrl.choices import split_attackers as split_attackers  # re-exported
 from patrolrl.errors import PatrolError
 from patrolrl.game.attackers import AttackerSet, attacker_set, canonical_name
 from patrolrl.game.belief import draw_particles
-from patrolrl.game.family import FAMILY, is_member_name
+from patrolrl.game.family import FAMILY, PRIORITY, is_member_name
 from patrolrl.game.graph_obs import edge_table
 from patrolrl.game.types import EnvParams, ObsConfig
 from patrolrl.instances import Instance
@@ -152,11 +152,13 @@ def make_params(
     models = game_models(attacker, models)
     known = attacker_set(obs.known) if obs.known is not None else models
     if (obs.belief or obs.targets) and known.draws_members:
-        rest = [n for n in known.names if n != FAMILY]
+        rest = [n for n in known.names if n not in (FAMILY, PRIORITY)]
         if obs.known is not None or not rest:
             raise PatrolError(
                 "the belief weighs models whose rules it knows: the family under its prior "
-                "(family) is none (name its members, score:...)"
+                "(family) and the intruders of fixed priorities (priority) are none (name "
+                "members, score:...; the particles belief weighs every priority pair with "
+                "pair_hypotheses)"
             )
         known = attacker_set(rest)
     return EnvParams(

@@ -40,7 +40,8 @@ class ObsConfig:
       that an attack is under way at each vertex (:mod:`patrolrl.game.belief`). It is
       *model-aware*: it assumes the attacker is one of the known models. With
       ``belief_mode="particles"`` the filter also weighs a catch-all, a fixed target per
-      vertex and ``particles`` members of the scoring family, and the block (length
+      vertex and ``particles`` members of the scoring family (and, with
+      ``pair_hypotheses``, every intruder of fixed priorities), and the block (length
       ``3K + 2``) no longer depends on the number of hypotheses
       (:mod:`patrolrl.game.belief`).
 
@@ -82,6 +83,7 @@ class ObsConfig:
     known: tuple[str, ...] | None = None  # the model-aware blocks' models; None: the game's
     belief_mode: str = "models"  # models (A + K: the posterior) or particles (3K + 2)
     particles: int = 64  # particles mode: members of the scoring family the filter weighs
+    pair_hypotheses: bool = False  # particles mode: also every pair of fixed priorities
     graph_degree: int = 0  # graph layout: 0, the K x K weights; D, each vertex's edges in D slots
     teammates: bool = False  # graph layout: a team's per-vertex features (graph_obs)
 
@@ -117,6 +119,12 @@ class ObsConfig:
             from patrolrl.errors import PatrolError
 
             raise PatrolError(f"particles: must be >= 0, got {self.particles}")
+        if self.pair_hypotheses and self.belief_mode != "particles":
+            from patrolrl.errors import PatrolError
+
+            raise PatrolError(
+                "pair_hypotheses: hypotheses of the particles belief (belief_mode='particles')"
+            )
         if self.oracle_model not in ORACLE_MODES:
             from patrolrl.errors import PatrolError
 

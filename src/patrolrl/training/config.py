@@ -94,6 +94,7 @@ class TrainConfig:
     # bank that does not assume them, game.belief; 3K + 2), with this many family members
     belief_mode: str = "models"
     particles: int = 64
+    pair_hypotheses: bool = False  # particles: also weigh every intruder of fixed priorities
     targets: bool = False  # graph layout (--policy gnn): each model's odds of attacking now
     oracle_model: str = "none"  # an ablation's upper bound: the actor sees the model
     instances: str = ""  # a set of instances to train across (instances.sets); "" = one
@@ -238,6 +239,11 @@ class TrainConfig:
             raise PatrolError("config: reward_signal 'expected' needs the belief block (--belief)")
         if self.particles < 0:
             raise PatrolError(f"config: particles must be >= 0, got {self.particles}")
+        if self.pair_hypotheses and not (self.belief and self.belief_mode == "particles"):
+            raise PatrolError(
+                "config: pair_hypotheses weighs pairs in the particles belief "
+                "(--belief-mode particles)"
+            )
         if self.distill_when == "belief" and self.teachers and not self.belief:
             raise PatrolError("config: distill_when 'belief' needs the belief block (--belief)")
         check_choice(self.lr_schedule, SCHEDULES, "config: lr_schedule")
@@ -264,9 +270,9 @@ class TrainConfig:
     def known_models(self) -> list[str]:
         """The models the belief weighs: the game's, but the family under its prior (whose
         member no filter knows)."""
-        from patrolrl.game.family import FAMILY
+        from patrolrl.game.family import FAMILY, PRIORITY
 
-        return [n for n in self.model_names if n != FAMILY]
+        return [n for n in self.model_names if n not in (FAMILY, PRIORITY)]
 
     def with_models(self) -> TrainConfig:
         """This config with its models named (``models=()`` becomes the registered ones), as

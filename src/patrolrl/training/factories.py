@@ -42,6 +42,7 @@ def obs_config(config: TrainConfig) -> ObsConfig:
         belief=config.belief,
         belief_mode=config.belief_mode,
         particles=config.particles,
+        pair_hypotheses=config.pair_hypotheses,
         oracle_model=config.oracle_model,
         layout="graph" if config.policy == "gnn" else "flat",
         targets=config.targets,

@@ -77,7 +77,14 @@ def network_settings(policy: str) -> tuple[str, ...]:
     """The settings that shape a ``policy`` network and what it observes: a run that starts
     from another's policy (``--init``) must share them."""
     shape: tuple[str, ...] = ("policy", "last_capture", "mean_idleness", "belief", "targets")
-    shape += ("belief_mode", "particles", "oracle_model", "normalize_obs", "obs_clip")
+    shape += (
+        "belief_mode",
+        "particles",
+        "pair_hypotheses",
+        "oracle_model",
+        "normalize_obs",
+        "obs_clip",
+    )
     if policy == "gnn":
         return shape + ("gnn_width", "gnn_layers", "gnn_ego", "graph_norm")
     shape += ("hidden", "activation", "include_time")
