@@ -1,9 +1,11 @@
 """What the belief block costs the JAX game: env steps per second of N games of a 10-vertex
 instance under DR over the six, played by MI-P (its move made to read the observation) with
 auto-reset, with no belief, today's belief over the known models, and the particle belief at
-several bank sizes, all in one run so that the ratios compare like with like.
+several bank sizes, with and without the pair hypotheses (every intruder of fixed
+priorities), all in one run so that the ratios compare like with like.
 
-    python benchmarks/belief_cost.py [--envs 1024] [--steps 300] [--particles 16 64] [--json]
+    python benchmarks/belief_cost.py [--envs 1024] [--steps 300] [--particles 16 64]
+        [--pairs 32] [--json]
 """
 
 from __future__ import annotations
@@ -52,6 +54,9 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=300, help="transitions per game per repeat")
     ap.add_argument("--vertices", type=int, default=10)
     ap.add_argument("--particles", type=int, nargs="+", default=[16, 64])
+    ap.add_argument(
+        "--pairs", type=int, nargs="*", default=[32], help="bank sizes also timed with pairs"
+    )
     ap.add_argument("--repeats", type=int, default=3, help="timed runs after compilation")
     ap.add_argument("--json", action="store_true", help="print JSON only")
     args = ap.parse_args()
@@ -59,6 +64,10 @@ def main() -> None:
     settings = {"no belief": ObsConfig(), "models": ObsConfig(belief=True)}
     for n in args.particles:
         settings[f"particles={n}"] = ObsConfig(belief=True, belief_mode="particles", particles=n)
+    for n in args.pairs:
+        settings[f"particles={n}+pairs"] = ObsConfig(
+            belief=True, belief_mode="particles", particles=n, pair_hypotheses=True
+        )
     rates = {
         name: rate(obs, args.vertices, args.envs, args.steps, args.repeats)
         for name, obs in settings.items()

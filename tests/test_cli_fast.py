@@ -13,7 +13,7 @@ import textwrap
 
 import pytest
 
-from patrolrl.cli.common import ATTACKER_MODELS, PATROLLER_NAMES
+from patrolrl.cli.common import ATTACKER_MODELS, PATROLLER_NAMES, ZOO_RULES
 from patrolrl.cli.main import COMMANDS, load_command, main
 from patrolrl.training.logger import Stage, TextProgress
 
@@ -93,6 +93,9 @@ def test_the_light_lists_are_the_real_ones():
     from patrolrl.patrollers import DISPLAY_NAMES, get_patroller
 
     assert tuple(attacker_names()[: len(ATTACKER_MODELS)]) == ATTACKER_MODELS
+    from patrolrl.adversaries.zoo import ZOO
+
+    assert ZOO_RULES == tuple(n for n, (_, fn) in ZOO.items() if fn is not None)
     assert set(PATROLLER_NAMES) == {*DISPLAY_NAMES, "pretrained"}
     for name in PATROLLER_NAMES:
         assert get_patroller(name).name

@@ -16,8 +16,14 @@ from patrolrl.game import (
     make_params,
 )
 from patrolrl.game.attackers import attacker_names
-from patrolrl.game.family import FAMILY, parse_member
-from patrolrl.game.reference import ref_extra_blocks, ref_prior, ref_reset, ref_step
+from patrolrl.game.family import FAMILY, PRIORITY, parse_member
+from patrolrl.game.reference import (
+    ref_extra_blocks,
+    ref_prior,
+    ref_priority,
+    ref_reset,
+    ref_step,
+)
 from patrolrl.instances import generate_instance, load_instance
 
 # The draws as the engine makes them, one compiled call each (not one dispatch per operation)
@@ -60,7 +66,11 @@ def _compare(inst, attacker, seed, steps, horizon=1000, x64=True):
                 assert models[int(state.attacker)] == ref.attacker
                 if ref.attacker == FAMILY:  # a member drawn from the prior, on the same draws
                     ref.attacker = ref_prior([float(u) for u in rd.family])
-                    np.testing.assert_allclose(np.asarray(state.theta), ref.attacker, rtol=rtol)
+                    np.testing.assert_allclose(np.asarray(state.theta[:7]), ref.attacker, rtol=rtol)
+                elif ref.attacker == PRIORITY:  # an intruder's pair, on the same draws
+                    ref.attacker = ref_priority([float(u) for u in rd.family], k)
+                    pair = (ref.attacker.first, ref.attacker.second)
+                    assert tuple(int(x) for x in state.theta[7:]) == pair
             # A random policy that stays a quarter of the time.
             action = ref.pos if rng.random() < 0.25 else int(rng.integers(k))
             key, sub = split(key)
@@ -116,6 +126,8 @@ def test_jax_matches_reference_on_generated_instances(attacker):
         "score:idle=1.5,value=-1,beta=3",
         "score:avg=0.7,pref=2,subset=yes,occupied=wait",
         "score:pref=-1,beta=0.5,occupied=wait",
+        "priority",
+        "dr+priority",
     ],
 )
 def test_the_scoring_family_matches_the_reference(attacker):

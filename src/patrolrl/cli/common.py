@@ -40,6 +40,19 @@ ATTACKER_MODELS: tuple[str, ...] = ("MIA", "AIA", "MISA", "SIA", "MVA", "PA")
 # Attacker names that the game's own parser reads (the scoring family, patrolrl.game.family).
 PASSED_ON: tuple[str, ...] = ("family", "priority", "none")
 
+# The hand-written attackers of the unseen suite (patrolrl.adversaries.zoo registers them on
+# demand), for checking names without importing JAX; tests/test_cli_fast.py keeps them the same.
+ZOO_RULES: tuple[str, ...] = (
+    "Z-SECOND",
+    "Z-UNREACH",
+    "Z-FAR",
+    "Z-HESITANT",
+    "Z-MIND",
+    "Z-NOISY",
+    "Z-LEAST",
+    "Z-PATIENT",
+)
+
 # What ``--patroller`` names besides a directory: the baselines of patrolrl.patrollers
 # (BASELINES) and the shipped graph network (patrolrl.patrollers.pretrained.PRETRAINED);
 # tests/test_cli_fast.py keeps them the same.
@@ -113,6 +126,8 @@ def check_attackers(text: str, option: str = "--attacker", groups: tuple[str, ..
         raise PatrolError(f"{option}: give a model name" + (f" or {groups[0]}" if groups else ""))
     for n in names:
         if n.lower() in groups or n.lower() in PASSED_ON or ":" in n or "=" in n:
+            continue
+        if n.upper() in ZOO_RULES:
             continue
         if n.upper() not in ATTACKER_MODELS:
             choices = ", ".join(ATTACKER_MODELS + groups)

@@ -14,10 +14,12 @@ from patrolrl.cli.common import (
     DEADLINES_HELP,
     INSTANCE_HELP,
     INSTANCE_SEED_HELP,
+    PASSED_ON,
     PATROLLER_HELP,
     PATROLLERS_HELP,
     PROGRESS_EVERY_HELP,
     VERTICES_HELP,
+    ZOO_RULES,
     check_attackers,
     check_instance_args,
     check_patroller,
@@ -42,16 +44,23 @@ EPISODES_HELP = (
 
 def parse_attackers(text: str, registered: list[str] | None = None) -> list[str]:
     """``all`` (the six, or every model of ``registered``) or a comma-separated list of
-    model names and members of the scoring family (``score:...``, ``family``)."""
+    model names, members of the scoring family (``score:...``, ``family``), ``priority``,
+    ``zoo`` (the unseen suite, :mod:`patrolrl.adversaries.zoo`) and the suite's attackers
+    by name (which registers them)."""
     if text.strip().lower() == "all":
         return list(registered or ATTACKER_MODELS)
     if registered is None:
-        check_attackers(text, "--attacker", groups=("all",))
+        check_attackers(text, "--attacker", groups=("all", "zoo"))
     names = split_attackers(text)
+    if any(n.lower() == "zoo" or n.upper() in ZOO_RULES for n in names):
+        from patrolrl.adversaries.zoo import zoo
+
+        suite = zoo()
+        names = [m for n in names for m in (suite if n.lower() == "zoo" else [n])]
     for n in names:
-        if registered is not None and ":" not in n and n.lower() != "family":
-            if n.upper() not in registered:
-                choices = ", ".join([*registered, "all", "family", "score:..."])
+        if registered is not None and ":" not in n and n.lower() not in PASSED_ON:
+            if n.upper() not in registered and n.upper() not in ZOO_RULES:
+                choices = ", ".join([*registered, "all", "family", "priority", "zoo", "score:..."])
                 raise PatrolError(
                     f"--attacker: unknown model {n.upper()!r} (choose from {choices})"
                 )
@@ -81,8 +90,10 @@ def evaluate(
         "--attacker",
         help=f"{', '.join(ATTACKER_MODELS)}, a member of the scoring family "
         "(score:idle=W,avg=W,value=W,pref=W,subset=yes|no,beta=B|inf,occupied=avoid|wait), "
-        "family (a member drawn per game), a model of --attackers-file, a comma list, all, "
-        "zoo (the suite of attackers no patroller trains against), or none (no attacker: "
+        "family (a member drawn per game), priority (an intruder with a favourite vertex "
+        "and a fallback, drawn per game), a model of --attackers-file, a comma list, all, "
+        "zoo (the suite of attackers no patroller trains against; or one of it by name, "
+        "e.g. Z-LEAST), or none (no attacker: "
         "the idleness metrics alone, over --horizon transitions).",
     ),
     attackers_file: list[Path] = typer.Option(
@@ -134,11 +145,7 @@ def evaluate(
         if not time_budget >= 0:
             raise PatrolError(f"--time-budget: must be >= 0 seconds, got {time_budget:g}")
     check_positive(horizon, "--horizon")
-    if attacker.strip().lower() == "zoo":  # the suite of unseen attackers
-        from patrolrl.adversaries.zoo import zoo
-
-        names = zoo()
-    elif attackers_file:
+    if attackers_file:
         from patrolrl.game.attackers import attacker_names, load_attacker_file
 
         for path in attackers_file:

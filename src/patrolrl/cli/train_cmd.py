@@ -49,7 +49,11 @@ def train(
         None, "--attacker", help=f"{', '.join(ATTACKER_MODELS)}, or dr (all six)."
     ),
     attackers: str | None = typer.Option(
-        None, "--attackers", help="Domain randomization over a subset, e.g. MIA,PA."
+        None,
+        "--attackers",
+        help="Domain randomization over a list, e.g. MIA,PA: models, members of the scoring "
+        "family (score:...), family (a member drawn per game) and priority (an intruder with "
+        "a favourite vertex and a fallback, drawn per game).",
     ),
     weights: str | None = typer.Option(
         None, "--weights", help="Weights of the models, e.g. 2,1 (same order)."

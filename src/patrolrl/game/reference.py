@@ -26,7 +26,7 @@ class RefState:
     avg: list[float]
     n: int
     deadline: float
-    attacker: str | tuple[float, ...]  # a model's name, or a member of the scoring family
+    attacker: str | tuple[float, ...] | RefPriority  # a name, a family member, an intruder
     history: list[int]
     target: int = -1
     end: float | None = None
@@ -96,6 +96,25 @@ def ref_prior(u: list[float]) -> tuple[float, ...]:
     return (*weights, float(u[5] < 0.25), beta, float(u[8] < 0.25))
 
 
+@dataclass(frozen=True)
+class RefPriority:
+    """An intruder of fixed priorities: ``first``, or ``second`` while ``first`` is occupied
+    (``-1``: none, it waits)."""
+
+    first: int
+    second: int
+
+
+def ref_priority(u: list[float], k: int) -> RefPriority:
+    """The intruder of fixed priorities on the member's uniforms: ``u[0]`` picks ``first``
+    among the ``k`` vertices, ``u[1]`` ``second`` among the others, and with ``u[2] < 1/4``
+    there is no ``second``."""
+    first = uniform_index(u[0], k)
+    other = uniform_index(u[1], k - 1) if k > 1 else 0
+    second = other + 1 if other >= first else other
+    return RefPriority(first, -1 if u[2] < 0.25 or k < 2 else second)
+
+
 def ref_member_pick(
     theta: tuple[float, ...],
     s: RefState,
@@ -148,6 +167,11 @@ def ref_pick(
     occupied = {s.pos} if occupied is None else occupied
     if isinstance(s.attacker, tuple):
         return ref_member_pick(s.attacker, s, inst, idle, u_target, occupied)
+    if isinstance(s.attacker, RefPriority):
+        for v in (s.attacker.first, s.attacker.second):
+            if v >= 0 and v not in occupied:
+                return v
+        return None
     k = inst.num_vertices
     others = [i for i in range(k) if i not in occupied]
     if s.attacker == "MIA":
