@@ -43,8 +43,8 @@ slot and keeps that slot's end.
   weighing as much as the fixed targets. Its block has a length that does not depend on
   the bank's size (``3K + 2``): the threat map, the expected fraction of each threatened
   attack's time left, the posterior's predicted target if an attack started now, the
-  catch-all's posterior and the posterior's normalized entropy. Its attacks under way are held per (hypothesis, vertex)
-  over all deadlines (attacks started together on a vertex end together), so it is exact
+  catch-all's posterior and the posterior's normalized entropy. Its attacks under way are
+  held per (hypothesis, vertex) over all deadlines (attacks started together on a vertex end together), so it is exact
   while at most ``PARTICLE_SLOTS`` attacks from one hypothesis on one vertex, started at
   different times, are under way at once (a ring: a further one merges into the oldest). An
   attacker no hypothesis fits degrades into the catch-all (whose threat is spread over the
