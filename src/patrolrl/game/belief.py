@@ -40,15 +40,14 @@ slot and keeps that slot's end.
   probability ``1 - h``), and with ``ObsConfig.pair_hypotheses`` every intruder of fixed
   priorities (``game.family.PRIORITY``): one *pair* hypothesis per ordered pair of distinct
   real vertices (``first``, or ``second`` while ``first`` is occupied), the pairs together
-  weighing as much as the fixed targets. Its block has a length that does not depend on
-  the bank's size (``3K + 2``): the threat map, the expected fraction of each threatened
-  attack's time left, the posterior's predicted target if an attack started now, the
-  catch-all's posterior and the posterior's normalized entropy. Its attacks under way are
-  held per (hypothesis, vertex) over all deadlines (attacks started together on a vertex end together), so it is exact
-  while at most ``PARTICLE_SLOTS`` attacks from one hypothesis on one vertex, started at
-  different times, are under way at once (a ring: a further one merges into the oldest). An
-  attacker no hypothesis fits degrades into the catch-all (whose threat is spread over the
-  idle vertices) instead of into noise.
+  weighing as much as the fixed targets. Its block has a length that does not depend on the bank's
+  size (``3K + 2``): the threat map, the expected fraction of each threatened attack's time left,
+  the posterior's predicted target if an attack started now, the catch-all's posterior and the
+  posterior's normalized entropy. Its attacks under way are held per (hypothesis, vertex) over all
+  deadlines (attacks started together on a vertex end together), so it is exact while at most
+  ``PARTICLE_SLOTS`` attacks from one hypothesis on one vertex, started at different times, are
+  under way at once (a ring: a further one merges into the oldest). An attacker no hypothesis fits
+  degrades into the catch-all (whose threat is spread over the idle vertices) instead of into noise.
 """
 
 from __future__ import annotations
