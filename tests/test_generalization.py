@@ -76,6 +76,7 @@ def test_generalization_bad_input_is_one_line(tmp_path, capsys):
         (["--rows", "none", "--attackers", "MIA,NOPE"], "unknown attacker"),
         (["--rows", "none", "--leave-one-out", "Z-SECOND"], "one of the six"),
         (["--rows", "none", "--attackers", "MIA", "--leave-one-out", "AIA"], "of the columns"),
+        (["--rows", "none", "--leave-one-out", "MIA", "--leave-one-out-rows", "X"], "unknown row"),
     ):
         code = main(["reproduce", "generalization", "--out", str(tmp_path / "o"), *argv])
         err = capsys.readouterr().err
@@ -88,3 +89,17 @@ def test_table_csv_quotes_a_family_member_s_name():
     text = table_csv({"DR-PPO": [1.0, 2.5]}, columns=["MIA", "score:idle=2,value=-1,beta=3"])
     (row,) = list(csv.DictReader(text.splitlines()))
     assert row == {"patroller": "DR-PPO", "MIA": "1.0000", "score:idle=2,value=-1,beta=3": "2.5000"}
+
+
+def test_leave_one_out_of_a_row_that_names_its_attackers():
+    from patrolrl.experiments.generalization import leave_one_out_config
+    from patrolrl.training.config import TrainConfig
+
+    base = TrainConfig()
+    dr = leave_one_out_config(base, "MVA", 1000)
+    assert dr.models == ("MIA", "AIA", "MISA", "SIA", "PA") and dr.attacker == "dr"
+    pairs = leave_one_out_config(base, "MVA", 1000, "DR-priority-pairs")
+    assert pairs.attacker == "MIA,AIA,MISA,SIA,PA,priority" and pairs.pair_hypotheses
+    # the intruders drawn per game stay in its games, and its belief knows the other five
+    assert pairs.model_names == ["MIA", "AIA", "MISA", "SIA", "PA", "PRIORITY"]
+    assert pairs.known_models == ["MIA", "AIA", "MISA", "SIA", "PA"]

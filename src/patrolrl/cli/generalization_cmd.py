@@ -25,7 +25,7 @@ from patrolrl.cli.common import (
     watch,
 )
 
-ROW_NAMES = "paper-DR, DR-PPO, DR-particles, DR-family-particles, GRU-family"
+ROW_NAMES = "paper-DR, DR-PPO, DR-particles, DR-family-particles, DR-priority-pairs, GRU-family"
 
 
 def generalization(
@@ -53,6 +53,11 @@ def generalization(
         "--leave-one-out",
         help="Models of the six to hold out ('all' for the six): for each, DR-PPO's settings "
         "trained without it (--dr-steps), played against it and normalized by its specialist.",
+    ),
+    leave_one_out_rows: str = typer.Option(
+        "DR-PPO",
+        "--leave-one-out-rows",
+        help=f"The DR variants whose settings --leave-one-out trains, a comma list of {ROW_NAMES}.",
     ),
     steps: int | None = SPECIALIST_STEPS_OPTION,
     episodes: int | None = EPISODES_OPTION,
@@ -97,6 +102,7 @@ def generalization(
                 dr_steps=dr_steps,
                 episodes=episodes,
                 leave_one_out=held_out,
+                leave_one_out_rows=[r.strip() for r in leave_one_out_rows.split(",") if r.strip()],
                 show_progress=progress,
                 command=command_line(),
             )

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from patrolrl.adversaries.zoo import zoo
+from patrolrl.choices import split_attackers
 from patrolrl.errors import PatrolError
 from patrolrl.experiments.stages import (
     Stages,
@@ -30,7 +31,7 @@ from patrolrl.experiments.stages import (
 )
 from patrolrl.experiments.tables import MODELS, table_csv, table_md
 from patrolrl.fileio import atomic_write_csv, atomic_write_text
-from patrolrl.game.attackers import attacker_set
+from patrolrl.game.attackers import attacker_set, canonical_name
 from patrolrl.instances import generate_instance
 from patrolrl.training.config import DR_DEFAULTS, TrainConfig
 
@@ -40,6 +41,15 @@ ROWS: dict[str, dict[str, Any]] = {
     "DR-PPO": {"attacker": "dr", **DR_DEFAULTS},  # the belief over the six's rules
     "DR-particles": {"attacker": "dr", **DR_DEFAULTS, "belief_mode": "particles"},
     "DR-family-particles": {"attacker": "dr+family", **DR_DEFAULTS, "belief_mode": "particles"},
+    # the six and the intruders of fixed priorities, seven shares, with a belief that weighs
+    # every such intruder (game.family.PRIORITY)
+    "DR-priority-pairs": {
+        "attacker": "MIA,AIA,MISA,SIA,MVA,PA,priority",
+        **DR_DEFAULTS,
+        "belief_mode": "particles",
+        "particles": 32,
+        "pair_hypotheses": True,
+    },
     "GRU-family": {  # a black box that assumes no rule: a recurrent core, no belief
         "attacker": "dr+family",
         **{**DR_DEFAULTS, "belief": False},
@@ -75,11 +85,24 @@ def over_ceiling(values: Sequence[float], ceiling: Sequence[float]) -> list[floa
     return (np.asarray(values) / best).tolist()
 
 
-def leave_one_out_config(base: TrainConfig, held_out: str, steps: int) -> TrainConfig:
-    """The recommended DR patroller trained without ``held_out``: not in its DR games and not
-    in its belief (whose hypotheses are the other five)."""
+def leave_one_out_config(
+    base: TrainConfig, held_out: str, steps: int, row: str = "DR-PPO"
+) -> TrainConfig:
+    """The DR variant ``row`` (:data:`ROWS`; by default the recommended DR patroller) trained
+    without ``held_out``: not in its DR games and not in its belief (whose known models are
+    the other five). What the row draws per game (``family``, ``priority``) it keeps."""
+    settings = dict(ROWS[row])
+    attacker = settings["attacker"]
+    if "+" not in attacker and attacker.lower() not in ("dr", "all"):  # a list: drop it
+        kept = [n for n in split_attackers(attacker) if canonical_name(n) != held_out]
+        settings["attacker"] = ",".join(kept)
     rest = tuple(m for m in MODELS if m != held_out)
-    return base.replace(**ROWS["DR-PPO"], models=rest, total_steps=steps)
+    return base.replace(**settings, models=rest, total_steps=steps)
+
+
+def _loo_dir(row: str) -> str:
+    """The folder of ``row``'s leave-one-out runs and cells (DR-PPO's as it always was)."""
+    return "leave-one-out" if row == "DR-PPO" else f"leave-one-out-{row}"
 
 
 def _summary(row: Sequence[float], columns: Sequence[str]) -> dict[str, float]:
@@ -108,6 +131,7 @@ def reproduce_generalization(
     dr_steps: int | None = None,
     episodes: int | None = None,
     leave_one_out: Sequence[str] = (),
+    leave_one_out_rows: Sequence[str] = ("DR-PPO",),
     show_progress: bool = True,
     command: str | None = None,
 ) -> dict[str, Any]:
@@ -115,10 +139,11 @@ def reproduce_generalization(
     six and the unseen suite), and write
     ``generalization.csv`` (mean returns), ``generalization_normalized.csv`` and
     ``generalization.md``; returns the ``run.json`` record. For each of the six in
-    ``leave_one_out``, also train :func:`leave_one_out_config` (``dr_steps``), play it
-    against the model it never saw, and write ``leave_one_out.csv``."""
+    ``leave_one_out`` and each of ``leave_one_out_rows``, also train
+    :func:`leave_one_out_config` (``dr_steps``), play it against the model it never saw, and
+    write ``leave_one_out.csv`` (DR-PPO's; ``leave_one_out-ROW.csv`` for another row)."""
     out = Path(out)
-    unknown = [r for r in rows if r not in ROWS]
+    unknown = [r for r in (*rows, *leave_one_out_rows) if r not in ROWS]
     if unknown:
         raise PatrolError(f"rows: unknown row {unknown[0]!r} (choose from {', '.join(ROWS)})")
     budget = make_budget(quick, steps, dr_steps, episodes)
@@ -152,10 +177,11 @@ def reproduce_generalization(
         with runner.stage("train_specialists"):
             train_single(cfg, inst, run_dir, show_progress, runner.command)
         specialists[col] = run_dir
-    without = {m: out / "leave-one-out" / f"without-{m}" for m in held_out}
-    for m, run_dir in without.items():
+    loo_rows = list(leave_one_out_rows) if held_out else []
+    without = {(r, m): out / _loo_dir(r) / f"without-{m}" for r in loo_rows for m in held_out}
+    for (r, m), run_dir in without.items():
         with runner.stage("train_leave_one_out"):
-            cfg = leave_one_out_config(base, m, budget["dr_steps"])
+            cfg = leave_one_out_config(base, m, budget["dr_steps"], r)
             train_single(cfg, inst, run_dir, show_progress, runner.command)
 
     means: dict[str, list[float]] = {}
@@ -177,8 +203,8 @@ def reproduce_generalization(
             ceiling.append(cell["mean_return"])
             ceiling_err.append(cell["stderr"])
         loo = {
-            m: cells(out / "cells" / "leave-one-out" / f"{m}.json", run_dir, [m])[0]
-            for m, run_dir in without.items()
+            key: cells(out / "cells" / _loo_dir(key[0]) / f"{key[1]}.json", run_dir, [key[1]])[0]
+            for key, run_dir in without.items()
         }
     means["specialist"], errs["specialist"] = ceiling, ceiling_err
     normalized = {n: over_ceiling(v, ceiling) for n, v in means.items()}
@@ -186,23 +212,28 @@ def reproduce_generalization(
     atomic_write_text(out / "generalization_normalized.csv", table_csv(normalized, columns=columns))
     summary = {n: _summary(v, columns) for n, v in normalized.items() if n != "specialist"}
     md_loo: list[str] = []
-    if held_out:
-        loo_rows = _leave_one_out_rows(loo, dict(zip(columns, ceiling, strict=True)))
-        summary["leave-one-out"] = {r["held_out"]: r["normalized"] for r in loo_rows}
-        atomic_write_csv(out / "leave_one_out.csv", loo_rows)
-        md_loo = [
+    for row in loo_rows:
+        table = _leave_one_out_rows(
+            {m: c for (r, m), c in loo.items() if r == row},
+            dict(zip(columns, ceiling, strict=True)),
+        )
+        key = "leave-one-out" if row == "DR-PPO" else f"leave-one-out/{row}"
+        summary[key] = {t["held_out"]: t["normalized"] for t in table}
+        suffix = "" if row == "DR-PPO" else f"-{row}"
+        atomic_write_csv(out / f"leave_one_out{suffix}.csv", table)
+        md_loo += [
             "",
-            "## Leave one out",
+            "## Leave one out" + ("" if row == "DR-PPO" else f": {row}"),
             "",
-            "DR-PPO's settings trained without one of the six (neither in its games nor in its "
+            f"{row}'s settings trained without one of the six (neither in its games nor in its "
             f"belief), {budget['dr_steps']:,} steps each, played against that model:",
             "",
             "| held out | return | specialist | normalized |",
             "|---|---|---|---|",
             *(
-                f"| {r['held_out']} | {r['mean_return']:.1f} ± {r['stderr']:.1f} | "
-                f"{r['specialist']:.1f} | {r['normalized']:.2f} |"
-                for r in loo_rows
+                f"| {t['held_out']} | {t['mean_return']:.1f} ± {t['stderr']:.1f} | "
+                f"{t['specialist']:.1f} | {t['normalized']:.2f} |"
+                for t in table
             ),
         ]
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=1) + "\n")
@@ -236,6 +267,7 @@ def reproduce_generalization(
         rows=list(patrollers),
         columns=columns,
         leave_one_out=held_out,
+        leave_one_out_rows=loo_rows,
         config=base.to_dict(),
     )
 
