@@ -32,6 +32,8 @@ def _line3():
         attack_times=(50, 50, 50),
         preference=(0.2, 0.3, 0.5),
     )
+
+
 PAIRS = ObsConfig(belief=True, belief_mode="particles", particles=4, pair_hypotheses=True)
 
 
