@@ -39,6 +39,10 @@ def test_generalization_quick_writes_normalized_cells_and_resumes(tmp_path, caps
                 continue
             ratio = float(means[row][col]) / spec  # of the rounded means in the CSV
             assert float(normalized[row][col]) == pytest.approx(ratio, rel=1e-3, abs=1e-3)
+    first = _table(out / "first_catch.csv")  # the first attack's catch rate, from the cells
+    assert set(first) == set(means)
+    cell = json.loads((out / "cells" / "MI-P.json").read_text())["cells"][1]
+    assert float(first["MI-P"]["Z-SECOND"]) == pytest.approx(cell["first_catch_rate"], abs=1e-4)
     summary = json.loads((out / "summary.json").read_text())
     kept = [c for c in ("MIA", "Z-SECOND") if float(means["specialist"][c]) >= MIN_CEILING]
     assert summary["MI-P"]["columns"] == len(kept)

@@ -186,6 +186,7 @@ def reproduce_generalization(
 
     means: dict[str, list[float]] = {}
     errs: dict[str, list[float]] = {}
+    first: dict[str, list[float]] = {}  # the chance to catch a game's first attack
 
     def cells(path: Path, run_dir: Path | None, attackers: Sequence[str]) -> list[dict]:
         return cached_cells(
@@ -197,11 +198,14 @@ def reproduce_generalization(
             row = cells(out / "cells" / f"{name}.json", run_dir, columns)
             means[name] = [c["mean_return"] for c in row]
             errs[name] = [c["stderr"] for c in row]
+            first[name] = [c.get("first_catch_rate", float("nan")) for c in row]
         ceiling, ceiling_err = [], []
+        first["specialist"] = []
         for i, (col, run_dir) in enumerate(specialists.items()):
             (cell,) = cells(out / "cells" / "specialists" / f"{i:02d}.json", run_dir, [col])
             ceiling.append(cell["mean_return"])
             ceiling_err.append(cell["stderr"])
+            first["specialist"].append(cell.get("first_catch_rate", float("nan")))
         loo = {
             key: cells(out / "cells" / _loo_dir(key[0]) / f"{key[1]}.json", run_dir, [key[1]])[0]
             for key, run_dir in without.items()
@@ -210,6 +214,7 @@ def reproduce_generalization(
     normalized = {n: over_ceiling(v, ceiling) for n, v in means.items()}
     atomic_write_text(out / "generalization.csv", table_csv(means, columns=columns))
     atomic_write_text(out / "generalization_normalized.csv", table_csv(normalized, columns=columns))
+    atomic_write_text(out / "first_catch.csv", table_csv(first, columns=columns))
     summary = {n: _summary(v, columns) for n, v in normalized.items() if n != "specialist"}
     md_loo: list[str] = []
     for row in loo_rows:
@@ -248,6 +253,14 @@ def reproduce_generalization(
         "reference; such columns are left out of the summary.)",
         "",
         table_md(normalized, digits=2, columns=columns),
+        "",
+        "## The first attack",
+        "",
+        "The chance to catch a game's first attack, before any capture has told the patroller "
+        "anything: a patrol that does not know the attacker's rule bounds it, and a return "
+        "is at most this chance times what follows.",
+        "",
+        table_md(first, digits=2, columns=columns),
         "",
         "## Summary (normalized)",
         "",
