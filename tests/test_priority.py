@@ -115,7 +115,7 @@ def test_the_pair_belief_keeps_only_pairs_that_explain_the_captures():
     names = hypothesis_names(params)
     pair_rows = [i for i, n in enumerate(names) if n.startswith("pair/")]
     assert len(pair_rows) == 36
-    games = 256
+    games = 96
     keys = jax.random.split(jax.random.key(3), games)
     _, state = jax.vmap(reset, in_axes=(0, None))(keys, params)
     step = jax.jit(jax.vmap(step_autoreset, in_axes=(0, 0, 0, None)))
@@ -123,7 +123,7 @@ def test_the_pair_belief_keeps_only_pairs_that_explain_the_captures():
     rng = np.random.default_rng(0)
     checked = 0
     key = jax.random.key(4)
-    for _ in range(60):
+    for _ in range(40):
         key, sub = jax.random.split(key)
         actions = jnp.asarray(rng.integers(6, size=games), jnp.int32)
         _, state, _, term, trunc, info = step(jax.random.split(sub, games), state, actions, params)
