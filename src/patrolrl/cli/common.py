@@ -180,7 +180,7 @@ def resolve_game(
     A learned patroller plays on its training instance unless told otherwise, and must fit
     the instance's observation length.
     """
-    from patrolrl.patrollers import bind, get_patroller
+    from patrolrl.patrollers import bind, get_patroller, size_mismatch, team_mismatch
     from patrolrl.training.factories import game_params
 
     check_patroller(patroller)
@@ -191,12 +191,8 @@ def resolve_game(
     team = int(given if given is not None else (trained or 1))
     if team < 1:
         raise PatrolError(f"--patrollers: a team of at least 1, got {team}")
-    if trained is not None and (trained > 1) != (team > 1):
-        raise PatrolError(
-            f"--patrollers: {patroller} was trained "
-            + (f"in a team of {trained}: play it with 2 or more" if trained > 1 else "alone")
-            + (f", not {team}" if trained > 1 else f"; teams of {team} play mip, hcr or cyclic")
-        )
+    if (why := team_mismatch(spec, team)) is not None:
+        raise PatrolError(f"--patrollers: {patroller} {why}")
     game_options = {**game_options, "patrollers": team}
     if spec.instance is not None and instance is None and vertices is None:
         inst = spec.instance
@@ -204,12 +200,8 @@ def resolve_game(
         inst = resolve_instance(instance, vertices, instance_seed, deadlines=deadlines)
     params = game_params(inst, obs=spec.obs, attacker=attacker, **game_options)
     spec = bind(spec, params)
-    if spec.observation_size is not None and params.observation_size != spec.observation_size:
-        raise PatrolError(
-            f"--patroller: {patroller} was trained on observations of length "
-            f"{spec.observation_size}; this {inst.num_vertices}-vertex instance gives "
-            f"{params.observation_size}"
-        )
+    if (why := size_mismatch(spec, params)) is not None:
+        raise PatrolError(f"--patroller: {patroller} {why}")
     return spec, inst, params
 
 

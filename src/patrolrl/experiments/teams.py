@@ -34,7 +34,14 @@ from patrolrl.game.env import make_params
 from patrolrl.game.types import ObsConfig
 from patrolrl.instances import Instance
 from patrolrl.instances.sets import parse_instance_set
-from patrolrl.patrollers import DISPLAY_NAMES, TEAM_BASELINES, bind, get_patroller
+from patrolrl.patrollers import (
+    DISPLAY_NAMES,
+    TEAM_BASELINES,
+    bind,
+    get_patroller,
+    size_mismatch,
+    team_mismatch,
+)
 
 DEFAULT_INSTANCES = "maps,20|50:0"
 DEFAULT_SIZES = (1, 2, 4, 8)
@@ -67,13 +74,13 @@ def team_cells(
             if all(r["episodes"] == episodes for r in rows):
                 return rows
     spec = get_patroller(str(strategy))
-    if learned and ((spec.patrollers or 1) > 1) != (patrollers > 1):
+    if team_mismatch(spec, patrollers) is not None:
         return None  # a team plays in teams, a one-patroller run alone
     params = make_params(
         inst, "MIA", models=attackers, patrollers=patrollers, obs=spec.obs or ObsConfig()
     )
     spec = bind(spec, params)
-    if spec.observation_size not in (None, params.observation_size):
+    if size_mismatch(spec, params) is not None:
         return None  # an MLP on an instance of another size
     label = f"{name or DISPLAY_NAMES[str(strategy)]} x{patrollers}"
     cells = evaluate(

@@ -12,7 +12,15 @@ from __future__ import annotations
 import os
 
 from patrolrl.errors import PatrolError
-from patrolrl.patrollers.base import Apply, Patroller, PatrollerSpec, as_apply, bind
+from patrolrl.patrollers.base import (
+    Apply,
+    Patroller,
+    PatrollerSpec,
+    as_apply,
+    bind,
+    size_mismatch,
+    team_mismatch,
+)
 from patrolrl.patrollers.baselines import max_idleness_patroller, random_patroller
 from patrolrl.patrollers.team import cyclic_spec, hcr_team, mip_team
 
@@ -30,6 +38,8 @@ __all__ = [
     "get_patroller",
     "max_idleness_patroller",
     "random_patroller",
+    "size_mismatch",
+    "team_mismatch",
 ]
 
 

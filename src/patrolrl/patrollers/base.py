@@ -88,3 +88,25 @@ def bind(spec: PatrollerSpec, params: EnvParams) -> PatrollerSpec:
     policy = spec.plan(params)
     act = functools.partial(spec.apply, policy)
     return dataclasses.replace(spec, act=act, policy=policy, plan=None)
+
+
+def team_mismatch(spec: PatrollerSpec, patrollers: int) -> str | None:
+    """Why ``spec`` cannot play in a team of ``patrollers`` (None where it can): a policy
+    trained alone plays alone, a team's policy any team of 2 or more, a baseline either."""
+    trained = spec.patrollers if spec.patrollers is not None else (1 if spec.obs else None)
+    if trained is None or (trained > 1) == (patrollers > 1):
+        return None
+    if trained > 1:
+        return f"was trained in a team of {trained}: play it with 2 or more, not {patrollers}"
+    return f"was trained alone; teams of {patrollers} play mip, hcr or cyclic"
+
+
+def size_mismatch(spec: PatrollerSpec, params: EnvParams) -> str | None:
+    """Why ``spec`` (bound to ``params``) cannot read that game's observations (None where it
+    can): an MLP reads observations of the length it was trained on."""
+    if spec.observation_size is None or spec.observation_size == params.observation_size:
+        return None
+    return (
+        f"was trained on observations of length {spec.observation_size}; this "
+        f"{int(params.vertex_mask.sum())}-vertex instance gives {params.observation_size}"
+    )
