@@ -36,16 +36,19 @@ def test_genomes_decode_to_members_of_the_family():
 @pytest.mark.slow
 def test_a_member_plays_as_its_named_model():
     """The evaluator's member games are the model's: MIA's point scores MIA's return."""
-    inst = generate_instance(6, seed=1)
-    params = make_params(inst, "dr")
-    mip = get_patroller("mip")
-    returns = member_evaluator(mip, params, 200)(jax.random.key(3), jnp.array([SIX["MIA"]]))
     from patrolrl.experiments.evaluate import evaluate
 
-    (mia,) = evaluate(mip, params, ["MIA"], 200, 0, show_progress=False)
-    # Other draws, the same attacker: the two means agree within their standard errors.
-    ours = np.asarray(returns)[0]
-    assert abs(ours.mean() - mia.mean_return) < 4 * math.hypot(mia.stderr, ours.std() / 14)
+    inst = generate_instance(6, seed=1)
+    mip = get_patroller("mip")
+    (mia,) = evaluate(mip, make_params(inst, "dr"), ["MIA"], 200, 0, show_progress=False)
+    # also in the game of a run whose games draw intruders of fixed priorities (a longer theta)
+    for models in (None, [*SIX, "priority"]):
+        params = make_params(inst, "dr", models=models)
+        member = jnp.array([SIX["MIA"]])
+        returns = member_evaluator(mip, params, 200)(jax.random.key(3), member)
+        # Other draws, the same attacker: the two means agree within their standard errors.
+        ours = np.asarray(returns)[0]
+        assert abs(ours.mean() - mia.mean_return) < 4 * math.hypot(mia.stderr, ours.std() / 14)
 
 
 @pytest.mark.slow

@@ -24,7 +24,7 @@ import numpy as np
 
 from patrolrl.errors import PatrolError
 from patrolrl.experiments.rollout import make_episode_runner
-from patrolrl.game.family import FAMILY, member_name
+from patrolrl.game.family import FAMILY, THETA_SIZE, member_name
 from patrolrl.game.params import game_models
 from patrolrl.game.types import EnvParams
 from patrolrl.patrollers.base import as_apply
@@ -46,7 +46,7 @@ def decode(g: jax.Array) -> jax.Array:
 def family_params(params: EnvParams) -> tuple[EnvParams, int]:
     """``params`` with the family under its prior among its models, and its index."""
     models = params.models
-    if not models.draws_members:
+    if FAMILY not in models.names:  # (a game may draw per-game intruders, PRIORITY, without it)
         models = game_models("family", [*models.names, FAMILY])
         params = params.replace(
             models=models,
@@ -66,7 +66,10 @@ def member_evaluator(patroller: Any, params: EnvParams, episodes: int, chunk: in
 
     def one(key: jax.Array, theta: jax.Array) -> jax.Array:
         carry = init(key, idx, params)
-        theta_all = jnp.broadcast_to(theta, carry.state.theta.shape)
+        drawn = carry.state.theta  # the member's entries, then any intruder's pair
+        theta_all = drawn.at[..., :THETA_SIZE].set(
+            jnp.broadcast_to(theta, drawn[..., :THETA_SIZE].shape)
+        )
         carry = carry.replace(state=carry.state.replace(theta=theta_all))
         carry = jax.lax.fori_loop(0, rounds, lambda _, c: advance(c, params, policy), carry)
         return carry.returns
