@@ -111,7 +111,8 @@ class NumpyGame:
         if models.draws_members:
             raise PatrolError(
                 "the numpy engine plays named members of the scoring family (score:...), not "
-                "the family under its prior: use the JAX engine (backend='jax')"
+                "attackers drawn per game (the family under its prior, priority): use the JAX "
+                "engine (backend='jax')"
             )
         self.pickers = [
             PICKERS.get(n) or self._jax_picker(f)
