@@ -33,12 +33,12 @@ from patrolrl.game.family import (
     FAMILY,
     PREFIX,
     PRIORITY,
-    THETA_SIZE,
+    game_member_pick,
+    game_priority_pick,
     member_distribution,
     member_name,
     member_pick,
     parse_member,
-    priority_pick,
 )
 from patrolrl.game.types import categorical_from_uniform, occupied_by
 
@@ -244,17 +244,6 @@ def canonical_name(name: str) -> str:
     return text.upper()
 
 
-def _game_member_pick(view: AttackerView) -> tuple[jax.Array, jax.Array]:
-    """The family under its prior: the member drawn for this game (``view.theta``)."""
-    return member_pick(view.theta, view)
-
-
-def _game_priority_pick(view: AttackerView) -> tuple[jax.Array, jax.Array]:
-    """An intruder of fixed priorities: the pair drawn for this game (``view.theta``, after
-    the family's member)."""
-    return priority_pick(view.theta[THETA_SIZE:], view)
-
-
 @functools.cache
 def _member(theta: tuple[float, ...]) -> tuple[AttackerFn, DistributionFn]:
     """One member's pick and distribution (cached: the same functions for the same member)."""
@@ -269,10 +258,8 @@ def _member(theta: tuple[float, ...]) -> tuple[AttackerFn, DistributionFn]:
 
 
 def _entry(key: str) -> tuple[AttackerFn, DistributionFn | None]:
-    if key == FAMILY:
-        return _game_member_pick, None
-    if key == PRIORITY:
-        return _game_priority_pick, None
+    if key in (FAMILY, PRIORITY):  # drawn per game: read from the game's theta
+        return (game_member_pick if key == FAMILY else game_priority_pick), None
     if key.startswith(PREFIX):
         return _member(parse_member(key))
     if key not in _REGISTRY:

@@ -228,3 +228,14 @@ def priority_pick(pair: jax.Array, view: Any) -> tuple[jax.Array, jax.Array]:
     fallback = (second >= 0) & allowed[jnp.maximum(second, 0)]
     target = jnp.where(allowed[first], first, jnp.maximum(second, 0))
     return target, allowed[first] | fallback
+
+
+def game_member_pick(view: Any) -> tuple[jax.Array, jax.Array]:
+    """The family under its prior: the member drawn for this game (``view.theta``)."""
+    return member_pick(view.theta, view)
+
+
+def game_priority_pick(view: Any) -> tuple[jax.Array, jax.Array]:
+    """An intruder of fixed priorities: the pair drawn for this game (``view.theta``, after
+    the family's member)."""
+    return priority_pick(view.theta[THETA_SIZE:], view)
