@@ -125,9 +125,7 @@ def check_attackers(text: str, option: str = "--attacker", groups: tuple[str, ..
     if not names:
         raise PatrolError(f"{option}: give a model name" + (f" or {groups[0]}" if groups else ""))
     for n in names:
-        if n.lower() in groups or n.lower() in PASSED_ON or ":" in n or "=" in n:
-            continue
-        if n.upper() in ZOO_RULES:
+        if n.lower() in (*groups, *PASSED_ON) or n.upper() in ZOO_RULES or ":" in n or "=" in n:
             continue
         if n.upper() not in ATTACKER_MODELS:
             choices = ", ".join(ATTACKER_MODELS + groups)
@@ -180,14 +178,20 @@ def resolve_game(
     A learned patroller plays on its training instance unless told otherwise, and must fit
     the instance's observation length.
     """
-    from patrolrl.patrollers import bind, get_patroller, size_mismatch, team_mismatch
+    from patrolrl.patrollers import (
+        bind,
+        get_patroller,
+        size_mismatch,
+        team_mismatch,
+        trained_team,
+    )
     from patrolrl.training.factories import game_params
 
     check_patroller(patroller)
     spec = get_patroller(patroller, greedy=greedy)
     refuse_oracle(spec.obs, f"--patroller: {patroller}")
     given = game_options.get("patrollers")
-    trained = spec.patrollers if spec.patrollers is not None else (1 if spec.obs else None)
+    trained = trained_team(spec)
     team = int(given if given is not None else (trained or 1))
     if team < 1:
         raise PatrolError(f"--patrollers: a team of at least 1, got {team}")

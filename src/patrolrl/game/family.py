@@ -35,7 +35,7 @@ import jax
 import jax.numpy as jnp
 
 from patrolrl.errors import PatrolError
-from patrolrl.game.types import categorical_from_uniform
+from patrolrl.game.types import categorical_from_uniform, index_from_uniform
 
 FAMILY = "FAMILY"
 PRIORITY = "PRIORITY"
@@ -44,8 +44,6 @@ THETA_SIZE = 7
 WEIGHTS = ("idle", "avg", "value", "pref")
 # Uniform draws a prior member takes (prior_theta).
 PRIOR_DRAWS = 9
-# theta's entries after the member's in a game that may face PRIORITY: first, second (-1: none)
-PRIORITY_SIZE = 2
 
 # The six models as members (SPEC section 3): a member at one of these points plays the
 # same game as the model, draw for draw.
@@ -212,8 +210,8 @@ def priority_pair(u: jax.Array, num_real: jax.Array) -> jax.Array:
     is occupied) with probability 1/4."""
     u = jnp.asarray(u)
     n = jnp.asarray(num_real, jnp.int32)
-    first = jnp.minimum(jnp.floor(u[0] * n), n - 1).astype(jnp.int32)
-    other = jnp.minimum(jnp.floor(u[1] * (n - 1)), n - 2).astype(jnp.int32)
+    first = index_from_uniform(u[0], n)
+    other = index_from_uniform(u[1], n - 1)
     second = jnp.where(other >= first, other + 1, other)
     second = jnp.where((u[2] < 0.25) | (n < 2), -1, second)
     return jnp.stack([first, second]).astype(u.dtype)

@@ -20,6 +20,7 @@ from patrolrl.patrollers.base import (
     bind,
     size_mismatch,
     team_mismatch,
+    trained_team,
 )
 from patrolrl.patrollers.baselines import max_idleness_patroller, random_patroller
 from patrolrl.patrollers.team import cyclic_spec, hcr_team, mip_team
@@ -40,6 +41,7 @@ __all__ = [
     "random_patroller",
     "size_mismatch",
     "team_mismatch",
+    "trained_team",
 ]
 
 

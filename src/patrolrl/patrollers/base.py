@@ -90,10 +90,16 @@ def bind(spec: PatrollerSpec, params: EnvParams) -> PatrollerSpec:
     return dataclasses.replace(spec, act=act, policy=policy, plan=None)
 
 
+def trained_team(spec: PatrollerSpec) -> int | None:
+    """The team size ``spec`` was trained in: 1 for a learned policy that records none, None
+    for a baseline."""
+    return spec.patrollers if spec.patrollers is not None else (1 if spec.obs else None)
+
+
 def team_mismatch(spec: PatrollerSpec, patrollers: int) -> str | None:
     """Why ``spec`` cannot play in a team of ``patrollers`` (None where it can): a policy
     trained alone plays alone, a team's policy any team of 2 or more, a baseline either."""
-    trained = spec.patrollers if spec.patrollers is not None else (1 if spec.obs else None)
+    trained = trained_team(spec)
     if trained is None or (trained > 1) == (patrollers > 1):
         return None
     if trained > 1:
