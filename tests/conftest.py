@@ -150,11 +150,50 @@ def pytest_configure(config):
     enable_compile_cache(os.environ["PATROLRL_CACHE_DIR"])
 
 
+# Each test file's seconds in a whole run (``pytest --store-durations`` writes them): the
+# order in which the two workers take the files, the longest first.
+DURATIONS = Path(__file__).resolve().parent / "durations.json"
+UNKNOWN_SLOW_SECONDS = 10.0  # a file not in it: this much per slow test
+
+
+def pytest_addoption(parser):
+    parser.addoption(
+        "--store-durations",
+        action="store_true",
+        help=f"write each test file's seconds to {DURATIONS.name} (the order of the files)",
+    )
+
+
 def pytest_collection_modifyitems(config, items):
-    """The files with the most slow tests first: the two workers take whole files, and a
-    heavy file left for last would run alone at the end."""
+    """The longest files first (by :data:`DURATIONS`): the two workers take whole files, so a
+    long file left for last would run alone at the end. ``--no-loadscope-reorder`` (the
+    options in pyproject.toml) keeps this order; xdist's own puts the files with most tests
+    first."""
+    known = json.loads(DURATIONS.read_text()) if DURATIONS.exists() else {}
     slow = Counter(item.path for item in items if item.get_closest_marker("slow"))
-    items.sort(key=lambda item: -slow[item.path])  # stable: a file's tests stay in order
+
+    def seconds(item):
+        name = item.path.name
+        return known[name] if name in known else UNKNOWN_SLOW_SECONDS * slow[item.path]
+
+    items.sort(key=lambda item: -seconds(item))  # stable: a file's tests stay in order
+
+
+_SECONDS: Counter = Counter()  # the controller's sum per file, for --store-durations
+
+
+def pytest_runtest_logreport(report):
+    """Each file's seconds (setup, call and teardown of its tests), as reported."""
+    _SECONDS[Path(report.nodeid.split("::")[0]).name] += report.duration
+
+
+def pytest_sessionfinish(session):
+    config = session.config
+    if config.getoption("store_durations") and not hasattr(config, "workerinput"):
+        known = json.loads(DURATIONS.read_text()) if DURATIONS.exists() else {}
+        known.update({name: round(t, 1) for name, t in _SECONDS.items()})  # a subset: merged
+        ordered = dict(sorted(known.items(), key=lambda kv: -kv[1]))
+        DURATIONS.write_text(json.dumps(ordered, indent=1) + "\n")
 
 
 def pytest_unconfigure(config):
