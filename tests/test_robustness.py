@@ -45,6 +45,7 @@ def test_robustness_bad_input_is_one_line(tmp_path, capsys):
         (["--vertices", "1"], "--vertices"),
         (["--reward-signal", "dense"], "--reward-signal"),
         (["--dr-mode", "greedy"], "--dr-mode"),
+        (["--dr-temperature", "-1"], "--dr-temperature"),
         (["--episodes", "0"], "--episodes"),
         (["--attackers", "MIA,NOPE"], "unknown attacker"),
         (["--attackers", "score:idle=1"], "some of the six"),
@@ -63,6 +64,7 @@ def test_robustness_quick_normalizes_the_sample_and_resumes(tmp_path, capsys):
         "reproduce", "robustness", "--out", str(out), "--quick", "--vertices", "5",
         "--instance-seeds", "100,101", "--sample", "1", "--episodes", "32", "--no-progress",
         "--attackers", "MIA,PA",  # two columns (the DR patroller trains against all six)
+        "--dr-mode", "regret", "--dr-temperature", "5",
     ]  # fmt: skip
     assert main(argv) == 0
     capsys.readouterr()
@@ -87,6 +89,8 @@ def test_robustness_quick_normalizes_the_sample_and_resumes(tmp_path, capsys):
     assert list(normalized[names[0]]) == ["patroller", "MIA", "PA"]
     record = json.loads((out / "run.json").read_text())
     assert record["sampled"] == [100] and record["dr_config"]["belief"]  # the recommended DR
+    dr_config = record["dr_config"]  # but weighted as asked
+    assert (dr_config["dr_mode"], dr_config["adaptive_temperature"]) == ("regret", 5.0)
     assert record["columns"] == ["MIA", "PA"] and record["dr_config"]["attacker"] == "dr"
     assert sorted(p.name for p in (out / "specialists" / names[0]).iterdir()) == ["MIA", "PA"]
     assert (out / "specialists" / names[0] / "PA" / "policy.msgpack").exists()

@@ -41,6 +41,12 @@ def robustness(
     dr_mode: str | None = typer.Option(
         None, "--dr-mode", help="The DR patroller's --dr-mode (default: train's)."
     ),
+    dr_temperature: float | None = typer.Option(
+        None,
+        "--dr-temperature",
+        help="The DR patroller's --dr-temperature: how hard adaptive or regret weights tilt "
+        "(default: train's).",
+    ),
     reward_signal: str | None = typer.Option(
         None,
         "--reward-signal",
@@ -80,6 +86,10 @@ def robustness(
     settings = {}
     if dr_mode is not None:
         settings["dr_mode"] = check_choice(dr_mode, DR_MODES, "--dr-mode")
+    if dr_temperature is not None:
+        if not dr_temperature >= 0:
+            raise PatrolError(f"--dr-temperature: must be >= 0, got {dr_temperature:g}")
+        settings["adaptive_temperature"] = dr_temperature
     if reward_signal is not None:
         settings["reward_signal"] = check_choice(reward_signal, REWARD_SIGNALS, "--reward-signal")
     seeds = parse_seeds(instance_seeds)
