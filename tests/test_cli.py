@@ -215,6 +215,8 @@ def test_train_evaluate_plot_from_the_command_line(tmp_path, capsys):
         (["train", "--vertices", "4"], "--out"),
         (["train", "--preset", "fast", "--out", "x"], "--preset"),
         (["train", "--config", "/nonexistent.json", "--out", "x"], "--config"),
+        (["train", "--vertices", "4", "--dr-temperature", "-1", "--out", "x"], "--dr-temperature"),
+        (["train", "--vertices", "4", "--dr-floor", "1.5", "--out", "x"], "--dr-floor"),
         (["reproduce", "table1", "--instance-seeds", "0,a", "--out", "x"], "--instance-seeds"),
         (["reproduce", "table1", "--skip", "BR,FOO", "--out", "x"], "--skip"),
         (["reproduce", "table1", "--specialist-obs", "x", "--out", "x"], "--specialist-obs"),

@@ -203,6 +203,11 @@ class TrainConfig:
                 "config: a team (patrollers > 1) trains one MLP on the team layout or one graph "
                 "network (--policy gnn), without teachers, instance sets or init"
             )
+        if not self.adaptive_temperature >= 0 or not 0 <= self.adaptive_floor <= 1:
+            raise PatrolError(
+                "config: adaptive_temperature (--dr-temperature) must be >= 0 and "
+                "adaptive_floor (--dr-floor) in [0, 1]"
+            )
         if self.dr_reference is not None:
             n = len(self.model_names)
             if len(self.dr_reference) != n or any(not r > 0 for r in self.dr_reference):
