@@ -156,6 +156,10 @@ DURATIONS = Path(__file__).resolve().parent / "durations.json"
 UNKNOWN_SLOW_SECONDS = 10.0  # a file not in it: this much per slow test
 
 
+def _durations() -> dict[str, float]:
+    return json.loads(DURATIONS.read_text()) if DURATIONS.exists() else {}
+
+
 def pytest_addoption(parser):
     parser.addoption(
         "--store-durations",
@@ -169,7 +173,7 @@ def pytest_collection_modifyitems(config, items):
     long file left for last would run alone at the end. ``--no-loadscope-reorder`` (the
     options in pyproject.toml) keeps this order; xdist's own puts the files with most tests
     first."""
-    known = json.loads(DURATIONS.read_text()) if DURATIONS.exists() else {}
+    known = _durations()
     slow = Counter(item.path for item in items if item.get_closest_marker("slow"))
 
     def seconds(item):
@@ -190,7 +194,7 @@ def pytest_runtest_logreport(report):
 def pytest_sessionfinish(session):
     config = session.config
     if config.getoption("store_durations") and not hasattr(config, "workerinput"):
-        known = json.loads(DURATIONS.read_text()) if DURATIONS.exists() else {}
+        known = _durations()
         known.update({name: round(t, 1) for name, t in _SECONDS.items()})  # a subset: merged
         ordered = dict(sorted(known.items(), key=lambda kv: -kv[1]))
         DURATIONS.write_text(json.dumps(ordered, indent=1) + "\n")

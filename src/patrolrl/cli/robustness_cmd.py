@@ -87,8 +87,6 @@ def robustness(
     if dr_mode is not None:
         settings["dr_mode"] = check_choice(dr_mode, DR_MODES, "--dr-mode")
     if dr_temperature is not None:
-        if not dr_temperature >= 0:
-            raise PatrolError(f"--dr-temperature: must be >= 0, got {dr_temperature:g}")
         settings["adaptive_temperature"] = dr_temperature
     if reward_signal is not None:
         settings["reward_signal"] = check_choice(reward_signal, REWARD_SIGNALS, "--reward-signal")
