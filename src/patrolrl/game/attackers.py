@@ -257,9 +257,13 @@ def _member(theta: tuple[float, ...]) -> tuple[AttackerFn, DistributionFn]:
     return pick, distribution
 
 
+# The attackers drawn per game: their picks read the game's theta.
+_DRAWN: dict[str, AttackerFn] = {FAMILY: game_member_pick, PRIORITY: game_priority_pick}
+
+
 def _entry(key: str) -> tuple[AttackerFn, DistributionFn | None]:
-    if key in (FAMILY, PRIORITY):  # drawn per game: read from the game's theta
-        return (game_member_pick if key == FAMILY else game_priority_pick), None
+    if key in _DRAWN:
+        return _DRAWN[key], None
     if key.startswith(PREFIX):
         return _member(parse_member(key))
     if key not in _REGISTRY:

@@ -147,6 +147,7 @@ def slot_sum(kernel: jax.Array, table: jax.Array, h: jax.Array) -> jax.Array:
     by slot: each slot gathers one row ``(..., K, H)`` per vertex and adds it in, so the
     neighbours' states ``(..., K, D, H)`` are never held at once (the sparse network's
     forward pass at 200 vertices took 0.39x the time of gathering them all, on a CPU)."""
+    table = jnp.broadcast_to(table, h.shape[:-1] + table.shape[-1:])  # h's leading axes
     out = jnp.zeros(kernel.shape[:-1] + h.shape[-1:], h.dtype)
     for d in range(table.shape[-1]):
         out = out + kernel[..., d, None] * jnp.take_along_axis(h, table[..., d, None], axis=-2)
@@ -175,8 +176,6 @@ def gathered(kernels: jax.Array, kernels_t: jax.Array, table: jax.Array, h: jax.
     (:func:`reverse_kernels`) instead of scattering (XLA's gradient of a gather), in about
     the same time on a CPU; the kernels are functions of the observation, so no gradient
     flows into them."""
-    lead, (k, d) = h.shape[:-2], table.shape[-2:]
-    table = jnp.broadcast_to(table, lead + (k, d))
     return jnp.concatenate(
         [slot_sum(kernels[..., c], table, h) for c in range(kernels.shape[-1])], axis=-1
     )
@@ -189,8 +188,7 @@ def _gathered_fwd(kernels, kernels_t, table, h):
 def _gathered_bwd(res, g):
     kernels, kernels_t, table = res
     c = kernels.shape[-1]
-    lead, (k, d), width = g.shape[:-2], table.shape[-2:], g.shape[-1] // c
-    table = jnp.broadcast_to(table, lead + (k, d))
+    width = g.shape[-1] // c
     parts = [
         slot_sum(kernels_t[..., i], table, g[..., i * width : (i + 1) * width]) for i in range(c)
     ]
