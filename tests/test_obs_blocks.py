@@ -7,10 +7,12 @@ import numpy as np
 import pytest
 from conftest import Game, jit_posterior, jit_reset, jit_step, line
 
+from patrolrl.errors import PatrolError
 from patrolrl.game import ObsConfig, make_params, observation, reset, step
 from patrolrl.game.attackers import attacker_names
-from patrolrl.game.belief import belief_posterior
+from patrolrl.game.belief import belief_block, belief_posterior, hypothesis_names
 from patrolrl.instances import generate_instance
+from patrolrl.training.config import TrainConfig
 
 BLOCKS = ObsConfig(last_capture=True, mean_idleness=True)
 MODELS = attacker_names()
@@ -74,6 +76,51 @@ def test_belief_after_a_capture_by_hand():
     expected = np.array([likelihood[m] for m in MODELS]) / 3.5
     np.testing.assert_allclose(post, expected, rtol=1e-5, atol=1e-12)
     assert threat.tolist() == [0.0, 0.0]  # every hypothesis waits again after the re-spawn
+
+
+def test_a_switching_belief_mixes_the_prior_in_at_each_capture():
+    # The game of the test above, with the odds 0.2 that the attacker redraws its rule as it
+    # re-spawns: before the capture nothing differs; after it, 0.8 of the exact posterior
+    # and 0.2 of the uniform prior.
+    g = Game(line(attack_times=(10.0, 10.0)), "MIA", obs=ObsConfig(belief=True, belief_switch=0.2))
+    g.move(1)
+    post, threat = (np.asarray(x) for x in belief_posterior(g.state.belief, g.params))
+    np.testing.assert_allclose(post, np.full(6, 1 / 6), rtol=1e-6)
+    np.testing.assert_allclose(threat, [3.5 / 6, 0.0], rtol=1e-6)
+    g.move(0)
+    post = np.asarray(belief_posterior(g.state.belief, g.params)[0])
+    likelihood = dict(MIA=1, AIA=1, MISA=0, SIA=1, MVA=0, PA=0.5)
+    exact = np.array([likelihood[m] for m in MODELS]) / 3.5
+    np.testing.assert_allclose(post, 0.8 * exact + 0.2 / 6, rtol=1e-5)
+
+
+def test_hesitant_copies_of_the_models_by_hand():
+    # The same game with a hesitant copy of each model (h = 0.5: at each chance it starts
+    # with odds 1/2). At t=10 the copies of MIA, AIA and SIA attack 0 with half their mass
+    # and PA's with a quarter; the block still has one entry per model (a model and its copy
+    # summed) and the observation keeps its length.
+    obs = ObsConfig(belief=True, belief_hesitation=0.5)
+    g = Game(line(attack_times=(10.0, 10.0)), "MIA", obs=obs)
+    assert hypothesis_names(g.params) == MODELS + [f"{m}~hesitant" for m in MODELS]
+    plain = make_params(line(attack_times=(10.0, 10.0)), "MIA", obs=ObsConfig(belief=True))
+    assert g.params.observation_size == plain.observation_size
+    g.move(1)
+    post, threat = (np.asarray(x) for x in belief_posterior(g.state.belief, g.params))
+    np.testing.assert_allclose(post, np.full(12, 1 / 12), rtol=1e-6)
+    np.testing.assert_allclose(threat, [(3.5 + 1.75) / 12, 0.0], rtol=1e-6)
+    g.move(0)  # t=20: a capture at 0; each copy's likelihood is half its model's
+    post, _ = (np.asarray(x) for x in belief_posterior(g.state.belief, g.params))
+    likelihood = np.array([dict(MIA=1, AIA=1, MISA=0, SIA=1, MVA=0, PA=0.5)[m] for m in MODELS])
+    np.testing.assert_allclose(post, np.concatenate([likelihood, likelihood / 2]) / 5.25, atol=1e-7)
+    block = np.asarray(belief_block(g.state.belief, g.params)[0])
+    np.testing.assert_allclose(block, likelihood / 3.5, rtol=1e-5, atol=1e-7)
+
+
+def test_belief_switch_and_hesitation_refuse_odds_outside_their_range():
+    with pytest.raises(PatrolError, match="belief_switch must be in"):
+        ObsConfig(belief=True, belief_switch=1.5)
+    with pytest.raises(PatrolError, match="belief_hesitation in"):
+        TrainConfig(belief_hesitation=1.0).validate()
 
 
 def _true_hypothesis_alive(state, params, model: int) -> bool:

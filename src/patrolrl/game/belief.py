@@ -111,6 +111,8 @@ def hypothesis_names(params) -> list[str]:
         if params.obs.pair_hypotheses:
             k = params.num_vertices
             names += [f"pair/{x}>{y}" for x in range(k) for y in range(k)]
+    if params.obs.belief_hesitation:
+        names += [f"{name}~hesitant" for name in params.known.names]
     return names
 
 
@@ -118,8 +120,9 @@ def _log_prior(params) -> jax.Array:
     """Uniform over the hypotheses that can hold (a padding vertex's fixed target cannot)."""
     fdt = params.dist.dtype
     a = len(params.known)
+    copies = [jnp.zeros(a, fdt)] if params.obs.belief_hesitation else []
     if params.obs.belief_mode != "particles":
-        return jnp.zeros(a, fdt)
+        return jnp.concatenate([jnp.zeros(a, fdt), *copies])
     fixed = jnp.where(params.vertex_mask, 0.0, _IMPOSSIBLE).astype(fdt)
     parts = [jnp.zeros(a + 1, fdt), fixed, jnp.zeros(params.particles.shape[0], fdt)]
     if params.obs.pair_hypotheses:  # x != y, both real; each 1/(n - 1): as much as a fixed one
@@ -127,15 +130,16 @@ def _log_prior(params) -> jax.Array:
         ok = real[:, None] & real[None, :] & ~jnp.eye(real.shape[-1], dtype=bool)
         share = -jnp.log(jnp.maximum(jnp.sum(real) - 1, 1).astype(fdt))
         parts.append(jnp.where(ok, share, _IMPOSSIBLE).reshape(-1).astype(fdt))
-    return jnp.concatenate(parts)
+    return jnp.concatenate([*parts, *copies])
 
 
 def hypothesis_distributions(view: AttackerView, params) -> jax.Array:
     """``(H, K)``: each hypothesis's probability of starting an attack on each vertex now
     (the rest of its mass waits)."""
     probs = params.known.target_distributions(view)
+    copies = [probs * (1.0 - params.obs.belief_hesitation)] if params.obs.belief_hesitation else []
     if params.obs.belief_mode != "particles":
-        return probs
+        return jnp.concatenate([probs, *copies])
     fdt = view.idle.dtype
     allowed = view.allowed.astype(fdt)
     catch_all = allowed / jnp.maximum(jnp.sum(allowed), 1.0)
@@ -144,7 +148,7 @@ def hypothesis_distributions(view: AttackerView, params) -> jax.Array:
     rows = [probs, catch_all[None], fixed, members.astype(fdt)]
     if params.obs.pair_hypotheses:
         rows.append(pair_distributions(allowed))
-    return jnp.concatenate(rows)
+    return jnp.concatenate([*rows, *copies])
 
 
 def pair_distributions(allowed: jax.Array) -> jax.Array:
@@ -243,6 +247,20 @@ def _summary(b: BeliefState, params, probs: jax.Array | None) -> jax.Array:
     return jnp.concatenate([threat, fraction, jnp.where(real, target, 0.0), fit])
 
 
+def _switched(log_evidence: jax.Array, params) -> jax.Array:
+    """The evidence after a capture when the attacker keeps its rule with odds ``1 - rho``
+    and draws another from the prior with odds ``rho`` (``ObsConfig.belief_switch``): a
+    hidden Markov chain over the hypotheses, so a rule that changes, or fits none of them,
+    never leaves the posterior certain of a wrong one."""
+    rho = params.obs.belief_switch
+    log_prior = _log_prior(params)
+    mix = (1.0 - rho) * jax.nn.softmax(log_evidence) + rho * jax.nn.softmax(log_prior)
+    possible = log_prior > _IMPOSSIBLE / 2
+    return jnp.where(possible, jnp.log(jnp.maximum(mix, _TINY)), _IMPOSSIBLE).astype(
+        log_evidence.dtype
+    )
+
+
 def _first_free(free: jax.Array) -> jax.Array:
     """The first free slot along the last axis, or the last slot if none is free, as a mask
     (elementwise, unrolled over the ``SLOTS`` slots: an argmax is a slow reduction on CPU)."""
@@ -272,6 +290,8 @@ def update_belief(
     log_evidence = jnp.where(
         captured, b.log_evidence + jnp.log(jnp.maximum(likelihood, _TINY)), b.log_evidence
     )
+    if params.obs.belief_switch:  # the attacker may redraw its rule as it re-spawns
+        log_evidence = jnp.where(captured, _switched(log_evidence, params), log_evidence)
     # (a barrier: fused with the sum above, XLA's CPU loops over the slots run ~3x slower)
     mass, end, log_evidence = jax.lax.optimization_barrier((b.mass, b.end, log_evidence))
     live = mass > 0
@@ -335,4 +355,8 @@ def belief_block(b: BeliefState, params) -> list[jax.Array]:
     if params.obs.belief_mode == "particles":
         k = params.num_vertices
         return [b.summary[:k], b.summary[k : 2 * k], b.summary[2 * k : 3 * k], b.summary[3 * k :]]
-    return list(belief_posterior(b, params))
+    posterior, threat = belief_posterior(b, params)
+    a = len(params.known)
+    if params.obs.belief_hesitation:  # a model and its hesitant copy are one entry
+        posterior = posterior[:a] + posterior[-a:]
+    return [posterior, threat]

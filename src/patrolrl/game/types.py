@@ -84,6 +84,8 @@ class ObsConfig:
     belief_mode: str = "models"  # models (A + K: the posterior) or particles (3K + 2)
     particles: int = 64  # particles mode: members of the scoring family the filter weighs
     pair_hypotheses: bool = False  # particles mode: also every pair of fixed priorities
+    belief_switch: float = 0.0  # the belief's odds that the attacker redraws its rule at a capture
+    belief_hesitation: float = 0.0  # > 0: the belief also weighs each known model, hesitant
     graph_degree: int = 0  # graph layout: 0, the K x K weights; D, each vertex's edges in D slots
     teammates: bool = False  # graph layout: a team's per-vertex features (graph_obs)
 
@@ -119,6 +121,13 @@ class ObsConfig:
             from patrolrl.errors import PatrolError
 
             raise PatrolError(f"particles: must be >= 0, got {self.particles}")
+        if not (0.0 <= self.belief_switch <= 1.0 and 0.0 <= self.belief_hesitation < 1.0):
+            from patrolrl.errors import PatrolError
+
+            raise PatrolError(
+                f"belief_switch must be in [0, 1] and belief_hesitation in [0, 1), got "
+                f"{self.belief_switch} and {self.belief_hesitation}"
+            )
         if self.pair_hypotheses and self.belief_mode != "particles":
             from patrolrl.errors import PatrolError
 

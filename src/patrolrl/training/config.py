@@ -95,6 +95,8 @@ class TrainConfig:
     belief_mode: str = "models"
     particles: int = 64
     pair_hypotheses: bool = False  # particles: also weigh every intruder of fixed priorities
+    belief_switch: float = 0.0  # the belief's odds that the attacker redraws its rule at a capture
+    belief_hesitation: float = 0.0  # > 0: the belief also weighs each known model, hesitant
     targets: bool = False  # graph layout (--policy gnn): each model's odds of attacking now
     oracle_model: str = "none"  # an ablation's upper bound: the actor sees the model
     instances: str = ""  # a set of instances to train across (instances.sets); "" = one
@@ -244,6 +246,10 @@ class TrainConfig:
             raise PatrolError("config: reward_signal 'expected' needs the belief block (--belief)")
         if self.particles < 0:
             raise PatrolError(f"config: particles must be >= 0, got {self.particles}")
+        if not (0.0 <= self.belief_switch <= 1.0 and 0.0 <= self.belief_hesitation < 1.0):
+            raise PatrolError(
+                "config: belief_switch must be in [0, 1] and belief_hesitation in [0, 1)"
+            )
         if self.pair_hypotheses and not (self.belief and self.belief_mode == "particles"):
             raise PatrolError(
                 "config: pair_hypotheses weighs pairs in the particles belief "

@@ -43,6 +43,8 @@ def obs_config(config: TrainConfig) -> ObsConfig:
         belief_mode=config.belief_mode,
         particles=config.particles,
         pair_hypotheses=config.pair_hypotheses,
+        belief_switch=config.belief_switch,
+        belief_hesitation=config.belief_hesitation,
         oracle_model=config.oracle_model,
         layout="graph" if config.policy == "gnn" else "flat",
         targets=config.targets,
