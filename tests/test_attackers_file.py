@@ -52,6 +52,35 @@ def test_a_trained_patroller_plays_a_users_attackers(users_file, capsys):
     assert alone == cells[2]
 
 
+@pytest.mark.slow
+def test_a_run_trains_against_a_users_attackers_and_restarts_with_the_file(
+    users_file, tmp_path, capsys, monkeypatch
+):
+    import patrolrl.cli.train_cmd as train_cmd
+
+    restarts = []
+    monkeypatch.setattr(train_cmd, "watch", lambda limit, again: restarts.append(again))
+    tiny = tmp_path / "tiny.json"
+    tiny.write_text(json.dumps({"num_envs": 8, "num_steps": 16, "num_minibatches": 2}))
+    run = tmp_path / "run"
+    args = ["train", "--vertices", "4", "--attackers", "MIA,LVA", "--steps", "256", "--out"]
+    args += [str(run), "--config", str(tiny), "--no-progress"]
+    assert main(args) == 2  # LVA is no model until its file is read
+    assert "'LVA'" in capsys.readouterr().err and not run.exists()
+    assert main([*args, "--attackers-file", str(users_file)]) == 0
+    trained = json.loads((run / "config.json").read_text())["config"]
+    # its game's models are the six and the file's, whatever is registered later
+    assert trained["attacker"] == "MIA,LVA" and trained["models"][-2:] == ["LVA", "FAR"]
+    # a restart by the watchdog reads the file again
+    assert restarts[-1] == [
+        *["train", "--resume", str(run), "--attackers-file", str(users_file), "--no-progress"]
+    ]
+    evaluate = ["evaluate", "--patroller", str(run), "--episodes", "8", "--json", "--no-progress"]
+    assert main([*evaluate, "--attackers-file", str(users_file), "--attacker", "LVA"]) == 0
+    (cell,) = json.loads(capsys.readouterr().out)
+    assert cell["attacker"] == "LVA" and cell["episodes"] == 8
+
+
 def test_all_takes_the_files_models_too(users_file):
     assert load_attacker_file(users_file) == ["LVA", "FAR"]
     assert attacker_names()[-2:] == ["LVA", "FAR"]

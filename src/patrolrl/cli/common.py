@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 import typer
 
+from patrolrl.cli.attackers_files import file_models
 from patrolrl.errors import InstanceError, PatrolError
 
 if TYPE_CHECKING:
@@ -127,8 +128,9 @@ def check_attackers(text: str, option: str = "--attacker", groups: tuple[str, ..
     for n in names:
         if n.lower() in (*groups, *PASSED_ON) or n.upper() in ZOO_RULES or ":" in n or "=" in n:
             continue
-        if n.upper() not in ATTACKER_MODELS:
-            choices = ", ".join(ATTACKER_MODELS + groups)
+        known = ATTACKER_MODELS + file_models()
+        if n.upper() not in known:
+            choices = ", ".join(known + groups)
             raise PatrolError(f"{option}: unknown model {n.upper()!r} (choose from {choices})")
 
 

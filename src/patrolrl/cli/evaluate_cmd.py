@@ -9,6 +9,7 @@ from typing import Any
 import typer
 
 from patrolrl.choices import split_attackers
+from patrolrl.cli.attackers_files import ATTACKERS_FILE_OPTION, load_attackers_files
 from patrolrl.cli.common import (
     ATTACKER_MODELS,
     DEADLINES_HELP,
@@ -96,12 +97,7 @@ def evaluate(
         "e.g. Z-LEAST), or none (no attacker: "
         "the idleness metrics alone, over --horizon transitions).",
     ),
-    attackers_file: list[Path] = typer.Option(
-        [],
-        "--attackers-file",
-        help="A Python file of @register_attacker functions to evaluate against (by name, or "
-        "all); repeatable. A trained patroller plays them unchanged.",
-    ),
+    attackers_file: list[Path] = ATTACKERS_FILE_OPTION,
     episodes: str = typer.Option(AUTO, "--episodes", help=EPISODES_HELP),
     tolerance: float = typer.Option(
         0.05, "--tolerance", help="--episodes auto: the target standard error, relative."
@@ -146,10 +142,9 @@ def evaluate(
             raise PatrolError(f"--time-budget: must be >= 0 seconds, got {time_budget:g}")
     check_positive(horizon, "--horizon")
     if attackers_file:
-        from patrolrl.game.attackers import attacker_names, load_attacker_file
+        from patrolrl.game.attackers import attacker_names
 
-        for path in attackers_file:
-            load_attacker_file(path)
+        load_attackers_files(attackers_file)
         names = parse_attackers(attacker, attacker_names())
     else:
         names = parse_attackers(attacker)

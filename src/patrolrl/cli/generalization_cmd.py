@@ -8,6 +8,7 @@ from pathlib import Path
 
 import typer
 
+from patrolrl.cli.attackers_files import ATTACKERS_FILE_OPTION, load_attackers_files
 from patrolrl.cli.common import (
     EPISODES_OPTION,
     PROGRESS_EVERY_OPTION,
@@ -45,6 +46,7 @@ def generalization(
         "--attackers",
         help="A comma list of the columns (default: the six and the unseen suite).",
     ),
+    attackers_file: list[Path] = ATTACKERS_FILE_OPTION,
     dr_steps: int | None = typer.Option(
         None, "--dr-steps", help="Env steps of each row's run (default 24M)."
     ),
@@ -75,6 +77,7 @@ def generalization(
     check_given_positive(
         (dr_steps, "--dr-steps"), (steps, "--specialist-steps"), (episodes, "--episodes")
     )
+    load_attackers_files(attackers_file)  # before the runs that name their models are read
     names = [] if rows.strip().lower() == "none" else [r.strip() for r in rows.split(",") if r]
     runs = parse_runs(run)
     lines = text_progress(progress, progress_every)

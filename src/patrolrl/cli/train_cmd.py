@@ -9,6 +9,7 @@ from typing import Any
 import typer
 
 from patrolrl import choices
+from patrolrl.cli.attackers_files import ATTACKERS_FILE_OPTION, load_attackers_files
 from patrolrl.cli.common import (
     ATTACKER_MODELS,
     DEADLINES_HELP,
@@ -55,6 +56,7 @@ def train(
         "family (score:...), family (a member drawn per game) and priority (an intruder with "
         "a favourite vertex and a fallback, drawn per game).",
     ),
+    attackers_file: list[Path] = ATTACKERS_FILE_OPTION,
     weights: str | None = typer.Option(
         None, "--weights", help="Weights of the models, e.g. 2,1 (same order)."
     ),
@@ -224,14 +226,13 @@ def train(
     """Train a patroller with Clipped PPO; Ctrl-C saves a checkpoint, --resume continues."""
     command = command_line()
     lines = text_progress(progress, progress_every)  # checks --progress-every
+    files = load_attackers_files(attackers_file)
     if resume is not None:
         if out is not None and Path(out) != resume:
             raise PatrolError("--resume and --out name different directories: give one")
         if not (Path(resume) / "config.json").is_file():
             raise PatrolError(f"--resume: {resume}: not a run directory (no config.json)")
-        watch(
-            watchdog, ["train", "--resume", str(resume)] + ([] if progress else ["--no-progress"])
-        )
+        watch(watchdog, ["train", "--resume", str(resume), *files, *_quiet(progress)])
         from patrolrl.training.run import train_run
 
         def again():  # the run's own config and instance, from its directory
@@ -290,7 +291,7 @@ def train(
     if init and init.lower() != "pretrained" and not (Path(init) / "config.json").is_file():
         raise PatrolError(f"--init: {init}: not a run directory (no config.json)")
     settings = load_config_file(config) if config is not None else {}
-    watch(watchdog, ["train", "--resume", str(out)] + ([] if progress else ["--no-progress"]))
+    watch(watchdog, ["train", "--resume", str(out), *files, *_quiet(progress)])
 
     # The heavy part: JAX, the game and the trainer.
     from patrolrl.game.env import attacker_weights
@@ -376,3 +377,8 @@ def _run(fn):
 
 def register(app: typer.Typer) -> None:
     app.command("train")(train)
+
+
+def _quiet(progress: bool) -> list[str]:
+    """The restart's progress option: the command's own."""
+    return [] if progress else ["--no-progress"]
