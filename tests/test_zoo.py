@@ -63,3 +63,61 @@ def test_each_hand_written_rule_picks_an_allowed_vertex():
             target, ok = jax.jit(fn)(view)
             if bool(ok):
                 assert int(target) != pos, name
+
+
+def _random_view(rng, k=7):
+    from patrolrl.game.attackers import AttackerView
+
+    pos = int(rng.integers(k))
+    return AttackerView(
+        np.int32(pos),
+        np.float32(rng.random(k) * 50),
+        np.float32(rng.random(k) * 20),
+        np.float32(1 + rng.random(k)),
+        rng.random(k) < 0.5,
+        np.float32(rng.dirichlet(np.ones(k))),
+        np.arange(k) < k - int(rng.integers(3)),  # some padding
+        np.float32(0.0),
+        attack_times=np.float32(20 + rng.random(k) * 10),
+        dist=np.float32(np.where(np.arange(k) == pos, 0.0, 5 + rng.random(k) * 30)),
+    )
+
+
+def test_the_declared_odds_of_the_random_rules_are_their_draws_frequencies():
+    # Over a grid of draws fine enough that every share splits evenly (8400 draws: 0.3 of
+    # them divide by any count of allowed vertices up to 10), each rule picks each vertex
+    # as often as its declared odds say.
+    from patrolrl.adversaries.zoo import ODDS
+
+    rng = np.random.default_rng(1)
+    draws = (np.arange(8400) + 0.5) / 8400
+    for _ in range(5):
+        view = _random_view(rng)
+        for name, odds in ODDS.items():
+            fn = ZOO[name][1]
+            picks = jax.vmap(lambda u, f=fn, v=view: f(v._replace(draw=u)))(
+                draws.astype(np.float32)
+            )
+            hits = jax.nn.one_hot(picks[0], 7) * picks[1][:, None]
+            np.testing.assert_allclose(np.mean(hits, axis=0), odds(view), atol=1e-3, err_msg=name)
+
+
+def test_a_rule_without_declared_odds_is_never_shown_the_games_draw():
+    # A rule that reads the draw but declares no odds: the belief's odds for it are those
+    # at the draw 0, whatever the game drew (else a belief that weighs it would know when
+    # it starts).
+    from patrolrl.adversaries.zoo import _hesitant
+    from patrolrl.game.attackers import attacker_set, register_attacker
+
+    register_attacker("T-COIN", "MIA's target when the draw is under 1/2", held_out=True)(_hesitant)
+    try:
+        models = attacker_set(["T-COIN"])
+        view = _random_view(np.random.default_rng(2))
+        seen = [
+            np.asarray(models.target_distributions(view._replace(draw=np.float32(u))))
+            for u in (0.1, 0.9)
+        ]
+        np.testing.assert_array_equal(seen[0], seen[1])
+        assert seen[0].sum() == 1.0  # at the draw 0 it starts
+    finally:
+        unregister_attacker("T-COIN")

@@ -9,6 +9,7 @@ and returns every name, which ``patrolrl evaluate --attacker zoo`` plays.
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 
 from patrolrl.game.attackers import (
@@ -74,6 +75,31 @@ def _patient(view: AttackerView):
     return target, ok & (view.idle[target] >= view.attack_times[target])
 
 
+def _one_hot(target, ok, view: AttackerView):
+    return jax.nn.one_hot(target, view.vertex_mask.shape[-1]) * ok
+
+
+def _hesitant_odds(view: AttackerView):
+    return 0.5 * _one_hot(*argmax_allowed(view.idle, view.allowed), view)
+
+
+def _mind_changer_odds(view: AttackerView):
+    mia, ok = argmax_allowed(view.idle, view.allowed)
+    sia, _ = argmax_allowed(view.idle * view.values, view.allowed)
+    return 0.5 * (_one_hot(mia, ok, view) + _one_hot(sia, ok, view))
+
+
+def _noisy_mia_odds(view: AttackerView):
+    allowed = view.allowed.astype(view.idle.dtype)
+    uniform = allowed / jnp.maximum(jnp.sum(allowed), 1.0)
+    return 0.7 * _one_hot(*argmax_allowed(view.idle, view.allowed), view) + 0.3 * uniform
+
+
+# The odds of the rules that read the draw, for a belief that weighs them (a specialist's):
+# without them it would weigh each rule at the draw 0, as if it were deterministic
+# (game.attackers.target_distributions never shows a rule the game's own draw).
+ODDS = {"Z-HESITANT": _hesitant_odds, "Z-MIND": _mind_changer_odds, "Z-NOISY": _noisy_mia_odds}
+
 # name: (description, a hand-written rule, or a member of the scoring family)
 ZOO: dict[str, tuple[str, object]] = {
     "Z-SECOND": ("the second-idlest vertex", _second_idlest),
@@ -96,5 +122,6 @@ def zoo() -> list[str]:
     """Register the suite's hand-written attackers (once) and return every name of it."""
     for name, (description, fn) in ZOO.items():
         if fn is not None and name not in registered_names():
-            register_attacker(name, description, held_out=True)(fn)  # type: ignore[arg-type]
+            odds = ODDS.get(name)
+            register_attacker(name, description, distribution=odds, held_out=True)(fn)  # type: ignore[arg-type]
     return list(ZOO)

@@ -219,14 +219,15 @@ class AttackerSet:
         return target.astype(jnp.int32), ok.astype(bool)
 
     def target_distributions(self, view: AttackerView) -> jax.Array:
-        """``(A, K)``: each model's probability of attacking each vertex now."""
+        """``(A, K)``: each model's probability of attacking each vertex now. A model with no
+        ``distribution`` is asked with the draw 0, so the odds never read the game's draw."""
         rows = []
         k = view.vertex_mask.shape[-1]
         for fn, dist in zip(self.fns, self.distributions, strict=True):
             if dist is not None:
                 rows.append(dist(view).astype(view.idle.dtype))
             else:
-                target, ok = fn(view)
+                target, ok = fn(view._replace(draw=jnp.zeros_like(view.draw)))
                 rows.append(jax.nn.one_hot(target, k, dtype=view.idle.dtype) * ok)
         return jnp.stack(rows)
 
