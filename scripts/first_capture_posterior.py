@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from patrolrl.game import make_params
-from patrolrl.game.belief import belief_posterior
+from patrolrl.game.belief import model_posterior
 from patrolrl.game.env import reset, step
 from patrolrl.instances import generate_instance
 from patrolrl.patrollers import get_patroller
@@ -33,7 +33,7 @@ def first_capture_posterior(
     if not params.obs.belief or params.obs.belief_mode != "models":
         raise SystemExit(f"{run}: not a run with the models belief")
     apply, policy = as_apply(spec, params)
-    posterior = jax.vmap(lambda b: belief_posterior(b, params)[0])
+    posterior = jax.vmap(lambda b: model_posterior(b, params))
     act = jax.vmap(apply, in_axes=(None, 0, 0, 0, None))
     move = jax.vmap(step, in_axes=(0, 0, 0, None))
 

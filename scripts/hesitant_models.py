@@ -4,7 +4,10 @@
 chance to start an attack they start only with odds 0.7 and 0.3 (they hesitate with odds
 ``h`` = 0.3 and 0.7): the same targets as the six, at other times. Each declares its odds to
 the belief filter (``h`` times the model's own are left waiting), so a run that trains
-against them weighs them exactly. The draw that decides whether to start is scaled back to
+against them weighs them by their odds; exactly while at most ``game.belief.SLOTS`` of one
+hypothesis's attacks overlap on a vertex (a hesitant one can start one at every step;
+beyond that the filter merges them into the last slot, which keeps its earlier end).
+The draw that decides whether to start is scaled back to
 ``[0, 1)`` for the model's own use (PA draws its target with it).
 
     patrolrl train --attackers-file scripts/hesitant_models.py \\

@@ -121,6 +121,8 @@ def test_belief_switch_and_hesitation_refuse_odds_outside_their_range():
         ObsConfig(belief=True, belief_switch=1.5)
     with pytest.raises(PatrolError, match="belief_hesitation in"):
         TrainConfig(belief_hesitation=1.0).validate()
+    with pytest.raises(PatrolError, match="need the belief block"):
+        TrainConfig(belief=False, belief_switch=0.1).validate()
 
 
 def _true_hypothesis_alive(state, params, model: int) -> bool:

@@ -88,7 +88,16 @@ def test_the_declared_odds_of_the_random_rules_are_their_draws_frequencies():
     # them divide by any count of allowed vertices up to 10), each rule picks each vertex
     # as often as its declared odds say.
     from patrolrl.adversaries.zoo import ODDS
+    from patrolrl.game.attackers import attacker_set
 
+    before = set(registered_names())
+    zoo()
+    try:  # the suite registers each rule with its odds
+        for name, odds in ODDS.items():
+            assert attacker_set([name]).distributions[0] is odds, name
+    finally:
+        for name in set(registered_names()) - before:
+            unregister_attacker(name)
     rng = np.random.default_rng(1)
     draws = (np.arange(8400) + 0.5) / 8400
     for _ in range(5):

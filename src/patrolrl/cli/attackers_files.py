@@ -18,8 +18,8 @@ _READ: dict[Path, list[str]] = {}  # each file read: the models it added
 
 
 def load_attackers_files(paths: list[Path]) -> list[str]:
-    """Import each ``--attackers-file`` (a file read before in this process whose models are
-    still registered is not read again); the options that read them again (a restart's).
+    """Import each ``--attackers-file`` (a file read before in this process, some of whose
+    models are still registered, is not read again); the options that read them again (a restart's).
     Without files it imports nothing (the commands' help and cheap errors need no JAX)."""
     if not paths:
         return []
@@ -27,11 +27,16 @@ def load_attackers_files(paths: list[Path]) -> list[str]:
 
     for path in paths:
         names = _READ.get(key := Path(path).resolve())
-        if names is None or not set(names) <= set(registered_names()):
+        if names is None or not set(names) & set(registered_names()):  # none left: read again
             _READ[key] = load_attacker_file(path)
     return [arg for path in paths for arg in ("--attackers-file", str(path))]
 
 
 def file_models() -> tuple[str, ...]:
-    """The models the files read so far added."""
-    return tuple(m for names in _READ.values() for m in names)
+    """The models the files read so far added, those still registered."""
+    if not _READ:
+        return ()
+    from patrolrl.game.attackers import registered_names
+
+    there = set(registered_names())
+    return tuple(m for names in _READ.values() for m in names if m in there)

@@ -28,6 +28,13 @@ vertex from one (model, deadline) hypothesis are under way at once. Only a model
 re-draw (PA) can start a second one; beyond ``SLOTS``, a new attack's mass merges into the last
 slot and keeps that slot's end.
 
+**Softer variants** (off by default): ``ObsConfig.belief_switch`` lets the attacker redraw
+its rule from the prior at each capture (:func:`_switched`), and ``belief_hesitation`` adds,
+after every other hypothesis, a hesitant copy of each known model that starts at each chance
+with odds ``1 - h``; the models block sums a model and its copy (:func:`model_posterior`). A
+hesitant copy starts an attack on a vertex at every step, so beyond ``SLOTS`` of them the
+merge above makes it inexact.
+
 **Two modes** (``ObsConfig.belief_mode``):
 
 - ``models`` weighs only the known models, and the block is the posterior over them and the
@@ -250,8 +257,8 @@ def _summary(b: BeliefState, params, probs: jax.Array | None) -> jax.Array:
 def _switched(log_evidence: jax.Array, params) -> jax.Array:
     """The evidence after a capture when the attacker keeps its rule with odds ``1 - rho``
     and draws another from the prior with odds ``rho`` (``ObsConfig.belief_switch``): a
-    hidden Markov chain over the hypotheses, so a rule that changes, or fits none of them,
-    never leaves the posterior certain of a wrong one."""
+    hidden Markov chain over the hypotheses, so after each capture every hypothesis keeps at
+    least ``rho`` times its prior."""
     rho = params.obs.belief_switch
     log_prior = _log_prior(params)
     mix = (1.0 - rho) * jax.nn.softmax(log_evidence) + rho * jax.nn.softmax(log_prior)
@@ -355,8 +362,12 @@ def belief_block(b: BeliefState, params) -> list[jax.Array]:
     if params.obs.belief_mode == "particles":
         k = params.num_vertices
         return [b.summary[:k], b.summary[k : 2 * k], b.summary[2 * k : 3 * k], b.summary[3 * k :]]
-    posterior, threat = belief_posterior(b, params)
+    return [model_posterior(b, params), belief_posterior(b, params)[1]]
+
+
+def model_posterior(b: BeliefState, params) -> jax.Array:
+    """``(A,)``: the posterior of each known model (models mode), a model and its hesitant
+    copy (``ObsConfig.belief_hesitation``) summed: the block's entries."""
+    posterior = belief_posterior(b, params)[0]
     a = len(params.known)
-    if params.obs.belief_hesitation:  # a model and its hesitant copy are one entry
-        posterior = posterior[:a] + posterior[-a:]
-    return [posterior, threat]
+    return posterior[:a] + posterior[-a:] if params.obs.belief_hesitation else posterior

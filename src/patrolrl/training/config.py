@@ -250,6 +250,8 @@ class TrainConfig:
             raise PatrolError(
                 "config: belief_switch must be in [0, 1] and belief_hesitation in [0, 1)"
             )
+        if (self.belief_switch or self.belief_hesitation) and not self.belief:
+            raise PatrolError("config: belief_switch and belief_hesitation need the belief block")
         if self.pair_hypotheses and not (self.belief and self.belief_mode == "particles"):
             raise PatrolError(
                 "config: pair_hypotheses weighs pairs in the particles belief "

@@ -81,9 +81,9 @@ def distill_weight(
     elif when == "after-first-capture":
         w = (state.captures > 0).astype(jnp.float32)
     elif when == "belief":
-        from patrolrl.game.belief import belief_posterior
+        from patrolrl.game.belief import model_posterior
 
-        post, _ = jax.vmap(belief_posterior, in_axes=(0, None))(state.belief, env_params)
+        post = jax.vmap(model_posterior, in_axes=(0, None))(state.belief, env_params)
         w = jnp.take_along_axis(post, state.attacker[:, None], 1)[:, 0]
     else:
         raise PatrolError(f"config: distill_when must be one of {', '.join(DISTILL_WHEN)}")

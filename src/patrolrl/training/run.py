@@ -81,6 +81,8 @@ def network_settings(policy: str) -> tuple[str, ...]:
         "belief_mode",
         "particles",
         "pair_hypotheses",
+        "belief_switch",
+        "belief_hesitation",
         "oracle_model",
         "normalize_obs",
         "obs_clip",
