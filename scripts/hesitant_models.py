@@ -28,14 +28,11 @@ HESITATIONS = (0.3, 0.7)
 def hesitant(model: str, h: float) -> None:
     """Register ``model`` hesitating with odds ``h`` as ``MODEL-H<100 h>``."""
     models = attacker_set([model])
-    pick, odds = models.fns[0], models.distributions[0]
+    pick = models.fns[0]
     go = 1.0 - h
 
     def distribution(view: AttackerView) -> jax.Array:
-        if odds is not None:
-            return go * odds(view)
-        target, ok = pick(view)
-        return go * jax.nn.one_hot(target, view.vertex_mask.shape[-1]) * ok
+        return go * models.target_distributions(view)[0]  # the model's own odds, or its pick
 
     @register_attacker(
         f"{model}-H{round(100 * h)}",

@@ -19,8 +19,9 @@ _READ: dict[Path, list[str]] = {}  # each file read: the models it added
 
 def load_attackers_files(paths: list[Path]) -> list[str]:
     """Import each ``--attackers-file`` (a file read before in this process, some of whose
-    models are still registered, is not read again); the options that read them again (a restart's).
-    Without files it imports nothing (the commands' help and cheap errors need no JAX)."""
+    models are still registered, is not read again); the options that read them again (a
+    restart's). Without files it imports nothing (the commands' help and cheap errors need
+    no JAX)."""
     if not paths:
         return []
     from patrolrl.game.attackers import load_attacker_file, registered_names

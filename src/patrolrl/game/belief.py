@@ -362,12 +362,16 @@ def belief_block(b: BeliefState, params) -> list[jax.Array]:
     if params.obs.belief_mode == "particles":
         k = params.num_vertices
         return [b.summary[:k], b.summary[k : 2 * k], b.summary[2 * k : 3 * k], b.summary[3 * k :]]
-    return [model_posterior(b, params), belief_posterior(b, params)[1]]
+    posterior, threat = belief_posterior(b, params)
+    return [_per_model(posterior, params), threat]
 
 
 def model_posterior(b: BeliefState, params) -> jax.Array:
     """``(A,)``: the posterior of each known model (models mode), a model and its hesitant
     copy (``ObsConfig.belief_hesitation``) summed: the block's entries."""
-    posterior = belief_posterior(b, params)[0]
+    return _per_model(belief_posterior(b, params)[0], params)
+
+
+def _per_model(posterior: jax.Array, params) -> jax.Array:
     a = len(params.known)
     return posterior[:a] + posterior[-a:] if params.obs.belief_hesitation else posterior
