@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 
 from patrolrl.cli.main import main
-from patrolrl.game import attacker_names, unregister_attacker
-from patrolrl.game.attackers import load_attacker_file
+from patrolrl.errors import PatrolError
+from patrolrl.game import attacker_names, load_attacker_file, unregister_attacker
 
 ROOT = Path(__file__).resolve().parents[1]
 USERS = """
@@ -103,3 +103,32 @@ def test_a_bad_attackers_file_is_one_line(tmp_path, capsys, body, message):
     err = capsys.readouterr().err.strip()
     assert "--attackers-file" in err and message in err and str(path) in err
     assert len(err.splitlines()) == 1
+
+
+def test_a_file_loaded_again_replaces_its_models_and_a_broken_edit_keeps_them(users_file):
+    from patrolrl.game.attackers import attacker_set, code_digest, describe
+
+    def lva():
+        return attacker_set(["LVA"]).fns[0]
+
+    assert load_attacker_file(users_file) == ["LVA", "FAR"]
+    first, digest = lva(), code_digest([lva()])
+    edited = USERS.replace("Least Value: the least valuable vertex", "Least Value, edited")
+    users_file.write_text(edited.replace("-view.values", "-2.0 * view.values"))
+    assert load_attacker_file(users_file) == ["LVA", "FAR"]  # not "already registered"
+    assert describe("LVA") == "Least Value, edited" and lva() is not first
+    assert code_digest([lva()]) != digest  # a cached program of the old one is not reused
+    assert attacker_names()[-2:] == ["LVA", "FAR"]
+    second = lva()
+    users_file.write_text(edited + "\nraise RuntimeError('half-edited')\n")
+    with pytest.raises(PatrolError, match="RuntimeError: half-edited"):
+        load_attacker_file(users_file)
+    # the models of the version before, as they were
+    assert describe("LVA") == "Least Value, edited" and lva() is second
+    assert attacker_names()[-2:] == ["LVA", "FAR"]
+    # another file cannot take a name a file holds
+    other = users_file.with_name("other.py")
+    other.write_text(USERS)
+    with pytest.raises(PatrolError, match="'LVA' is already registered"):
+        load_attacker_file(other)
+    assert lva() is second

@@ -1,9 +1,9 @@
-"""The ``--attackers-file`` option: users' files of ``@register_attacker`` functions, each
-read once per process, and the model names they added (which the commands' name checks
-accept beside the six)."""
+"""The ``--attackers-file`` option: users' files of ``@register_attacker`` functions, and
+the model names they added (which the commands' name checks accept beside the six)."""
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import typer
@@ -14,30 +14,26 @@ ATTACKERS_FILE_OPTION = typer.Option(
     help="A Python file of @register_attacker functions, whose models are then named like "
     "the six; repeatable. A run trained against them needs the file wherever it is played.",
 )
-_READ: dict[Path, list[str]] = {}  # each file read: the models it added
 
 
 def load_attackers_files(paths: list[Path]) -> list[str]:
-    """Import each ``--attackers-file`` (a file read before in this process, some of whose
-    models are still registered, is not read again); the options that read them again (a
-    restart's). Without files it imports nothing (the commands' help and cheap errors need
-    no JAX)."""
+    """Import each ``--attackers-file`` (a file loaded before in this process is loaded
+    again, its models replaced: ``game.attacker_files``); the options that read them again
+    (a restart's). Without files it imports nothing (the commands' help and cheap errors
+    need no JAX)."""
     if not paths:
         return []
-    from patrolrl.game.attackers import load_attacker_file, registered_names
+    from patrolrl.game.attacker_files import load_attacker_file
 
     for path in paths:
-        names = _READ.get(key := Path(path).resolve())
-        if names is None or not set(names) & set(registered_names()):  # none left: read again
-            _READ[key] = load_attacker_file(path)
+        load_attacker_file(path)
     return [arg for path in paths for arg in ("--attackers-file", str(path))]
 
 
 def file_models() -> tuple[str, ...]:
-    """The models the files read so far added, those still registered."""
-    if not _READ:
+    """The models the files loaded so far added, those still registered."""
+    if "patrolrl.game.attacker_files" not in sys.modules:  # none loaded: import nothing
         return ()
-    from patrolrl.game.attackers import registered_names
+    from patrolrl.game.attacker_files import loaded_models
 
-    there = set(registered_names())
-    return tuple(m for names in _READ.values() for m in names if m in there)
+    return loaded_models()

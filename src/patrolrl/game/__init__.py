@@ -1,5 +1,6 @@
 """The patrolling game: pure JAX dynamics, the attacker models, a reference step and a viewer."""
 
+from patrolrl.game.attacker_files import load_attacker_file
 from patrolrl.game.attackers import (
     AttackerSet,
     AttackerView,
@@ -37,6 +38,7 @@ __all__ = [
     "attacker_names",
     "attacker_set",
     "attacker_weights",
+    "load_attacker_file",
     "make_params",
     "observation",
     "register_attacker",

@@ -130,6 +130,12 @@ def unregister_attacker(name: str) -> None:
     _HELD_OUT.discard(key)
 
 
+def registration(name: str) -> tuple[AttackerFn, str, DistributionFn | None, bool]:
+    """What registered model ``name`` was registered with: ``(fn, description, distribution,
+    held_out)``, the arguments that register it again as it is."""
+    return _REGISTRY[name], _DESCRIPTIONS[name], _DISTRIBUTIONS.get(name), name in _HELD_OUT
+
+
 def attacker_names() -> list[str]:
     """Registered model names, in index order, but the held-out ones: the default set of a
     new game or run."""
@@ -287,39 +293,6 @@ def attacker_set(names: Sequence[str] | AttackerSet | None = None) -> AttackerSe
         raise PatrolError(f"attacker models must be distinct and at least one: {list(keys)}")
     entries = [_entry(k) for k in keys]
     return AttackerSet(keys, tuple(e[0] for e in entries), tuple(e[1] for e in entries))
-
-
-def load_attacker_file(path: str | Path) -> list[str]:
-    """Import a Python file of ``@register_attacker`` functions; the names it registered.
-
-    A trained policy plays them as it is: its observation weighs the models it was trained
-    with (``ObsConfig.known``), whatever else the game plays. A missing file, or one that
-    fails to import, is a one-line :class:`PatrolError` naming it."""
-    import importlib.util
-    import sys
-
-    path = Path(path)
-    if not path.is_file():
-        raise PatrolError(f"--attackers-file: {path}: no such file")
-    before = set(_REGISTRY)
-    name = f"patrolrl_user_attackers_{hashlib.sha256(str(path.resolve()).encode()).hexdigest()[:8]}"
-    spec = importlib.util.spec_from_file_location(name, path)
-    if spec is None or spec.loader is None:
-        raise PatrolError(f"--attackers-file: {path}: not a Python file")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module  # so that inspect finds its source (code_digest)
-    try:
-        spec.loader.exec_module(module)
-    except Exception as exc:  # a user's file: say what went wrong, in one line
-        sys.modules.pop(name, None)
-        for added in set(_REGISTRY) - before:
-            unregister_attacker(added)
-        first = str(exc).splitlines()[0] if str(exc) else ""
-        raise PatrolError(f"--attackers-file: {path}: {type(exc).__name__}: {first}") from None
-    added = [n for n in _REGISTRY if n not in before]
-    if not added:
-        raise PatrolError(f"--attackers-file: {path}: registers no attacker (@register_attacker)")
-    return added
 
 
 def describe(name: str) -> str:
