@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import re
 
 import jax
 import jax.numpy as jnp
@@ -87,6 +88,28 @@ def test_teachers_must_fit_the_student(specialists, tmp_path):
     train_run(cfg, inst, dr, show_progress=False)
     with pytest.raises(PatrolError, match="single-model specialist"):
         load_teachers([dr], inst, env_params_for(cfg, inst))
+
+
+@pytest.mark.slow
+def test_a_teacher_with_a_belief_needs_the_students_belief_settings(specialists, tmp_path):
+    """A teacher reads its belief block from the student's filter, so the filters must be
+    alike."""
+    _, inst = specialists
+    teacher = tmp_path / "teachers" / "PPO-MIA"
+    blocks = dict(last_capture=True, belief=True)
+    train_run(TrainConfig(attacker="MIA", **blocks, **TINY), inst, teacher, show_progress=False)
+    student = TrainConfig(attacker="dr", **blocks, **TINY)
+    teachers = load_teachers([teacher.parent], inst, env_params_for(student, inst))
+    assert teachers.present.tolist() == [True, False, False, False, False, False]
+    for other, named in (
+        (dict(belief=False), "give --belief"),
+        (dict(belief_hesitation=0.3), "its belief_hesitation=0.0"),
+        (dict(belief_mode="particles", particles=8), "its belief_mode='models'"),
+        (dict(models=("MIA", "AIA")), "its models=MIA,AIA,MISA,SIA,MVA,PA"),
+    ):
+        params = env_params_for(student.replace(**other), inst)
+        with pytest.raises(PatrolError, match=re.escape(named)):
+            load_teachers([teacher.parent], inst, params)
 
 
 @pytest.mark.slow

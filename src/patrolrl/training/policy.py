@@ -192,5 +192,25 @@ def load_teachers(
             )
         if p.env_params.obs.belief and not env_params.obs.belief:
             raise PatrolError(f"--teachers: {run_dir} reads the belief block; give --belief")
+        if p.env_params.obs.belief and (differ := _belief_differences(p.env_params, env_params)):
+            raise PatrolError(
+                f"--teachers: {run_dir} reads a belief of other settings than the student's "
+                f"(its {', '.join(differ)}): it would read the student's filter as its own"
+            )
         policies[names.index(model)] = p
     return Teachers(tuple(policies))
+
+
+def _belief_differences(teacher: EnvParams, student: EnvParams) -> list[str]:
+    """The settings of the teacher's belief filter that differ from the student's, as
+    ``name=value``: a teacher reads its belief block from the student's game state, so the
+    two filters must weigh the same hypotheses in the same way."""
+    t, s = teacher.obs, student.obs
+    fields = ["belief_mode", "belief_switch", "belief_hesitation"]
+    if t.belief_mode == "particles":
+        fields += ["particles", "pair_hypotheses"]
+    differ = [f"{f}={getattr(t, f)!r}" for f in fields if getattr(t, f) != getattr(s, f)]
+    known = [p.known.names if p.known is not None else () for p in (teacher, student)]
+    if known[0] != known[1]:
+        differ.append(f"models={','.join(known[0])}")
+    return differ
