@@ -107,3 +107,25 @@ def test_leave_one_out_of_a_row_that_names_its_attackers():
     # the intruders drawn per game stay in its games, and its belief knows the other five
     assert pairs.model_names == ["MIA", "AIA", "MISA", "SIA", "PA", "PRIORITY"]
     assert pairs.known_models == ["MIA", "AIA", "MISA", "SIA", "PA"]
+
+
+def test_rows_train_against_the_six_whatever_is_registered():
+    from patrolrl.experiments.generalization import ROWS, row_config
+    from patrolrl.game import argmax_allowed, register_attacker, unregister_attacker
+    from patrolrl.training.config import TrainConfig
+
+    six = ["MIA", "AIA", "MISA", "SIA", "MVA", "PA"]
+    register_attacker("USR7", "a user's model, loaded to be a column")(
+        lambda view: argmax_allowed(-view.values, view.allowed)
+    )
+    try:
+        assert TrainConfig(attacker="dr").with_models().models[-1] == "USR7"  # dr's default
+        expected = {"DR-PPO": six, "DR-family-particles": [*six, "FAMILY"]}
+        expected["DR-priority-pairs"] = [*six, "PRIORITY"]
+        for row, models in expected.items():
+            cfg = row_config(TrainConfig(), row, 1024)
+            assert list(cfg.models) == models and cfg.total_steps == 1024
+            assert cfg.with_models() == cfg  # what its config.json records
+            assert cfg.attacker == ROWS[row]["attacker"]
+    finally:
+        unregister_attacker("USR7")

@@ -85,6 +85,14 @@ def over_ceiling(values: Sequence[float], ceiling: Sequence[float]) -> list[floa
     return (np.asarray(values) / best).tolist()
 
 
+def row_config(base: TrainConfig, row: str, steps: int) -> TrainConfig:
+    """The DR variant ``row`` (:data:`ROWS`), trained ``steps``: against the six (and what the
+    row draws per game), whatever else is registered, so that a user's models
+    (``--attackers-file``) are columns, never a row's training games."""
+    cfg = base.replace(**{"models": MODELS, **ROWS[row]}, total_steps=steps)
+    return cfg.replace(models=tuple(cfg.model_names))  # as a run with the six alone names them
+
+
 def leave_one_out_config(
     base: TrainConfig, held_out: str, steps: int, row: str = "DR-PPO"
 ) -> TrainConfig:
@@ -141,7 +149,8 @@ def reproduce_generalization(
     ``generalization.md``; returns the ``run.json`` record. For each of the six in
     ``leave_one_out`` and each of ``leave_one_out_rows``, also train
     :func:`leave_one_out_config` (``dr_steps``), play it against the model it never saw, and
-    write ``leave_one_out.csv`` (DR-PPO's; ``leave_one_out-ROW.csv`` for another row)."""
+    write ``leave_one_out.csv`` (DR-PPO's; ``leave_one_out-ROW.csv`` for another row). The
+    rows train against the six whatever is registered (:func:`row_config`)."""
     out = Path(out)
     unknown = [r for r in (*rows, *leave_one_out_rows) if r not in ROWS]
     if unknown:
@@ -163,7 +172,7 @@ def reproduce_generalization(
     runner = Stages(command)
     patrollers: dict[str, Path | None] = {}
     for name in rows:
-        cfg = base.replace(**ROWS[name], total_steps=budget["dr_steps"])
+        cfg = row_config(base, name, budget["dr_steps"])
         with runner.stage(f"train_{name}"):
             train_single(cfg, inst, out / "runs" / name, show_progress, runner.command)
         patrollers[name] = out / "runs" / name
