@@ -5,7 +5,8 @@ A file loaded a second time in one process (a notebook's user editing their intr
 replaces the models it registered the first time: they are unregistered, the new version is
 imported, and if it fails the old models are put back as they were. A cached program cannot
 play the old version: the compiled programs' keys hold each model's code
-(:func:`patrolrl.game.attackers.AttackerSet.code_digest`).
+(:func:`patrolrl.game.attackers.code_digest`). Models put back go after the others in the
+registry's order; runs name their models, so nothing trained changes.
 """
 
 from __future__ import annotations
