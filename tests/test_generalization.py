@@ -121,9 +121,10 @@ def test_rows_train_against_the_six_whatever_is_registered():
     try:
         assert TrainConfig(attacker="dr").with_models().models[-1] == "USR7"  # dr's default
         expected = {"DR-PPO": six, "DR-family-particles": [*six, "FAMILY"]}
-        expected["DR-priority-pairs"] = [*six, "PRIORITY"]
+        for row in ("DR-priority-pairs", "DR-worst-priority", "DR-worst-priority-pairs"):
+            expected[row] = [*six, "PRIORITY"]
         for row, models in expected.items():
-            cfg = row_config(TrainConfig(), row, 1024)
+            cfg = row_config(TrainConfig(), row, 1024).validate()
             assert list(cfg.models) == models and cfg.total_steps == 1024
             assert cfg.with_models() == cfg  # what its config.json records
             assert cfg.attacker == ROWS[row]["attacker"]

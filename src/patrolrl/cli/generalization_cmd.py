@@ -26,7 +26,10 @@ from patrolrl.cli.common import (
     watch,
 )
 
-ROW_NAMES = "paper-DR, DR-PPO, DR-particles, DR-family-particles, DR-priority-pairs, GRU-family"
+ROW_NAMES = (
+    "paper-DR, DR-PPO, DR-particles, DR-family-particles, DR-priority-pairs, DR-worst-priority, "
+    "DR-worst-priority-pairs, GRU-family"
+)
 
 
 def generalization(

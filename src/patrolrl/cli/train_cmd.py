@@ -79,6 +79,12 @@ def train(
     dr_floor: float | None = typer.Option(
         None, "--dr-floor", help="adaptive/regret: share of the base weights kept (default 0.05)."
     ),
+    priority_temperature: float | None = typer.Option(
+        None,
+        "--priority-temperature",
+        help="With 'priority' among the attackers: > 0 draws its favourite vertices towards "
+        "those whose first attack is caught least, exp(-T x rate) (default 0: uniform).",
+    ),
     per_model_advantages: bool | None = typer.Option(
         None,
         "--per-model-advantages/--global-advantages",
@@ -309,6 +315,7 @@ def train(
         "dr_reference": reference_from_table(dr_reference) if dr_reference else None,
         "adaptive_temperature": dr_temperature,
         "adaptive_floor": dr_floor,
+        "priority_temperature": priority_temperature,
         "per_model_advantages": per_model_advantages,
         "total_steps": steps,
         "seed": seed,

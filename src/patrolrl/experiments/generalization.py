@@ -35,6 +35,9 @@ from patrolrl.game.attackers import attacker_set, canonical_name
 from patrolrl.instances import generate_instance
 from patrolrl.training.config import DR_DEFAULTS, TrainConfig
 
+# The worst-case rows' priority_temperature: a favourite caught half as often as the best
+# guarded one is drawn e^5 (about 150) times as often.
+WORST_TEMPERATURE = 10.0
 # The DR variants a run trains (each against the six, the family or both).
 ROWS: dict[str, dict[str, Any]] = {
     "paper-DR": {"attacker": "dr"},  # uniform DR on the paper's state
@@ -49,6 +52,21 @@ ROWS: dict[str, dict[str, Any]] = {
         "belief_mode": "particles",
         "particles": 32,
         "pair_hypotheses": True,
+    },
+    # the same two, with a worst-case curriculum over the favourite vertices of priority
+    # (training.curriculum.favourite_statistics): the belief over the six's rules, or pairs
+    "DR-worst-priority": {
+        "attacker": "MIA,AIA,MISA,SIA,MVA,PA,priority",
+        **DR_DEFAULTS,
+        "priority_temperature": WORST_TEMPERATURE,
+    },
+    "DR-worst-priority-pairs": {
+        "attacker": "MIA,AIA,MISA,SIA,MVA,PA,priority",
+        **DR_DEFAULTS,
+        "belief_mode": "particles",
+        "particles": 32,
+        "pair_hypotheses": True,
+        "priority_temperature": WORST_TEMPERATURE,
     },
     "GRU-family": {  # a black box that assumes no rule: a recurrent core, no belief
         "attacker": "dr+family",

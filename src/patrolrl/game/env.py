@@ -144,7 +144,8 @@ def _reset_theta(draws: ResetDraws, params: EnvParams) -> jax.Array | None:
     u = jnp.asarray(draws.family if draws.family is not None else jnp.full(PRIOR_DRAWS, 0.5), fdt)
     theta = prior_theta(u)
     if params.models.draws_priorities:
-        theta = jnp.concatenate([theta, priority_pair(u, jnp.sum(params.vertex_mask))])
+        pair = priority_pair(u, jnp.sum(params.vertex_mask), params.priority_weights)
+        theta = jnp.concatenate([theta, pair])
     return theta
 
 

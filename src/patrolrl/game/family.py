@@ -203,14 +203,20 @@ def prior_theta(u: jax.Array) -> jax.Array:
     return jnp.concatenate([weights, jnp.stack([subset, beta, wait])]).astype(u.dtype)
 
 
-def priority_pair(u: jax.Array, num_real: jax.Array) -> jax.Array:
+def priority_pair(
+    u: jax.Array, num_real: jax.Array, favourites: jax.Array | None = None
+) -> jax.Array:
     """``(first, second)`` of an intruder of fixed priorities (:data:`PRIORITY`) drawn with
     three of the member's uniforms ``u``: ``first`` uniform over the ``num_real`` real
-    vertices, ``second`` uniform over the others, or ``-1`` (none: it waits while ``first``
-    is occupied) with probability 1/4."""
+    vertices (or with the weights ``favourites``, ``(K,)``, where given: a curriculum's),
+    ``second`` uniform over the others, or ``-1`` (none: it waits while ``first`` is
+    occupied) with probability 1/4."""
     u = jnp.asarray(u)
     n = jnp.asarray(num_real, jnp.int32)
-    first = index_from_uniform(u[0], n)
+    if favourites is None:
+        first = index_from_uniform(u[0], n)
+    else:
+        first = categorical_from_uniform(u[0], favourites)
     other = index_from_uniform(u[1], n - 1)
     second = jnp.where(other >= first, other + 1, other)
     second = jnp.where((u[2] < 0.25) | (n < 2), -1, second)

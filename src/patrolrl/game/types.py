@@ -237,6 +237,9 @@ class EnvParams:
         neighbours: ``(K, D)`` each vertex's neighbours in index order, then non-edges, for
             a graph layout of ``graph_degree`` D (:mod:`patrolrl.game.graph_obs`); None
             otherwise.
+        priority_weights: ``(K,)`` the odds of each vertex as an intruder of fixed
+            priorities' favourite (a curriculum's, :mod:`patrolrl.training.curriculum`);
+            None: uniform over the real vertices.
         particles: ``(P, THETA_SIZE + 1)`` the members of the scoring family (and their
             hesitations) a ``particles`` belief weighs (:mod:`patrolrl.game.belief`); None
             otherwise.
@@ -268,6 +271,7 @@ class EnvParams:
     attacker_policy_params: Any = None
     particles: Any = None  # (P, PARTICLE_SIZE) the belief's family members (game.belief)
     neighbours: Any = None  # (K, D) the graph layout's table of edges (graph_degree D)
+    priority_weights: Any = None  # (K,) a curriculum's odds of each favourite; None: uniform
     obs: ObsConfig = struct.field(pytree_node=False, default=ObsConfig())
     pass_through: bool = struct.field(pytree_node=False, default=False)
     attacker_policy: Any = struct.field(pytree_node=False, default=None)

@@ -74,6 +74,9 @@ class TrainConfig:
     adaptive_temperature: float = 1.0
     adaptive_floor: float = 0.05
     dr_reference: tuple[float, ...] | None = None
+    # > 0: games of intruders of fixed priorities (priority) draw their favourite vertex
+    # tilted by exp(-T * its first-catch rate), a worst case over them (training.curriculum)
+    priority_temperature: float = 0.0
     horizon: int = 1000
     capture_reward: float = 5.0
     failure_penalty: float = 0.0
@@ -210,6 +213,10 @@ class TrainConfig:
                 "config: adaptive_temperature (--dr-temperature) must be >= 0 and "
                 "adaptive_floor (--dr-floor) in [0, 1]"
             )
+        tilt = self.priority_temperature
+        if not tilt >= 0 or (tilt and ("PRIORITY" not in self.model_names or self.instances)):
+            msg = "tilts the favourites of 'priority' among the attackers, on one instance"
+            raise PatrolError(f"config: priority_temperature (>= 0) {msg}")
         if self.dr_reference is not None:
             n = len(self.model_names)
             if len(self.dr_reference) != n or any(not r > 0 for r in self.dr_reference):
@@ -300,13 +307,8 @@ class TrainConfig:
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
-        d["hidden"] = list(self.hidden)
-        d["teachers"] = list(self.teachers)
-        d["models"] = list(self.models)
-        if self.attacker_weights is not None:
-            d["attacker_weights"] = list(self.attacker_weights)
-        if self.dr_reference is not None:
-            d["dr_reference"] = list(self.dr_reference)
+        for key in ("hidden", "teachers", "models", "attacker_weights", "dr_reference"):
+            d[key] = None if d[key] is None else list(d[key])
         return d
 
     @classmethod

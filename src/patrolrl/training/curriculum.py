@@ -15,6 +15,10 @@ A ``floor`` keeps a share of the user's weights in every mode but ``uniform``. T
 sees each game's model (the policy never does): it also normalizes advantages per model where
 the setting says so (:func:`normalized_advantages`), and reports per-model statistics of each
 rollout (:func:`model_statistics`).
+
+Within ``priority`` (an intruder of fixed priorities, drawn per game), a worst-case
+curriculum draws the favourite vertex (``TrainConfig.priority_temperature`` > 0): towards
+the favourites whose first attack the patroller catches least (:func:`favourite_statistics`).
 """
 
 from __future__ import annotations
@@ -77,19 +81,79 @@ def stack_settings(settings: list[DRSetting]) -> DRSetting:
 
 
 @struct.dataclass
+class FavouriteStats:
+    """Per vertex as the favourite of an intruder of fixed priorities (``priority``): the
+    moving average of its finished games' first-catch rate, whether any finished, and its
+    weight in the next rollout's draws (real vertices only)."""
+
+    catch: jax.Array
+    seen: jax.Array
+    weights: jax.Array
+    real: jax.Array
+
+    @staticmethod
+    def create(vertex_mask: jax.Array) -> FavouriteStats:
+        real = jnp.asarray(vertex_mask, bool)
+        uniform = real / jnp.sum(real)
+        return FavouriteStats(jnp.zeros(real.shape), jnp.zeros(real.shape, bool), uniform, real)
+
+
+@struct.dataclass
 class ModelStats:
     """Moving averages, per attacker model, of finished games' returns and lengths, and the
-    best moving average of the return so far."""
+    best moving average of the return so far; with the worst-case curriculum over the
+    favourites of ``priority`` (``TrainConfig.priority_temperature``), its
+    :class:`FavouriteStats`."""
 
     returns: jax.Array
     lengths: jax.Array
     seen: jax.Array
     best: jax.Array
+    favourites: FavouriteStats | None = None
 
     @staticmethod
-    def create(num_models: int) -> ModelStats:
+    def create(num_models: int, vertex_mask: jax.Array | None = None) -> ModelStats:
+        """Empty statistics; with ``vertex_mask``, the favourites' too (uniform weights)."""
         zeros = jnp.zeros(num_models)
-        return ModelStats(zeros, zeros, jnp.zeros(num_models, bool), zeros)
+        fav = None if vertex_mask is None else FavouriteStats.create(vertex_mask)
+        return ModelStats(zeros, zeros, jnp.zeros(num_models, bool), zeros, fav)
+
+
+def favoured(game: Any, stats: ModelStats) -> Any:
+    """The game's params with the curriculum's favourite weights, where it has them."""
+    if stats.favourites is None:
+        return game
+    return game.replace(priority_weights=stats.favourites.weights)
+
+
+def favourite_statistics(
+    old: FavouriteStats, traj: dict[str, jax.Array], temperature: float, floor: jax.Array
+) -> tuple[FavouriteStats, dict[str, jax.Array]]:
+    """The favourites' statistics after a rollout, from its finished games of ``priority``
+    (``traj["favourite"]``: the game's favourite vertex, -1 in other models' games), and
+    their weights for the next: ``exp(-temperature (c_v - min c))`` over the real vertices,
+    ``c_v`` the moving average of the first-catch rate (0 until a game finished), so the
+    favourites caught least are drawn most; mixed with ``floor`` of the uniform weights. A
+    worst case over the intruders, where the mean over them would give some vertices up."""
+    k = old.real.shape[-1]
+    masks = (traj["favourite"][None] == jnp.arange(k)[:, None, None]) & traj["done"][None]
+    first, n = segment_mean((traj["ep_captures"] > 0).astype(jnp.float32), masks)
+    got = n > 0
+    catch = moving_average(old.catch, first, old.seen, got)
+    seen = old.seen | got
+    score = jnp.where(seen, catch, 0.0)
+    lowest = jnp.min(jnp.where(old.real, score, jnp.inf))
+    tilt = jnp.where(old.real, jnp.exp(-temperature * (score - lowest)), 0.0)
+    uniform = old.real / jnp.sum(old.real)
+    weights = (1.0 - floor) * tilt / jnp.sum(tilt) + floor * uniform
+    counted = old.real & seen
+    metrics = {
+        "priority_worst_first_catch": jnp.where(
+            jnp.any(counted), jnp.min(jnp.where(counted, catch, jnp.inf)), jnp.nan
+        ),
+        "priority_top_weight": jnp.max(old.weights),
+    }
+    return FavouriteStats(catch, seen, weights, old.real), metrics
 
 
 def sampling_weights(dr: DRSetting, stats: ModelStats) -> jax.Array:
@@ -157,12 +221,17 @@ def normalized_advantages(
 
 
 def model_statistics(
-    old: ModelStats, traj: dict[str, jax.Array], num_models: int
+    old: ModelStats,
+    traj: dict[str, jax.Array],
+    num_models: int,
+    temperature: float = 0.0,
+    floor: jax.Array | float = 0.0,
 ) -> tuple[ModelStats, dict[str, jax.Array]]:
     """The statistics after a rollout ``traj`` (``attacker``, ``done``, and the running
     ``ep_return``, ``ep_length`` and ``ep_captures`` of each step), and the rollout's own per
     model: the mean return, captures, first-catch share and length of its finished games,
-    their number, and the share of its steps."""
+    their number, and the share of its steps. Where ``old`` has the favourites' statistics,
+    they follow :func:`favourite_statistics` (``temperature``, ``floor``)."""
     masks = model_masks(traj["attacker"], num_models)
     finished = traj["done"][None] & masks
     m_ret, m_eps = segment_mean(traj["ep_return"], finished)
@@ -177,7 +246,11 @@ def model_statistics(
         seen=old.seen | got,
         best=jnp.where(got, jnp.maximum(old.best, returns), old.best),
     )
-    metrics = {
+    metrics: dict[str, jax.Array] = {}
+    if old.favourites is not None:
+        fav, metrics = favourite_statistics(old.favourites, traj, temperature, floor)
+        stats = stats.replace(favourites=fav)
+    metrics |= {
         "model_return": m_ret,
         "model_captures": m_cap,
         "model_first_catch": m_first,

@@ -125,7 +125,8 @@ def train_group(
                 "commit": git_commit(),
             },
         )
-        loggers[name] = MetricsLogger(rd, model_columns(models, present[i]), resume_steps)
+        fields = model_columns(models, present[i], configs[name].priority_temperature > 0)
+        loggers[name] = MetricsLogger(rd, fields, resume_steps)
 
     def report(updates: int, metrics: dict[str, Any]) -> str:
         for i, name in enumerate(names):

@@ -37,6 +37,8 @@ SCALARS = (
     "distill_loss",
     "distill_share",
 )
+# the worst-case curriculum within priority's (training.curriculum.favourite_statistics)
+FAVOURITES = ("priority_worst_first_catch", "priority_top_weight")
 PER_MODEL = {
     "model_return": "return",
     "model_captures": "captures",
@@ -58,7 +60,7 @@ def columns(models: list[str]) -> list[str]:
 def flatten(metrics: dict[str, Any], models: list[str], present: np.ndarray) -> dict[str, float]:
     """A CSV row from an update's metrics; models the run never plays are left out."""
     row: dict[str, float] = {}
-    for key in SCALARS:
+    for key in (*SCALARS, *FAVOURITES):
         if key in metrics:
             row[key] = float(metrics[key])
     for key, prefix in PER_MODEL.items():
@@ -288,10 +290,11 @@ def _run_total(run_dir: Path) -> int | None:
         return None
 
 
-def model_columns(models: list[str], present: np.ndarray) -> list[str]:
+def model_columns(models: list[str], present: np.ndarray, favourites: bool = False) -> list[str]:
     """A patroller's run's columns: the scalars, and the per-model ones of the models that
-    it plays (``present``)."""
-    return [c for c in columns(models) if "/" not in c or present[models.index(c.split("/")[1])]]
+    it plays (``present``); with ``favourites``, the curriculum's within ``priority``."""
+    cols = [c for c in columns(models) if "/" not in c or present[models.index(c.split("/")[1])]]
+    return cols + list(FAVOURITES) if favourites else cols
 
 
 class MetricsLogger:

@@ -37,6 +37,7 @@ from patrolrl.training.curriculum import (
     DR_MODES,
     DRSetting,
     ModelStats,
+    favoured,
     model_statistics,
     normalized_advantages,
     sampling_weights,
@@ -271,15 +272,17 @@ def make_learner(
     tx = optimizer(config, config.lr_schedule, config.lr_decay_rate)
     normalizer = obs_normalizer(config)
     kind = Recurrent if recurrent else FeedForward
+    favourites = config.priority_temperature  # > 0: the worst-case curriculum within priority
 
-    def played(game: EnvParams | None) -> tuple[EnvParams, Games, Any]:
-        """The game's params, its batch of games and the policy that plays them."""
+    def played(game: EnvParams | None, stats: Any = None) -> tuple[EnvParams, Games, Any]:
+        """The game's params (with the curriculum's favourites, given ``stats``), its batch
+        of games and the policy that plays them."""
         game = env_params if game is None else game
-        games = Games(game)
+        games = Games(game if stats is None else favoured(game, stats))
         return game, games, kind(net, normalizer.normalize, games.action_mask)
 
     def init(rng: jax.Array, dr: DRSetting, game: EnvParams | None = None) -> Learner:
-        _, games, policy = played(game)
+        game, games, policy = played(game)
         rng, k_net, k_env = jax.random.split(rng, 3)
         obs_dim = games.template.observation_size
         net_params = policy.init(k_net, obs_dim, mem_size)
@@ -295,7 +298,7 @@ def make_learner(
             env_state=env_state,
             obs=obs,
             ep_return=jnp.zeros(n_envs),
-            model_stats=ModelStats.create(num_models),
+            model_stats=ModelStats.create(num_models, game.vertex_mask if favourites else None),
             weights=weights,
             rng=rng,
             updates=jnp.zeros((), jnp.int32),
@@ -319,7 +322,7 @@ def make_learner(
     def update(
         learner: Learner, dr: DRSetting, game: EnvParams | None = None, tuned: Any = None
     ) -> tuple[Learner, dict[str, jax.Array]]:
-        game, games, policy = played(game)
+        game, games, policy = played(game, learner.model_stats)
         # tuned: the numeric settings as data (training.tunables), else the config's own; the
         # optimizer is built from them (a train state's own may be another run's, whose
         # program this one shares)
@@ -357,7 +360,8 @@ def make_learner(
         ts, rng, losses = run_epochs(ts, batch, loss, seg.rng, cfg, policy.axis, chunks, tx_now)
 
         # ---------------------------------------------------------- statistics
-        stats, per_model = model_statistics(learner.model_stats, traj, num_models)
+        old = learner.model_stats
+        stats, per_model = model_statistics(old, traj, num_models, favourites, dr.floor)
         new = learner.replace(**seg._asdict()).replace(
             train_state=ts,
             obs_stats=normalizer.update(obs_stats, traj["obs"]),
@@ -369,15 +373,10 @@ def make_learner(
             env_steps=learner.env_steps + config.batch_size,
         )
         n_done = jnp.sum(traj["done"])
+        returned = jnp.sum(jnp.where(traj["done"], traj["ep_return"], 0.0))
         metrics = {k: v.mean() for k, v in losses.items()}
-        metrics.update(
-            env_steps=new.env_steps,
-            episodes=n_done,
-            mean_return=jnp.sum(jnp.where(traj["done"], traj["ep_return"], 0.0))
-            / jnp.maximum(n_done, 1),
-            **per_model,
-            model_weight=learner.weights,
-        )
+        metrics.update(env_steps=new.env_steps, episodes=n_done, **per_model)
+        metrics.update(mean_return=returned / jnp.maximum(n_done, 1), model_weight=learner.weights)
         return new, metrics
 
     return init, update

@@ -19,6 +19,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
+from patrolrl.game.family import PRIORITY, THETA_SIZE
 from patrolrl.game.graph_obs import mean_distance
 from patrolrl.game.types import EnvParams, EnvState
 from patrolrl.training.distill import Teachers, distill_weight, teacher_log_probs
@@ -55,6 +56,16 @@ def sample_action(key: jax.Array, logits: jax.Array) -> tuple[jax.Array, jax.Arr
     return action, logp
 
 
+def favourite_of(state: EnvState, params: EnvParams) -> jax.Array:
+    """Each game's favourite vertex where it faces an intruder of fixed priorities
+    (``priority``, its pair after the family's member in ``theta``), else -1."""
+    models = params.models
+    if models is None or not models.draws_priorities:
+        return jnp.full(state.attacker.shape, -1, jnp.int32)
+    is_priority = state.attacker == models.index(PRIORITY)
+    return jnp.where(is_priority, state.theta[..., THETA_SIZE].astype(jnp.int32), -1)
+
+
 def game_step(
     games: Games,
     weights: jax.Array,
@@ -67,15 +78,15 @@ def game_step(
     """One step of every game (the attacker models drawn by ``weights`` where a game starts
     afresh), and what the update keeps of it: the learner's reward (``reward_signal``: the
     sampled one, or the belief's expected capture), the sampled one (``score``), how the game
-    ended, its final observation, its model and running length and captures (the learner's
-    reward less ``idleness_cost`` times the transition's idleness integral, in units of
-    ``m^2``, where it is on); and, with
-    ``teachers``, the log-probabilities of the teacher of each game's model and the weight
-    of its term."""
+    ended, its final observation, its model (and favourite, :func:`favourite_of`) and running
+    length and captures (the learner's reward less ``idleness_cost`` times the transition's
+    idleness integral, in units of ``m^2``, where it is on); and, with ``teachers``, the
+    log-probabilities of the teacher of each game's model and the weight of its term."""
 
     def step(key: jax.Array, state: EnvState, instance: jax.Array, action: jax.Array):
         n = action.shape[0]
         attacker = state.attacker
+        favourite = favourite_of(state, env_params)
         if teachers is not None:
             t_logp, has = teacher_log_probs(teachers, state, env_params)
             d_w = distill_weight(distill_when, state, has, env_params)
@@ -98,6 +109,7 @@ def game_step(
             "done": term | trunc,
             "final_obs": info["final_obs"],
             "attacker": attacker,
+            "favourite": favourite,
             "ep_length": info["length"],
             "ep_captures": info["captures"],
             "teacher_logp": t_logp,

@@ -225,7 +225,8 @@ def train_run(
             },
         )
     resume_steps = int(learner.env_steps) if resume else None
-    logger = MetricsLogger(run_dir, model_columns(models, present), resume_steps)
+    fields = model_columns(models, present, config.priority_temperature > 0)
+    logger = MetricsLogger(run_dir, fields, resume_steps)
     last_row: dict[str, float] = {}
 
     def report(updates: int, metrics: dict[str, Any]) -> str:
