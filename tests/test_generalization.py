@@ -120,7 +120,7 @@ def test_rows_train_against_the_six_whatever_is_registered():
     )
     try:
         assert TrainConfig(attacker="dr").with_models().models[-1] == "USR7"  # dr's default
-        expected = {"DR-PPO": six, "DR-family-particles": [*six, "FAMILY"]}
+        expected = {"DR-PPO": six, "GRU-belief": six, "DR-family-particles": [*six, "FAMILY"]}
         for row in ("DR-priority-pairs", "DR-worst-priority", "DR-worst-priority-pairs"):
             expected[row] = [*six, "PRIORITY"]
         for row, models in expected.items():

@@ -28,7 +28,7 @@ from patrolrl.cli.common import (
 
 ROW_NAMES = (
     "paper-DR, DR-PPO, DR-particles, DR-family-particles, DR-priority-pairs, DR-worst-priority, "
-    "DR-worst-priority-pairs, GRU-family"
+    "DR-worst-priority-pairs, GRU-belief, GRU-family"
 )
 
 

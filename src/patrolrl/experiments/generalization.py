@@ -68,6 +68,8 @@ ROWS: dict[str, dict[str, Any]] = {
         "pair_hypotheses": True,
         "priority_temperature": WORST_TEMPERATURE,
     },
+    # the belief over the six's rules read by a recurrent core (results/dr_variants' run)
+    "GRU-belief": {"attacker": "dr", **DR_DEFAULTS, "policy": "gru", "dr_mode": "balanced"},
     "GRU-family": {  # a black box that assumes no rule: a recurrent core, no belief
         "attacker": "dr+family",
         **{**DR_DEFAULTS, "belief": False},
