@@ -2,11 +2,12 @@
 fixed target it does not know (``priority`` without a fallback; Z-LEAST is one).
 
 The first attack starts at some transition, with the patroller on a vertex ``p``, and ends
-``a[v]`` later at the target ``v`` (SPEC section 2). Nothing tells the patroller where it is
-until the capture, so it catches it only if the path it takes from ``p`` reaches ``v``
-within ``a[v]``; an attacker whose target is ``p`` itself waits until the patroller leaves,
-so count ``p`` as always covered. A path's covered set is every vertex it reaches in time
-(moves on the shortest-path closure, so a path never gains by passing a vertex late).
+``a[v]`` later at the target ``v`` (SPEC section 2). Nothing tells the patroller where the
+target is until the capture, so it catches it only if the path it takes from ``p`` reaches
+``v`` within ``a[v]``. An attacker whose target is ``p`` itself waits until the patroller
+leaves; ``p`` is counted as always covered, which over-counts for the patroller and keeps
+the bound an upper bound. A path's covered set is every vertex it reaches in time (moves on
+the shortest-path closure, so a path never gains by passing a vertex late).
 
 Against a target drawn uniformly, no patroller catches more than ``(max_p C(p) + 1) / K`` of
 first attacks (``C(p)``: the most vertices one path from ``p`` covers). Against the worst
@@ -35,8 +36,12 @@ def covered_sets(dist: np.ndarray, attack: np.ndarray, p: int) -> set[frozenset[
     ``p``."""
     k = len(attack)
     found: set[frozenset[int]] = set()
+    earliest: dict[tuple[int, frozenset[int]], float] = {}  # a path there, and its time
 
     def walk(u: int, t: float, seen: frozenset[int]) -> None:
+        if earliest.get((u, seen), np.inf) <= t:
+            return  # an earlier path to the same place with the same set covers as much
+        earliest[(u, seen)] = t
         found.add(seen)
         for v in range(k):
             if v not in seen and t + dist[u, v] <= attack[v]:

@@ -10,15 +10,18 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from flax import serialization
 
 from patrolrl.errors import PatrolError
 from patrolrl.game import make_params, reset
 from patrolrl.game.attackers import SPEC_MODELS
 from patrolrl.game.family import THETA_SIZE, priority_pair
 from patrolrl.instances import generate_instance
+from patrolrl.training.checkpoint import load_tree
 from patrolrl.training.config import TrainConfig
 from patrolrl.training.curriculum import FavouriteStats, ModelStats, model_statistics
 from patrolrl.training.logger import FAVOURITES
+from patrolrl.training.rollouts import favourite_of
 from patrolrl.training.run import train_run
 
 SEVEN = [*SPEC_MODELS, "priority"]
@@ -84,11 +87,44 @@ def test_the_favourites_weights_by_hand():
 
 
 def test_the_settings_it_refuses():
-    with pytest.raises(PatrolError, match="priority_temperature"):
+    with pytest.raises(PatrolError, match="needs 'priority' among the attackers"):
         TrainConfig(attacker="dr", priority_temperature=5.0).validate()
-    with pytest.raises(PatrolError, match="priority_temperature"):
-        TrainConfig(attacker="MIA,priority", priority_temperature=-1.0).validate()
+    for bad in (-1.0, float("inf"), float("nan")):
+        with pytest.raises(PatrolError, match="must be a number >= 0"):
+            TrainConfig(attacker="MIA,priority", priority_temperature=bad).validate()
+    with pytest.raises(PatrolError, match="one instance"):
+        TrainConfig(attacker="MIA,priority", priority_temperature=5.0, instances="8:0-3").validate()
     TrainConfig(attacker="MIA,priority", priority_temperature=5.0).validate()
+    TrainConfig(attacker="dr+priority", priority_temperature=5.0).validate()
+
+
+def test_each_game_reports_its_favourite_only_against_priority():
+    inst = generate_instance(6, seed=1)
+    params = make_params(inst, {"MIA": 1, "priority": 1}, models=SEVEN)
+    _, state = jax.vmap(reset, in_axes=(0, None))(jax.random.split(jax.random.key(1), 200), params)
+    fav = np.asarray(favourite_of(state, params))
+    against = np.asarray(state.attacker) == SEVEN.index("priority")
+    assert 0 < against.sum() < 200
+    assert np.all(fav[~against] == -1)
+    np.testing.assert_array_equal(fav[against], np.asarray(state.theta[against, THETA_SIZE]))
+    assert np.all((fav[against] >= 0) & (fav[against] < 6))
+    # a game without priority among its models reports none
+    plain = make_params(inst, "MIA")
+    _, s2 = jax.vmap(reset, in_axes=(0, None))(jax.random.split(jax.random.key(1), 5), plain)
+    assert np.all(np.asarray(favourite_of(s2, plain)) == -1)
+
+
+def test_a_checkpoint_written_before_the_curriculum_loads(tmp_path):
+    # a learner's statistics as an earlier release saved them: no favourites field
+    stats = ModelStats.create(3)
+    old = {"model_stats": serialization.to_state_dict(stats), "updates": np.int32(7)}
+    del old["model_stats"]["favourites"]
+    (tmp_path / "old.msgpack").write_bytes(serialization.msgpack_serialize(old))
+    loaded = load_tree(tmp_path / "old.msgpack", {"model_stats": stats, "updates": np.int32(0)})
+    assert loaded["model_stats"].favourites is None and int(loaded["updates"]) == 7
+    # a field that is not None in the template is still required
+    with pytest.raises(PatrolError, match="not a checkpoint of this run"):
+        load_tree(tmp_path / "old.msgpack", {"model_stats": stats, "updates": 0, "more": 1})
 
 
 @pytest.mark.slow
@@ -118,6 +154,8 @@ def test_a_tiny_training_logs_resumes_and_repeats_itself(tmp_path):
     assert all(k in full[0] for k in FAVOURITES)
     top = [float(r["priority_top_weight"]) for r in full]
     assert top[0] == pytest.approx(1 / 5) and all(1 / 5 - 1e-6 <= t <= 1 for t in top)
+    assert max(top) > 1 / 5 + 1e-3  # the favourites' weights moved
+    assert np.isfinite(float(full[-1]["priority_worst_first_catch"]))  # games were counted
     train_run(cfg, inst, tmp_path / "split", show_progress=False, stop_after_steps=512)
     train_run(None, None, tmp_path / "split", resume=True, show_progress=False)
     assert rows(tmp_path / "split") == full  # the favourites' statistics were checkpointed

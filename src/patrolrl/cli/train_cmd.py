@@ -77,7 +77,10 @@ def train(
         None, "--dr-temperature", help="adaptive/regret: how hard the weights tilt (default 1)."
     ),
     dr_floor: float | None = typer.Option(
-        None, "--dr-floor", help="adaptive/regret: share of the base weights kept (default 0.05)."
+        None,
+        "--dr-floor",
+        help="adaptive/regret (and --priority-temperature): share of the base (uniform) weights "
+        "kept (default 0.05).",
     ),
     priority_temperature: float | None = typer.Option(
         None,

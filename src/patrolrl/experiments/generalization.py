@@ -35,8 +35,8 @@ from patrolrl.game.attackers import attacker_set, canonical_name
 from patrolrl.instances import generate_instance
 from patrolrl.training.config import DR_DEFAULTS, TrainConfig
 
-# The worst-case rows' priority_temperature: a favourite caught half as often as the best
-# guarded one is drawn e^5 (about 150) times as often.
+# The worst-case rows' priority_temperature: a favourite whose first-catch rate is lower by
+# 0.1 is drawn e (2.7) times as often, lower by 0.5 e^5 (about 150) times.
 WORST_TEMPERATURE = 10.0
 # The DR variants a run trains (each against the six, the family or both).
 ROWS: dict[str, dict[str, Any]] = {

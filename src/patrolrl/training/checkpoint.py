@@ -47,6 +47,17 @@ def save_tree(path: str | os.PathLike[str], tree: Any) -> None:
     atomic_write_bytes(Path(path), data)
 
 
+def _unset_fields(state: Any, expected: Any) -> Any:
+    """``state`` with the fields that ``expected`` holds as None and ``state`` lacks: fields
+    added to the learner since the file was written, unused by the run (a checkpoint of an
+    earlier release resumes)."""
+    if not isinstance(state, dict) or not isinstance(expected, dict):
+        return state
+    out = {k: _unset_fields(v, expected.get(k)) for k, v in state.items()}
+    out.update({k: None for k, v in expected.items() if v is None and k not in state})
+    return out
+
+
 def load_tree(path: str | os.PathLike[str], template: Any) -> Any:
     """Read a pytree saved by :func:`save_tree`, shaped like ``template``."""
     path = Path(path)
@@ -54,8 +65,11 @@ def load_tree(path: str | os.PathLike[str], template: Any) -> Any:
         data = path.read_bytes()
     except FileNotFoundError:
         raise PatrolError(f"{path}: no such checkpoint") from None
+    target = _raw_keys(template)
+    expected = serialization.to_state_dict(target)
     try:
-        raw = serialization.from_bytes(_raw_keys(template), data)
+        state = _unset_fields(serialization.msgpack_restore(data), expected)
+        raw = serialization.from_state_dict(target, state)
     except Exception as exc:  # msgpack and shape errors: a corrupt or foreign file
         raise PatrolError(f"{path}: not a checkpoint of this run ({type(exc).__name__})") from None
     return _typed_keys(raw, template)

@@ -182,16 +182,8 @@ class TrainConfig:
         return max(1, -(-self.total_steps // self.batch_size))
 
     def validate(self) -> TrainConfig:
-        positive = (
-            "num_envs",
-            "num_steps",
-            "update_epochs",
-            "num_minibatches",
-            "horizon",
-            "total_steps",
-            "log_every",
-        )
-        for name in positive:
+        positive = "num_envs num_steps update_epochs num_minibatches horizon total_steps log_every"
+        for name in positive.split():
             if getattr(self, name) < 1:
                 raise PatrolError(f"config: {name} must be >= 1, got {getattr(self, name)}")
         if self.batch_size % self.num_minibatches:
@@ -214,9 +206,13 @@ class TrainConfig:
                 "adaptive_floor (--dr-floor) in [0, 1]"
             )
         tilt = self.priority_temperature
-        if not tilt >= 0 or (tilt and ("PRIORITY" not in self.model_names or self.instances)):
-            msg = "tilts the favourites of 'priority' among the attackers, on one instance"
-            raise PatrolError(f"config: priority_temperature (>= 0) {msg}")
+        flag = "config: priority_temperature (--priority-temperature)"
+        if not 0 <= tilt < float("inf"):
+            raise PatrolError(f"{flag} must be a number >= 0, got {tilt}")
+        if tilt and "priority" not in self.attacker.lower():
+            raise PatrolError(f"{flag} needs 'priority' among the attackers (e.g. dr+priority)")
+        if tilt and self.instances:
+            raise PatrolError(f"{flag} trains on one instance, not a set (--instances)")
         if self.dr_reference is not None:
             n = len(self.model_names)
             if len(self.dr_reference) != n or any(not r > 0 for r in self.dr_reference):
