@@ -4,13 +4,12 @@ and a tiny training that logs it, resumes and repeats itself."""
 
 from __future__ import annotations
 
-import csv
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 from flax import serialization
+from test_training import TINY, _rows
 
 from patrolrl.errors import PatrolError
 from patrolrl.game import make_params, reset
@@ -129,28 +128,10 @@ def test_a_checkpoint_written_before_the_curriculum_loads(tmp_path):
 
 @pytest.mark.slow
 def test_a_tiny_training_logs_resumes_and_repeats_itself(tmp_path):
-    cfg = TrainConfig(
-        attacker="MIA,priority",
-        priority_temperature=5.0,
-        num_envs=8,
-        num_steps=16,
-        num_minibatches=2,
-        update_epochs=2,
-        total_steps=1024,
-        checkpoint_every_steps=256,
-        horizon=30,
-    )
+    cfg = TrainConfig(attacker="MIA,priority", priority_temperature=5.0, **{**TINY, "horizon": 30})
     inst = generate_instance(5, 2)
-
-    def rows(run):
-        with open(run / "metrics.csv") as fh:
-            return [
-                {k: v for k, v in r.items() if k not in ("wall_time", "sps")}
-                for r in csv.DictReader(fh)
-            ]
-
     train_run(cfg, inst, tmp_path / "full", show_progress=False)
-    full = rows(tmp_path / "full")
+    full = _rows(tmp_path / "full")
     assert all(k in full[0] for k in FAVOURITES)
     top = [float(r["priority_top_weight"]) for r in full]
     assert top[0] == pytest.approx(1 / 5) and all(1 / 5 - 1e-6 <= t <= 1 for t in top)
@@ -158,4 +139,4 @@ def test_a_tiny_training_logs_resumes_and_repeats_itself(tmp_path):
     assert np.isfinite(float(full[-1]["priority_worst_first_catch"]))  # games were counted
     train_run(cfg, inst, tmp_path / "split", show_progress=False, stop_after_steps=512)
     train_run(None, None, tmp_path / "split", resume=True, show_progress=False)
-    assert rows(tmp_path / "split") == full  # the favourites' statistics were checkpointed
+    assert _rows(tmp_path / "split") == full  # the favourites' statistics were checkpointed
