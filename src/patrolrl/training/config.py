@@ -209,7 +209,7 @@ class TrainConfig:
         flag = "config: priority_temperature (--priority-temperature)"
         if not 0 <= tilt < float("inf"):
             raise PatrolError(f"{flag} must be a number >= 0, got {tilt}")
-        if tilt and "priority" not in self.attacker.lower():
+        if tilt and "priority" not in [n.lower() for n in self.named_attackers]:
             raise PatrolError(f"{flag} needs 'priority' among the attackers (e.g. dr+priority)")
         if tilt and self.instances:
             raise PatrolError(f"{flag} trains on one instance, not a set (--instances)")
@@ -271,6 +271,11 @@ class TrainConfig:
         return self
 
     @property
+    def named_attackers(self) -> list[str]:
+        """The names ``attacker`` lists, as written (each ``+`` part's comma list)."""
+        return [p for part in self.attacker.split("+") for p in split_attackers(part)]
+
+    @property
     def model_names(self) -> list[str]:
         """The game's attacker models: ``models``, or every registered one, and the members
         of the scoring family that ``attacker`` names (``family``, ``score:...``)."""
@@ -278,8 +283,7 @@ class TrainConfig:
         from patrolrl.game.family import is_member_name
 
         names = [canonical_name(n) for n in self.models] if self.models else attacker_names()
-        named = [p for part in self.attacker.split("+") for p in split_attackers(part)]
-        extra = [canonical_name(n) for n in named if is_member_name(n)]
+        extra = [canonical_name(n) for n in self.named_attackers if is_member_name(n)]
         return names + [n for n in dict.fromkeys(extra) if n not in names]
 
     @property

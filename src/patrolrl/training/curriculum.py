@@ -141,9 +141,7 @@ def favourite_statistics(
     got = n > 0
     catch = moving_average(old.catch, first, old.seen, got)
     seen = old.seen | got
-    score = jnp.where(seen, catch, 0.0)
-    lowest = jnp.min(jnp.where(old.real, score, jnp.inf))
-    tilt = jnp.where(old.real, jnp.exp(-temperature * (score - lowest)), 0.0)
+    tilt = tilt_towards_lowest(jnp.where(seen, catch, 0.0), old.real, temperature)
     uniform = old.real / jnp.sum(old.real)
     weights = (1.0 - floor) * tilt / jnp.sum(tilt) + floor * uniform
     counted = old.real & seen
@@ -166,10 +164,7 @@ def sampling_weights(dr: DRSetting, stats: ModelStats) -> jax.Array:
     balanced = base / jnp.maximum(lengths, 1.0)
     mean_ret = jnp.sum(jnp.where(seen, stats.returns, 0.0)) / jnp.maximum(jnp.sum(seen), 1)
     rel = jnp.where(seen, stats.returns, mean_ret) / (jnp.abs(mean_ret) + 1e-3)
-    tilt = jnp.where(
-        active, jnp.exp(-dr.temperature * (rel - jnp.min(jnp.where(active, rel, jnp.inf)))), 0.0
-    )
-    adaptive = balanced * tilt
+    adaptive = balanced * tilt_towards_lowest(rel, active, dr.temperature)
     w = jnp.stack([base, balanced, adaptive, balanced * regret_tilt(dr, stats)])[dr.mode]
     w = w / jnp.sum(w)
     mixed = (1.0 - dr.floor) * w + dr.floor * base
@@ -185,8 +180,15 @@ def regret_tilt(dr: DRSetting, stats: ModelStats) -> jax.Array:
     active = dr.base_weights > 0
     ref = jnp.where(dr.reference > 0, dr.reference, stats.best)
     norm = jnp.where(stats.seen & (ref > 0), stats.returns / jnp.maximum(ref, 1e-6), 0.0)
-    lowest = jnp.min(jnp.where(active, norm, jnp.inf))
-    return jnp.where(active, jnp.exp(-dr.temperature * (norm - lowest)), 0.0)
+    return tilt_towards_lowest(norm, active, dr.temperature)
+
+
+def tilt_towards_lowest(score: jax.Array, active: jax.Array, temperature: Any) -> jax.Array:
+    """``exp(-temperature (score - min score))`` over the ``active`` entries (the minimum
+    over them), 0 elsewhere: unnormalized weights tilted towards the lowest scores, as the
+    ``adaptive`` and ``regret`` modes and the favourites' curriculum draw."""
+    lowest = jnp.min(jnp.where(active, score, jnp.inf))
+    return jnp.where(active, jnp.exp(-temperature * (score - lowest)), 0.0)
 
 
 def moving_average(old: jax.Array, new: jax.Array, seen: jax.Array, got: jax.Array) -> jax.Array:
