@@ -86,8 +86,9 @@ def test_the_favourites_weights_by_hand():
 
 
 def test_the_settings_it_refuses():
-    with pytest.raises(PatrolError, match="needs 'priority' among the attackers"):
-        TrainConfig(attacker="dr", priority_temperature=5.0).validate()
+    for spec in ("dr", "MIA,USERPRIORITY"):  # a name that only contains it is not it
+        with pytest.raises(PatrolError, match="needs 'priority' among the attackers"):
+            TrainConfig(attacker=spec, priority_temperature=5.0).validate()
     for bad in (-1.0, float("inf"), float("nan")):
         with pytest.raises(PatrolError, match="must be a number >= 0"):
             TrainConfig(attacker="MIA,priority", priority_temperature=bad).validate()
