@@ -53,6 +53,7 @@ def test_vmap_over_params_gives_each_game_its_own_attacker_and_instance():
     np.testing.assert_array_equal(o1, ob[0])
 
 
+@pytest.mark.slow
 def test_a_seventh_attacker_is_one_function_and_one_registration():
     code = textwrap.dedent("""
         import jax, jax.numpy as jnp

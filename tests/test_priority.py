@@ -109,6 +109,7 @@ def test_pair_distributions_by_hand():
     assert probs[1, 1].tolist() == [0, 0, 0]  # (a diagonal pair is never weighed)
 
 
+@pytest.mark.slow
 def test_the_pair_belief_keeps_only_pairs_that_explain_the_captures():
     inst = generate_instance(6, seed=2)
     params = make_params(inst, "priority", models=SEVEN, obs=PAIRS)

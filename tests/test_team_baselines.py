@@ -73,6 +73,7 @@ def test_hcr_scores_idleness_over_distance():
     assert int(hcr_team(key, None, state, params)) == 0
 
 
+@pytest.mark.slow
 def test_mip_of_one_is_mip():
     params = make_params(generate_instance(8, seed=3), "dr")
     a = evaluate(mip_team, params, ["MIA", "PA"], episodes=300, seed=1, show_progress=False)

@@ -88,6 +88,7 @@ def test_sb3_adapter_conventions_and_ppo():
     assert model.num_timesteps >= 1024
 
 
+@pytest.mark.slow
 def test_sb3_adapter_logs_episode_statistics():
     """SB3's ``rollout/ep_rew_mean``: the adapter's ``VecMonitor`` adds ``info["episode"]``."""
     from stable_baselines3 import PPO
