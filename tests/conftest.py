@@ -140,6 +140,8 @@ def pytest_configure(config):
     evaluation) compiles once. It starts empty and goes at the end, so the suite stays
     hermetic (tests/test_cache.py checks the cache itself in folders of its own);
     ``PATROLRL_NO_CACHE=1`` runs the suite without it."""
+    if config.getoption("jax_report"):
+        jax.monitoring.register_event_duration_secs_listener(_on_jax_event)
     if not cache_enabled_by_default():
         return
     if not hasattr(config, "workerinput"):  # the controller (or the only process) makes it
@@ -166,6 +168,47 @@ def pytest_addoption(parser):
         action="store_true",
         help=f"write each test file's seconds to {DURATIONS.name} (the order of the files)",
     )
+    parser.addoption(
+        "--jax-report",
+        metavar="FILE",
+        help="write each test's seconds of JAX tracing, lowering and XLA compiling to FILE (JSON)",
+    )
+
+
+# JAX's own timers (jax.monitoring), summed per test for --jax-report, in each worker.
+JAX_EVENTS = {
+    "/jax/core/compile/jaxpr_trace_duration": "trace",
+    "/jax/core/compile/jaxpr_to_mlir_module_duration": "lower",
+    "/jax/core/compile/backend_compile_duration": "compile",
+    "/jax/compilation_cache/compile_time_saved_sec": "compile_saved_by_cache",
+}
+_JAX_NOW: dict[str, Counter] = {}  # the running test's sums, under its node id
+
+
+def _on_jax_event(event: str, seconds: float, **_: object) -> None:
+    if event not in JAX_EVENTS:
+        return
+    for sums in _JAX_NOW.values():
+        sums[JAX_EVENTS[event]] += seconds
+        sums["programs"] += JAX_EVENTS[event] == "compile"  # each XLA compile, a program
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    """With --jax-report: time JAX's work from the test's setup to its teardown."""
+    if item.config.getoption("jax_report"):
+        _JAX_NOW.clear()
+        _JAX_NOW[item.nodeid] = Counter()
+    yield
+    _JAX_NOW.clear()
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    """The sums ride on the teardown's report, which xdist hands to the controller."""
+    outcome = yield
+    if call.when == "teardown" and item.nodeid in _JAX_NOW:
+        outcome.get_result().user_properties.append(("jax", dict(_JAX_NOW[item.nodeid])))
 
 
 def pytest_collection_modifyitems(config, items):
@@ -184,11 +227,18 @@ def pytest_collection_modifyitems(config, items):
 
 
 _SECONDS: Counter = Counter()  # the controller's sum per file, for --store-durations
+_TESTS: dict[str, Counter] = {}  # the controller's seconds per test, for --jax-report
 
 
 def pytest_runtest_logreport(report):
-    """Each file's seconds (setup, call and teardown of its tests), as reported."""
+    """Each file's seconds (setup, call and teardown of its tests), as reported, and each
+    test's, with JAX's part of them."""
     _SECONDS[Path(report.nodeid.split("::")[0]).name] += report.duration
+    test = _TESTS.setdefault(report.nodeid, Counter())
+    test["seconds"] += report.duration
+    for name, sums in report.user_properties:
+        if name == "jax":
+            test.update(sums)
 
 
 def pytest_sessionfinish(session):
@@ -198,6 +248,20 @@ def pytest_sessionfinish(session):
         known.update({name: round(t, 1) for name, t in _SECONDS.items()})  # a subset: merged
         ordered = dict(sorted(known.items(), key=lambda kv: -kv[1]))
         DURATIONS.write_text(json.dumps(ordered, indent=1) + "\n")
+    report = config.getoption("jax_report")
+    if report and not hasattr(config, "workerinput"):
+        _write_jax_report(Path(report))
+
+
+def _write_jax_report(path: Path) -> None:
+    """Totals, then each test (the most compiling first), in seconds."""
+    keys = ["seconds", *JAX_EVENTS.values(), "programs"]
+    tests = {
+        name: {k: round(sums[k], 3) for k in keys}
+        for name, sums in sorted(_TESTS.items(), key=lambda kv: -kv[1]["compile"])
+    }
+    total = {k: round(sum(t[k] for t in tests.values()), 3) for k in keys}
+    path.write_text(json.dumps({"total": total, "tests": tests}, indent=1) + "\n")
 
 
 def pytest_unconfigure(config):
