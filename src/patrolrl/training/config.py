@@ -209,10 +209,13 @@ class TrainConfig:
         flag = "config: priority_temperature (--priority-temperature)"
         if not 0 <= tilt < float("inf"):
             raise PatrolError(f"{flag} must be a number >= 0, got {tilt}")
-        if tilt and "priority" not in [n.lower() for n in self.named_attackers]:
-            raise PatrolError(f"{flag} needs 'priority' among the attackers (e.g. dr+priority)")
-        if tilt and self.instances:
-            raise PatrolError(f"{flag} trains on one instance, not a set (--instances)")
+        if tilt:
+            from patrolrl.game.attackers import PRIORITY, canonical_name
+
+            if PRIORITY not in [canonical_name(n) for n in self.named_attackers]:
+                raise PatrolError(f"{flag} needs 'priority' among the attackers (e.g. dr+priority)")
+            if self.instances:
+                raise PatrolError(f"{flag} trains on one instance, not a set (--instances)")
         if self.dr_reference is not None:
             n = len(self.model_names)
             if len(self.dr_reference) != n or any(not r > 0 for r in self.dr_reference):
