@@ -226,14 +226,12 @@ def pytest_collection_modifyitems(config, items):
     items.sort(key=lambda item: -seconds(item))  # stable: a file's tests stay in order
 
 
-_SECONDS: Counter = Counter()  # the controller's sum per file, for --store-durations
-_TESTS: dict[str, Counter] = {}  # the controller's seconds per test, for --jax-report
+_TESTS: dict[str, Counter] = {}  # the controller's seconds per test (and JAX's part)
 
 
 def pytest_runtest_logreport(report):
-    """Each file's seconds (setup, call and teardown of its tests), as reported, and each
-    test's, with JAX's part of them."""
-    _SECONDS[Path(report.nodeid.split("::")[0]).name] += report.duration
+    """Each test's seconds (setup, call and teardown), as reported, with JAX's part of them:
+    for --store-durations (summed per file) and --jax-report."""
     test = _TESTS.setdefault(report.nodeid, Counter())
     test["seconds"] += report.duration
     for name, sums in report.user_properties:
@@ -245,7 +243,10 @@ def pytest_sessionfinish(session):
     config = session.config
     if config.getoption("store_durations") and not hasattr(config, "workerinput"):
         known = _durations()
-        known.update({name: round(t, 1) for name, t in _SECONDS.items()})  # a subset: merged
+        files: Counter = Counter()
+        for nodeid, test in _TESTS.items():
+            files[Path(nodeid.split("::")[0]).name] += test["seconds"]
+        known.update({name: round(t, 1) for name, t in files.items()})  # a subset: merged
         ordered = dict(sorted(known.items(), key=lambda kv: -kv[1]))
         DURATIONS.write_text(json.dumps(ordered, indent=1) + "\n")
     report = config.getoption("jax_report")
