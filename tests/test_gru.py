@@ -55,6 +55,44 @@ def test_a_game_boundary_inside_a_sequence_forgets_the_game_before(net_and_param
     assert values.shape == (t, b) and logits.shape == (t, b, K)
 
 
+def test_unroll_is_the_network_called_step_by_step(net_and_params):
+    """The update's fast unroll (the layers without memory outside the scan) gives the
+    rollout's outputs, one ``net.apply`` per step, and the same parameter gradients."""
+    net, params = net_and_params
+    leaves, tree = jax.tree.flatten(params)  # biases off zero, so that each one counts
+    keys = jax.random.split(jax.random.key(6), len(leaves))
+    noise = [0.3 * jax.random.normal(k, x.shape) for x, k in zip(leaves, keys, strict=True)]
+    params = tree.unflatten([x + n for x, n in zip(leaves, noise, strict=True)])
+    t, b = 6, 3
+    obs = jax.random.normal(jax.random.key(4), (t, b, OBS))
+    start = jnp.zeros((t, b), bool).at[0, 0].set(True).at[3, 2].set(True)
+    mask = jnp.array([True, False, True, True])
+    memory0 = jax.random.normal(jax.random.key(5), (b, MEM))
+
+    def stepwise(p):
+        memory, logits, values = memory0, [], []
+        for i in range(t):
+            memory, lg, v = net.apply(p, memory, obs[i], start[i], mask)
+            logits.append(lg)
+            values.append(v)
+        return memory, jnp.stack(logits), jnp.stack(values)
+
+    def loss(outputs):
+        memory, logits, values = outputs
+        picked = jax.nn.log_softmax(logits)[..., 2]
+        return jnp.sum(picked * jnp.arange(t)[:, None]) + jnp.sum(values**2) + jnp.sum(memory)
+
+    fast = unroll(net, params, memory0, obs, start, mask)
+    for a, e in zip(fast, stepwise(params), strict=True):
+        np.testing.assert_allclose(a, e, rtol=1e-5, atol=1e-6)
+    assert np.all(np.asarray(fast[1])[..., 1] == -1e9)  # the masked action
+    g_fast = jax.grad(lambda p: loss(unroll(net, p, memory0, obs, start, mask)))(params)
+    g_step = jax.grad(lambda p: loss(stepwise(p)))(params)
+    assert jax.tree.structure(g_fast) == jax.tree.structure(g_step)
+    for a, e in zip(jax.tree.leaves(g_fast), jax.tree.leaves(g_step), strict=True):
+        np.testing.assert_allclose(a, e, rtol=1e-4, atol=1e-6)
+
+
 def test_minibatches_are_whole_sequences():
     t, n = 5, 8
     x = 100 * jnp.arange(n)[None, :] + jnp.arange(t)[:, None]  # x[t, env] = 100 env + t

@@ -120,6 +120,18 @@ class GRUActorCritic(nn.Module):
         return memory, logits, value[..., 0]
 
 
+def rows(x: jax.Array) -> jax.Array:
+    """``x (..., H)`` as a matrix ``(N, H)`` of its rows: a dense layer's weight gradient on
+    this 2-D view costs XLA's CPU backend no transposing copy, as a 3-D input's does."""
+    return x.reshape(-1, x.shape[-1])
+
+
+def _dense(params: dict, x: jax.Array) -> jax.Array:
+    """A Flax ``nn.Dense`` layer applied from its parameters (``kernel``, maybe ``bias``)."""
+    layer = nn.Dense(params["kernel"].shape[-1], use_bias="bias" in params)
+    return layer.apply({"params": params}, x)
+
+
 def unroll(
     net: GRUActorCritic,
     params: object,
@@ -129,12 +141,45 @@ def unroll(
     action_mask: jax.Array | None = None,
 ) -> tuple[jax.Array, jax.Array, jax.Array]:
     """Run ``net`` along sequences ``obs (T, B, ...)`` and ``start (T, B)`` from ``memory
-    (B, M)``: ``(final memory, logits (T, B, A), values (T, B))``."""
+    (B, M)``: ``(final memory, logits (T, B, A), values (T, B))``, the outputs of ``T`` calls
+    of ``net``, one step at a time, computed faster.
 
-    def step(mem, xs):
-        o, s = xs
-        mem, logits, value = net.apply(params, mem, o, s, action_mask)
-        return mem, (logits, value)
+    Only the GRU's recurrence runs step by step. The layers that carry no memory (the
+    embedding, the GRU's input projections and the heads) run once on all ``T x B`` steps,
+    as matrices of rows (:func:`rows`), outside the scan; the three recurrent projections are
+    one product. The cell is Flax's ``nn.GRUCell`` (its parameters ``ir``, ``iz``, ``in``,
+    ``hr``, ``hz``, ``hn``): ``r = sigmoid(ir(x) + hr(h))``, ``z = sigmoid(iz(x) + hz(h))``,
+    ``n = tanh(in(x) + r hn(h))``, ``h' = (1 - z) n + z h``.
+    """
+    p = params["params"]  # type: ignore[index]
+    t, b = obs.shape[:2]
+    m = net.memory_size
+    act = nn.tanh if net.activation == "tanh" else nn.relu
+    x = act(_dense(p["embed"], rows(obs)))
+    cell = p["gru"]
+    gates = ("ir", "iz", "in")
+    kernel = jnp.concatenate([cell[g]["kernel"] for g in gates], axis=1)
+    bias = jnp.concatenate([cell[g]["bias"] for g in gates])
+    inputs = _dense({"kernel": kernel, "bias": bias}, x).reshape(t, b, 3 * m)
+    recurrent = jnp.concatenate([cell[g]["kernel"] for g in ("hr", "hz", "hn")], axis=1)
 
-    memory, (logits, values) = jax.lax.scan(step, memory, (obs, start))
-    return memory, logits, values
+    def step(h, xs):
+        x_in, s = xs
+        h = jnp.where(s[..., None], jnp.zeros_like(h), h)
+        hh = h @ recurrent
+        rz = nn.sigmoid(x_in[..., : 2 * m] + hh[..., : 2 * m])
+        r, z = rz[..., :m], rz[..., m:]
+        n = jnp.tanh(x_in[..., 2 * m :] + r * (hh[..., 2 * m :] + cell["hn"]["bias"]))
+        h = (1.0 - z) * n + z * h
+        return h, h
+
+    memory, y = jax.lax.scan(step, memory, (inputs, start))
+
+    def head(name: str, out: int) -> jax.Array:
+        mlp = MLP(tuple(net.hidden[1:]), out, net.activation)
+        return mlp.apply({"params": p[name]}, rows(y)).reshape(t, b, out)
+
+    logits = head("actor", net.num_actions)
+    if action_mask is not None:
+        logits = jnp.where(action_mask, logits, -1e9)
+    return memory, logits, head("critic", 1)[..., 0]
