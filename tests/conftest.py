@@ -34,6 +34,7 @@ jit_transition = jax.jit(transition)
 jit_reset_from_draws = jax.jit(reset_from_draws)
 jit_observation = jax.jit(observation)
 jit_reset, jit_step = jax.jit(reset), jax.jit(step)
+jit_resets = jax.jit(jax.vmap(reset, in_axes=(0, None)))  # a batch of games, one params
 jit_posterior = jax.jit(belief_posterior)
 
 # Exact games and reference maps, kept with the tests so that a fresh clone runs all of them.

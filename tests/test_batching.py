@@ -10,9 +10,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import jit_reset
 
 from patrolrl.game import make_params, reset, stack_params, step
 from patrolrl.instances import generate_instance
+
+batch_reset = jax.jit(jax.vmap(reset))  # games of stacked params, each its own
 
 
 @pytest.mark.slow
@@ -25,7 +28,7 @@ def test_vmap_over_params_gives_each_game_its_own_attacker_and_instance():
     ]
     params = stack_params(plist)
     keys = jax.random.split(jax.random.key(0), 3)
-    obs, state = jax.jit(jax.vmap(reset))(keys, params)
+    obs, state = batch_reset(keys, params)
     assert state.attacker.tolist() == [0, 5, 4]
     assert obs.shape == (3, 1 + 7 + 7)
     # Games on the 4-vertex instance never start on, or attack, a padding vertex.
@@ -44,12 +47,12 @@ def test_vmap_over_params_gives_each_game_its_own_attacker_and_instance():
                 d.reshape((-1,) + (1,) * (new.ndim - 1)), fresh, new
             ),
             state,
-            jax.vmap(reset)(keys, params)[1],
+            batch_reset(keys, params)[1],
         )
     # The same params and key, unbatched, give the same reset as batched.
     keys = jax.random.split(jax.random.key(5), 1)
-    o1, _ = reset(keys[0], plist[1])
-    ob, _ = jax.vmap(reset)(keys, stack_params([plist[1]]))
+    o1, _ = jit_reset(keys[0], plist[1])
+    ob, _ = batch_reset(keys, stack_params([plist[1]]))
     np.testing.assert_array_equal(o1, ob[0])
 
 

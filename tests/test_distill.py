@@ -9,10 +9,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import jit_resets
 from test_training import TINY
 
 from patrolrl.errors import PatrolError
-from patrolrl.game import make_params, observation, reset
+from patrolrl.game import make_params, observation
 from patrolrl.game.attackers import attacker_index
 from patrolrl.instances import generate_instance
 from patrolrl.training.config import PAPER_SETTINGS, TrainConfig
@@ -52,7 +53,7 @@ def test_each_game_reads_its_own_models_teacher(specialists):
     # Four games: MIA, PA, SIA (no teacher), MIA.
     models = jnp.array([attacker_index(m) for m in ("MIA", "PA", "SIA", "MIA")])
     keys = jax.random.split(jax.random.key(0), 4)
-    _, state = jax.vmap(reset, in_axes=(0, None))(keys, env_params)
+    _, state = jit_resets(keys, env_params)
     state = state.replace(attacker=models)
     logp, has = teacher_log_probs(teachers, state, env_params)
     assert has.tolist() == [True, True, False, True]

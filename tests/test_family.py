@@ -9,12 +9,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import Game, line, triangle
+from conftest import Game, jit_resets, line, triangle
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from patrolrl.errors import PatrolError
-from patrolrl.game import ObsConfig, make_params, reset, step_autoreset
+from patrolrl.game import ObsConfig, make_params, step_autoreset
 from patrolrl.game.attackers import SPEC_MODELS, AttackerView, canonical_name
 from patrolrl.game.family import (
     SIX,
@@ -34,7 +34,7 @@ def _play(params, games, steps, seed):
     """``(targets, ends, rewards)`` of ``games`` random-walk games, every transition."""
     k = params.num_vertices
     keys = jax.random.split(jax.random.key(seed), games)
-    _, state = jax.vmap(reset, in_axes=(0, None))(keys, params)
+    _, state = jit_resets(keys, params)
     rng = np.random.default_rng(seed)
 
     @jax.jit
@@ -165,7 +165,7 @@ def test_family_games_each_face_their_own_member():
     params = make_params(inst, "family")
     assert params.models.names[-1] == "FAMILY" and params.attacker_weights[-1] == 1.0
     keys = jax.random.split(jax.random.key(0), 32)
-    _, state = jax.vmap(reset, in_axes=(0, None))(keys, params)
+    _, state = jit_resets(keys, params)
     assert state.theta.shape == (32, 7)
     assert len({tuple(t) for t in np.asarray(state.theta).tolist()}) == 32
     # dr+family: half the six, half the family.

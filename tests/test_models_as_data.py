@@ -12,6 +12,7 @@ from pathlib import Path
 
 import jax
 import pytest
+from conftest import jit_reset
 
 from patrolrl.errors import PatrolError
 from patrolrl.experiments.evaluate import evaluate
@@ -22,7 +23,6 @@ from patrolrl.game import (
     attacker_set,
     make_params,
     register_attacker,
-    reset,
     unregister_attacker,
 )
 from patrolrl.game.attackers import SPEC_MODELS
@@ -86,7 +86,7 @@ def test_the_belief_weighs_the_layouts_models_not_the_registry(seventh):
     six = ObsConfig(belief=True, known=SPEC_MODELS)
     params = make_params(inst, "dr", obs=six)
     assert params.models.names[-1] == seventh and len(params.known) == 6
-    obs, state = reset(jax.random.key(0), params)
+    obs, state = jit_reset(jax.random.key(0), params)
     assert obs.shape == (params.observation_size,) == (1 + 6 + 6 + 6 + 6,)
     assert state.belief.log_evidence.shape == (6,)
     # Without a named set the belief weighs the game's models, all seven.

@@ -8,7 +8,7 @@ import pytest
 from conftest import Game, jit_posterior, jit_reset, jit_step, line
 
 from patrolrl.errors import PatrolError
-from patrolrl.game import ObsConfig, make_params, observation, reset, step
+from patrolrl.game import ObsConfig, make_params, observation
 from patrolrl.game.attackers import attacker_names
 from patrolrl.game.belief import belief_block, belief_posterior, hypothesis_names
 from patrolrl.instances import generate_instance
@@ -53,8 +53,8 @@ def test_blocks_hold_nothing_hidden():
     obs = {}
     for model in ("MIA", "PA"):
         params = make_params(inst, model, obs=cfg)
-        o, s = reset(jax.random.key(0), params)
-        o, s, r, *_ = step(jax.random.key(1), s, (int(s.pos) + 1) % 6, params)
+        o, s = jit_reset(jax.random.key(0), params)
+        o, s, r, *_ = jit_step(jax.random.key(1), s, (int(s.pos) + 1) % 6, params)
         assert float(r) == 0.0
         obs[model] = np.asarray(o)
     np.testing.assert_array_equal(obs["MIA"], obs["PA"])

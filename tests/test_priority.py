@@ -8,12 +8,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import Game, line
+from conftest import Game, jit_resets, line
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from patrolrl.errors import PatrolError
-from patrolrl.game import ObsConfig, make_params, reset, step_autoreset
+from patrolrl.game import ObsConfig, make_params, step_autoreset
 from patrolrl.game.attackers import SPEC_MODELS
 from patrolrl.game.belief import belief_posterior, hypothesis_names, pair_distributions
 from patrolrl.game.family import THETA_SIZE, is_member_name, priority_pair
@@ -77,7 +77,7 @@ def test_games_draw_their_own_pairs_and_dr_draws_none():
     inst = generate_instance(6, seed=1)
     params = make_params(inst, "priority", models=SEVEN)
     keys = jax.random.split(jax.random.key(0), 4000)
-    _, state = jax.vmap(reset, in_axes=(0, None))(keys, params)
+    _, state = jit_resets(keys, params)
     pairs = np.asarray(state.theta[:, THETA_SIZE:]).astype(int)
     firsts = np.bincount(pairs[:, 0], minlength=6) / len(pairs)
     np.testing.assert_allclose(firsts, 1 / 6, atol=0.03)
@@ -118,7 +118,7 @@ def test_the_pair_belief_keeps_only_pairs_that_explain_the_captures():
     assert len(pair_rows) == 36
     games = 96
     keys = jax.random.split(jax.random.key(3), games)
-    _, state = jax.vmap(reset, in_axes=(0, None))(keys, params)
+    _, state = jit_resets(keys, params)
     step = jax.jit(jax.vmap(step_autoreset, in_axes=(0, 0, 0, None)))
     post = jax.jit(jax.vmap(lambda b: belief_posterior(b, params)[0]))
     rng = np.random.default_rng(0)

@@ -8,11 +8,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import jit_resets
 from flax import serialization
 from test_training import TINY, _rows
 
 from patrolrl.errors import PatrolError
-from patrolrl.game import make_params, reset
+from patrolrl.game import make_params
 from patrolrl.game.attackers import SPEC_MODELS
 from patrolrl.game.family import THETA_SIZE, priority_pair
 from patrolrl.instances import generate_instance
@@ -40,7 +41,7 @@ def test_games_draw_their_favourite_from_the_params():
     params = make_params(inst, "priority", models=SEVEN)
     keys = jax.random.split(jax.random.key(0), 3000)
     weights = jnp.asarray([0.0, 0.0, 0.0, 0.0, 0.8, 0.2])
-    _, state = jax.vmap(reset, in_axes=(0, None))(keys, params.replace(priority_weights=weights))
+    _, state = jit_resets(keys, params.replace(priority_weights=weights))
     firsts = np.bincount(np.asarray(state.theta[:, THETA_SIZE]).astype(int), minlength=6)
     np.testing.assert_allclose(firsts / len(keys), weights, atol=0.03)
 
@@ -101,7 +102,7 @@ def test_the_settings_it_refuses():
 def test_each_game_reports_its_favourite_only_against_priority():
     inst = generate_instance(6, seed=1)
     params = make_params(inst, {"MIA": 1, "priority": 1}, models=SEVEN)
-    _, state = jax.vmap(reset, in_axes=(0, None))(jax.random.split(jax.random.key(1), 200), params)
+    _, state = jit_resets(jax.random.split(jax.random.key(1), 200), params)
     fav = np.asarray(favourite_of(state, params))
     against = np.asarray(state.attacker) == SEVEN.index("priority")
     assert 0 < against.sum() < 200
@@ -110,7 +111,7 @@ def test_each_game_reports_its_favourite_only_against_priority():
     assert np.all((fav[against] >= 0) & (fav[against] < 6))
     # a game without priority among its models reports none
     plain = make_params(inst, "MIA")
-    _, s2 = jax.vmap(reset, in_axes=(0, None))(jax.random.split(jax.random.key(1), 5), plain)
+    _, s2 = jit_resets(jax.random.split(jax.random.key(1), 5), plain)
     assert np.all(np.asarray(favourite_of(s2, plain)) == -1)
 
 

@@ -208,7 +208,7 @@ def test_the_jax_team_against_the_plain_reference(patrollers):
 
 def test_team_observation_is_the_deciders_view():
     params = make_params(line(attack_times=(50.0, 50.0)), "MIA", patrollers=2)
-    obs, state = reset(jax.random.key(0), params)
+    obs, state = jit_reset(jax.random.key(0), params)
     assert obs.shape == (params.observation_size,) == (1 + 5 * 2,)
     state, *_ = jit_transition(state, int(1 - state.positions[0]), _draws(), params)
     obs = observation(state, params)
