@@ -39,7 +39,11 @@ def test_summary_by_hand():
 
 
 def test_robustness_bad_input_is_one_line(tmp_path, capsys):
+    unknown = tmp_path / "unknown.json"
+    unknown.write_text(json.dumps({"hiden": [64]}))
     for argv, needle in (
+        (["--config", str(tmp_path / "none.json")], "--config: "),
+        (["--config", str(unknown)], "--config: unknown setting 'hiden'"),
         (["--instance-seeds", "x"], "--instance-seeds"),
         (["--sample", "-1"], "--sample"),
         (["--vertices", "1"], "--vertices"),
@@ -60,11 +64,13 @@ def test_robustness_bad_input_is_one_line(tmp_path, capsys):
 @pytest.mark.slow
 def test_robustness_quick_normalizes_the_sample_and_resumes(tmp_path, capsys):
     out = tmp_path / "rob"
+    settings = tmp_path / "settings.json"  # over the DR defaults; its steps are the command's
+    settings.write_text(json.dumps({"ent_coef": 0.02, "dr_mode": "uniform", "total_steps": 7}))
     argv = [
         "reproduce", "robustness", "--out", str(out), "--quick", "--vertices", "5",
         "--instance-seeds", "100,101", "--sample", "1", "--episodes", "32", "--no-progress",
         "--attackers", "MIA,PA",  # two columns (the DR patroller trains against all six)
-        "--dr-mode", "regret", "--dr-temperature", "5",
+        "--dr-mode", "regret", "--dr-temperature", "5", "--config", str(settings),
     ]  # fmt: skip
     assert main(argv) == 0
     capsys.readouterr()
@@ -91,6 +97,10 @@ def test_robustness_quick_normalizes_the_sample_and_resumes(tmp_path, capsys):
     assert record["sampled"] == [100] and record["dr_config"]["belief"]  # the recommended DR
     dr_config = record["dr_config"]  # but weighted as asked
     assert (dr_config["dr_mode"], dr_config["adaptive_temperature"]) == ("regret", 5.0)
+    assert dr_config["ent_coef"] == 0.02  # the settings file's, and the command's budget
+    assert dr_config["total_steps"] == record["budget"]["dr_steps"]
+    run_config = json.loads((out / "runs" / names[1] / "config.json").read_text())["config"]
+    assert run_config["ent_coef"] == 0.02  # the settings file's, in the run that trained
     assert record["columns"] == ["MIA", "PA"] and record["dr_config"]["attacker"] == "dr"
     assert sorted(p.name for p in (out / "specialists" / names[0]).iterdir()) == ["MIA", "PA"]
     assert (out / "specialists" / names[0] / "PA" / "policy.msgpack").exists()

@@ -55,6 +55,14 @@ def robustness(
     dr_steps: int | None = typer.Option(
         None, "--dr-steps", help="Env steps of each DR run (default: train --attacker dr's)."
     ),
+    config: Path | None = typer.Option(
+        None,
+        "--config",
+        help="JSON file of the DR patroller's settings over train --attacker dr's, e.g. "
+        '{"policy": "gru"} (a run\'s config.json works; its steps and seed are this '
+        "command's --dr-steps and --seed; --dr-mode, --dr-temperature and --reward-signal "
+        "go over it).",
+    ),
     attackers: str | None = typer.Option(
         None,
         "--attackers",
@@ -82,8 +90,11 @@ def robustness(
     if sample < 0:
         raise PatrolError(f"--sample: must be >= 0, got {sample}")
     from patrolrl.choices import DR_MODES, REWARD_SIGNALS, check_choice, split_attackers
+    from patrolrl.training.config_files import load_config_file
 
-    settings = {}
+    settings = load_config_file(config) if config is not None else {}
+    for key in ("total_steps", "seed", "instances"):
+        settings.pop(key, None)  # the command's own: --dr-steps, --seed, its instances
     if dr_mode is not None:
         settings["dr_mode"] = check_choice(dr_mode, DR_MODES, "--dr-mode")
     if dr_temperature is not None:

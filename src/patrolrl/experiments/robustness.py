@@ -26,7 +26,7 @@ from patrolrl.experiments.tables import MODELS, table_csv, table_md
 from patrolrl.fileio import atomic_write_text
 from patrolrl.game.attackers import attacker_set
 from patrolrl.instances import generate_instance
-from patrolrl.training.config import DR_DEFAULTS
+from patrolrl.training.config import DR_DEFAULTS, TrainConfig
 
 DEFAULT_SEEDS = tuple(range(100, 120))  # no default of this project was chosen on these
 SAMPLE = 4  # instances (the first of the seeds) whose columns get specialists
@@ -83,7 +83,7 @@ def reproduce_robustness(
         raise PatrolError(f"--attackers: the columns are some of the six ({', '.join(MODELS)})")
     budget = make_budget(quick, specialist_steps, dr_steps, episodes)
     base = base_config(quick, seed, None)
-    dr = base.replace(**dr_settings(settings))
+    dr = TrainConfig.from_dict({**base.to_dict(), **dr_settings(settings)}, "--config")
     if dr_steps is None and not quick:
         budget["dr_steps"] = dr.total_steps
     dr = dr.replace(total_steps=budget["dr_steps"])
