@@ -44,14 +44,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from patrolrl.game.graph_obs import split_graph_observation
-from patrolrl.training.networks import orthogonal
+from patrolrl.training.networks import orthogonal, rows
 
 KERNEL_SCALES = (0.5, 2.0)  # the edge kernels' length scales, in units of m
-
-
-def rows(x: jax.Array) -> jax.Array:
-    """``x (..., H)`` as a matrix ``(N, H)`` of its rows."""
-    return x.reshape(-1, x.shape[-1])
 
 
 class VertexDense(nn.Module):
