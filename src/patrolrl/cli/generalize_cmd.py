@@ -66,9 +66,8 @@ def generalize(
     parse_instance_set(test)
     if mlp_instances:
         parse_instance_set(mlp_instances)
-    settings = load_config_file(config) if config is not None else {}
-    for key in ("policy", "instances", "total_steps", "seed", "init", "targets"):
-        settings.pop(key, None)  # the command's own options
+    own = ("policy", "instances", "total_steps", "seed", "init", "targets")  # its options
+    settings = load_config_file(config, own)
     watch(watchdog)  # the same command again resumes
     cfg = GeneralizeConfig(
         train=train,

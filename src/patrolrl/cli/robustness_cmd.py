@@ -92,9 +92,8 @@ def robustness(
     from patrolrl.choices import DR_MODES, REWARD_SIGNALS, check_choice, split_attackers
     from patrolrl.training.config_files import load_config_file
 
-    settings = load_config_file(config) if config is not None else {}
-    for key in ("total_steps", "seed", "instances"):
-        settings.pop(key, None)  # the command's own: --dr-steps, --seed, its instances
+    # --dr-steps, --seed and its instances are the command's own
+    settings = load_config_file(config, ("total_steps", "seed", "instances"))
     if dr_mode is not None:
         settings["dr_mode"] = check_choice(dr_mode, DR_MODES, "--dr-mode")
     if dr_temperature is not None:

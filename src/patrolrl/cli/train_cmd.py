@@ -299,7 +299,7 @@ def train(
             raise PatrolError(f"{option}: {path}: no such file or directory")
     if init and init.lower() != "pretrained" and not (Path(init) / "config.json").is_file():
         raise PatrolError(f"--init: {init}: not a run directory (no config.json)")
-    settings = load_config_file(config) if config is not None else {}
+    settings = load_config_file(config)
     watch(watchdog, ["train", "--resume", str(out), *files, *_quiet(progress)])
 
     # The heavy part: JAX, the game and the trainer.

@@ -4,6 +4,7 @@ specialist diagonal of a ``table1.csv`` (``--dr-reference``)."""
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -11,8 +12,11 @@ from patrolrl.errors import PatrolError
 from patrolrl.training.config import PAPER_SETTINGS
 
 
-def load_config_file(path: str | Path) -> dict[str, Any]:
-    """Settings from a JSON file (a run's ``config.json`` works too)."""
+def load_config_file(path: str | Path | None, commands_own: Sequence[str] = ()) -> dict[str, Any]:
+    """Settings from a JSON file (a run's ``config.json`` works too), none without one;
+    ``commands_own`` names the settings a command takes from its own options, left out."""
+    if path is None:
+        return {}
     try:
         data = json.loads(Path(path).read_text())
     except FileNotFoundError:
@@ -25,7 +29,8 @@ def load_config_file(path: str | Path) -> dict[str, Any]:
         raise PatrolError(f"--config: {path}: expected a JSON object of settings")
     if isinstance(data.get("config"), dict):  # a run's config.json: its settings
         data = {**PAPER_SETTINGS, **data["config"]}  # (an older run's lack the new defaults)
-    data.pop("instance", None)
+    for key in ("instance", *commands_own):
+        data.pop(key, None)
     return data
 
 
