@@ -220,7 +220,57 @@ def test_each_arrival_reports_its_idleness_integral_and_training_can_pay_for_it(
     assert float(info["idle_area"]) == pytest.approx(50.0)
     state, _, _, _, info = transition(state, 0, draws, params)
     assert float(info["idle_area"]) == pytest.approx(100.0)
-    TrainConfig(idleness_cost=0.1).validate()
-    for bad in ({"idleness_cost": -1.0}, {"idleness_cost": 0.1, "instances": "8:0-3"}):
-        with pytest.raises(PatrolError, match="idleness_cost"):
+    TrainConfig(idleness_cost=0.1, idleness_limit=50.0).validate()
+    for bad in (
+        {"idleness_cost": -1.0},
+        {"idleness_cost": 0.1, "instances": "8:0-3"},
+        {"idleness_limit": -1.0},
+        {"idleness_limit": 50.0, "instances": "8:0-3"},
+        {"overdue_cost": float("nan")},
+    ):
+        with pytest.raises(PatrolError, match="idleness_cost, idleness_limit and overdue_cost"):
             TrainConfig(**bad).validate()
+
+
+def test_the_idleness_beyond_a_limit_is_integrated_exactly_and_the_learner_pays_for_it():
+    from patrolrl.game.dynamics import overdue_area
+    from patrolrl.game.graph_obs import mean_distance
+    from patrolrl.training.games import Games
+    from patrolrl.training.rollouts import game_step
+
+    # 0 -10- 1, limit 4: from 0 to 1 in 10, both idleness go from 0 to 10, each 6 over the
+    # limit at the end (area 18 each); back to 0, vertex 0's goes from 10 to 20 (its excess
+    # from 6 to 16: (16^2 - 6^2) / 2 = 110) and vertex 1's from 0 to 10 (18).
+    params = make_params(line(attack_times=(50.0, 50.0)), "NONE")
+    state = reset_from_draws(ResetDraws(jnp.float32(0.0), jnp.float32(0), jnp.float32(0)), params)
+    draws = StepDraws(*(jnp.float32(0.5),) * 4)
+    mask = params.vertex_mask
+    for j, area in ((1, 36.0), (0, 128.0)):
+        state, _, _, _, info = transition(state, j, draws, params)
+        assert float(info["elapsed"]) == 10.0
+        assert float(overdue_area(info["idle_start"], info["elapsed"], 4.0, mask)) == area
+    assert info["idle_start"].tolist() == [10.0, 0.0]
+    # A padding vertex never counts; a vertex already over the limit pays only the new part.
+    starts, elapsed = jnp.array([[30.0, 2.0, 99.0]]), jnp.array([5.0])
+    assert overdue_area(starts, elapsed, 4.0, jnp.array([True, True, False])).tolist() == [
+        0.5 * (31.0**2 - 26.0**2) + 0.5 * 3.0**2
+    ]
+    # The learner is paid its reward less overdue_cost times that area in units of m^2.
+    games = Games(params)
+    weights = params.attacker_weights
+    _, state, idx = games.reset(jax.random.key(0), 4, weights)
+    paid = {}
+    for limit in (0.0, 4.0):
+        step = game_step(
+            games,
+            weights,
+            params,
+            None,
+            "after-first-capture",
+            idleness_limit=limit,
+            overdue_cost=2.0,
+        )
+        _, _, _, out = step(jax.random.key(1), state, idx, 1 - state.pos)
+        paid[limit] = np.asarray(out["reward"])
+    assert np.all(paid[0.0] == 0.0)
+    np.testing.assert_allclose(paid[4.0], -2.0 * 36.0 / float(mean_distance(params)) ** 2)

@@ -18,7 +18,8 @@ import pytest
 from patrolrl.errors import PatrolError
 from patrolrl.instances import generate_instance
 from patrolrl.training.checkpoint import load_tree, save_tree
-from patrolrl.training.config import TrainConfig, resolve_config
+from patrolrl.training.config import TrainConfig
+from patrolrl.training.config_files import resolve_config
 from patrolrl.training.curriculum import DRSetting, ModelStats, sampling_weights
 from patrolrl.training.factories import env_params_for
 from patrolrl.training.gae import compute_gae

@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
-from typing import Any
 
 import typer
 
@@ -28,8 +26,12 @@ from patrolrl.cli.common import (
     watch,
 )
 from patrolrl.errors import PatrolError
-from patrolrl.training.config import PRESETS, resolve_config  # no JAX: the settings' defaults
-from patrolrl.training.config_files import load_config_file, reference_from_table
+from patrolrl.training.config_files import (  # no JAX
+    PRESETS,
+    load_config_file,
+    reference_from_table,
+    resolve_config,
+)
 
 # The values of the options that name a mode (TrainConfig.validate and ObsConfig check them
 # again, with JAX imported): checked here so that a misspelling answers at once.
@@ -163,6 +165,13 @@ def train(
         help="The learner also pays this times the integral of the mean idleness over each "
         "transition, in units of m^2 (m: the mean distance), to keep every vertex visited "
         "(default 0; returns and evaluation count the captures).",
+    ),
+    idleness_limit: float | None = typer.Option(
+        None,
+        "--idleness-limit",
+        help="Visit every vertex at least this often (the instance's time): the learner also "
+        "pays overdue_cost (1; a --config setting) times the integral of each vertex's "
+        "idleness beyond it, in units of m^2 (default 0: off).",
     ),
     reward_signal: str | None = typer.Option(
         None,
@@ -332,6 +341,7 @@ def train(
         "pair_hypotheses": pair_hypotheses,
         "reward_signal": reward_signal,
         "idleness_cost": idleness_cost,
+        "idleness_limit": idleness_limit,
         "targets": targets,
         "oracle_model": oracle_model,
         "policy": policy,
@@ -349,7 +359,12 @@ def train(
 
         # The source's network and observation, unless the config file or a flag says else.
         settings = {**init_settings(init), **settings}
-    cfg = round_up_steps(resolve_config(preset, settings, **overrides), steps)
+    cfg = resolve_config(preset, settings, **overrides)
+    if cfg.num_updates * cfg.batch_size != cfg.total_steps:  # whole updates: what config.json has
+        given = f"--steps {steps}" if steps is not None else f"total_steps {cfg.total_steps}"
+        cfg = cfg.replace(total_steps=cfg.num_updates * cfg.batch_size)
+        whole = f"a whole number of updates of {cfg.batch_size} steps"
+        stderr(f"{given} rounds up to {cfg.total_steps}, {whole}")
     if instances is not None:
         from patrolrl.instances.sets import parse_instance_set
 
@@ -362,19 +377,6 @@ def train(
         f"{result.run_dir}: {result.env_steps} steps in {result.wall_time:.0f} s; "
         f"last mean return {result.last_metrics.get('mean_return', float('nan')):.2f}"
     )
-
-
-def round_up_steps(cfg: Any, steps: int | None) -> Any:
-    """``cfg`` with its ``total_steps`` rounded up to a whole number of updates of
-    ``num_envs x num_steps`` steps, saying so on stderr: what runs, and what config.json
-    records. (``steps``: the ``--steps`` given, for the message.)"""
-    batch = cfg.batch_size
-    whole = max(1, math.ceil(cfg.total_steps / batch)) * batch
-    if whole == cfg.total_steps:
-        return cfg
-    given = f"--steps {steps}" if steps is not None else f"total_steps {cfg.total_steps}"
-    stderr(f"{given} rounds up to {whole}, a whole number of updates of {batch} steps")
-    return cfg.replace(total_steps=whole)
 
 
 def _run(fn):

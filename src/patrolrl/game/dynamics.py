@@ -48,8 +48,8 @@ def arrive(
     elapsed = t - state.t
     # The integral of the mean idleness over the real vertices since the last arrival (each
     # grows at rate 1 until this visit): the idleness metrics' and the idleness cost's.
-    mean_idle = jnp.sum(jnp.where(mask, state.t - state.last, 0.0)) / jnp.sum(mask)
-    idle_area = mean_idle * elapsed + 0.5 * elapsed * elapsed
+    idle_start = jnp.where(mask, state.t - state.last, 0.0)
+    idle_area = jnp.sum(idle_start) / jnp.sum(mask) * elapsed + 0.5 * elapsed * elapsed
     last = state.last
     if params.pass_through:
         off = params.pass_offsets[origin, j]
@@ -136,5 +136,22 @@ def arrive(
         # the belief's chance that this arrival captures (game.belief.capture_odds)
         "capture_odds": odds,
         "idle_area": idle_area,
+        # each real vertex's idleness when the transition began (0 for padding) and the
+        # time it took: what overdue_area reads
+        "idle_start": idle_start,
+        "elapsed": elapsed,
     }
     return new_state, reward.astype(t.dtype), terminated, truncated, info
+
+
+def overdue_area(
+    idle_start: jax.Array, elapsed: jax.Array, limit: float, mask: jax.Array
+) -> jax.Array:
+    """The integral over a transition of how far each real vertex's idleness is above
+    ``limit``, summed over the vertices (``info["idle_start"]`` ``(..., K)`` and
+    ``info["elapsed"]`` ``(...)`` of :func:`arrive`; ``mask`` the real vertices). Each
+    idleness grows at rate 1 from its start for ``elapsed``, the vertex visited at the end
+    too, so its excess is ``(max(0, a + e - L)^2 - max(0, a - L)^2) / 2``."""
+    over_end = jnp.maximum(idle_start + elapsed[..., None] - limit, 0.0)
+    over_start = jnp.maximum(idle_start - limit, 0.0)
+    return jnp.sum(jnp.where(mask, 0.5 * (over_end**2 - over_start**2), 0.0), axis=-1)

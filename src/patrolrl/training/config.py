@@ -1,8 +1,10 @@
-"""The trainer's configuration: one dataclass, presets, and reading/writing it as JSON.
+"""The trainer's configuration: one dataclass, the paper's settings, and reading/writing it
+as JSON.
 
-``TrainConfig`` holds every setting of a training run. ``PRESETS`` holds named overrides
-(``default`` and the paper's settings, ``paper``). A run directory stores the resolved config
-as ``config.json``, which is enough to rerun the run.
+``TrainConfig`` holds every setting of a training run; :data:`PAPER_SETTINGS` over its
+defaults give the paper's patroller (the named presets are in
+:mod:`patrolrl.training.config_files`). A run directory stores the resolved config as
+``config.json``, which is enough to rerun the run.
 """
 
 from __future__ import annotations
@@ -83,9 +85,12 @@ class TrainConfig:
     # what the learner is paid: the captures (sampled) or the belief's expected capture
     # (expected: game.belief.capture_odds); returns and evaluation count the captures
     reward_signal: str = "sampled"
-    # the learner also pays this times the integral of the mean idleness over each transition,
-    # in units of m^2 (m: the instance's mean distance); returns and evaluation count captures
-    idleness_cost: float = 0.0
+    # the learner also pays idleness_cost times the integral of the mean idleness over each
+    # transition, and overdue_cost times that of each vertex's idleness beyond idleness_limit
+    # (the instance's time; 0: off), in units of m^2 (m: the mean distance); returns count
+    idleness_cost: float = 0.0  # captures only
+    idleness_limit: float = 0.0
+    overdue_cost: float = 1.0
     include_time: bool = True
     include_history: bool = True
     include_idleness: bool = True
@@ -246,8 +251,12 @@ class TrainConfig:
         check_choice(self.oracle_model, ORACLE_MODES, "config: oracle_model")
         check_choice(self.belief_mode, BELIEF_MODES, "config: belief_mode")
         check_choice(self.reward_signal, REWARD_SIGNALS, "config: reward_signal")
-        if not self.idleness_cost >= 0 or (self.idleness_cost and self.instances):
-            raise PatrolError("config: idleness_cost must be >= 0, on one instance")
+        costs = (self.idleness_cost, self.idleness_limit, self.overdue_cost)
+        if not all(c >= 0 for c in costs) or (any(costs[:2]) and self.instances):
+            raise PatrolError(
+                "config: idleness_cost, idleness_limit and overdue_cost must be >= 0, and the "
+                "first two train on one instance"
+            )
         if self.reward_signal == "expected" and not self.belief:
             raise PatrolError("config: reward_signal 'expected' needs the belief block (--belief)")
         if self.particles < 0:
@@ -367,34 +376,3 @@ PAPER_SETTINGS: dict[str, Any] = {
 # The recommended DR settings that differ from the paper's: TrainConfig's own defaults
 # (docs/dr.md), for callers that start from the paper's settings.
 DR_DEFAULTS: dict[str, Any] = {k: getattr(TrainConfig(), k) for k in PAPER_SETTINGS}
-
-PRESETS: dict[str, dict[str, Any]] = {
-    # Tuned on this project's 2-core machine: see docs/training.md.
-    "default": {},
-    # The paper's settings: clip 0.01, lr 1e-4 decaying exponentially, gamma 0.99, 30 games.
-    "paper": {
-        "clip_eps": 0.01,
-        "lr": 1e-4,
-        "lr_schedule": "exponential",
-        "gamma": 0.99,
-        "num_envs": 30,
-        "num_steps": 256,
-        "num_minibatches": 4,
-        "update_epochs": 10,
-        "ent_coef": 0.0,
-        "normalize_reward": False,
-        **PAPER_SETTINGS,
-    },
-}
-
-
-def resolve_config(
-    preset: str = "default", file_settings: dict[str, Any] | None = None, **overrides: Any
-) -> TrainConfig:
-    """Preset, then a config file's settings, then explicit overrides (None = not given)."""
-    if preset not in PRESETS:
-        raise PatrolError(f"--preset: unknown preset {preset!r} (choose from {', '.join(PRESETS)})")
-    settings: dict[str, Any] = dict(PRESETS[preset])
-    settings.update(file_settings or {})
-    settings.update({k: v for k, v in overrides.items() if v is not None})
-    return TrainConfig.from_dict(settings, source="config")

@@ -1,5 +1,6 @@
-"""Settings read from files: a JSON file of settings (a run's ``config.json`` too) and the
-specialist diagonal of a ``table1.csv`` (``--dr-reference``)."""
+"""Where a run's settings come from: named presets, a JSON file of settings (a run's
+``config.json`` too), and the specialist diagonal of a ``table1.csv`` (``--dr-reference``);
+:func:`resolve_config` stacks a preset, a file and a command's options."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from patrolrl.errors import PatrolError
-from patrolrl.training.config import PAPER_SETTINGS
+from patrolrl.training.config import PAPER_SETTINGS, TrainConfig
 
 
 def load_config_file(path: str | Path | None, commands_own: Sequence[str] = ()) -> dict[str, Any]:
@@ -57,3 +58,35 @@ def reference_from_table(path: str | Path, option: str = "--dr-reference") -> tu
             raise PatrolError(f"{option}: {path}: no positive PPO-{model} entry in column {model}")
         out.append(value)
     return tuple(out)
+
+
+PRESETS: dict[str, dict[str, Any]] = {
+    # Tuned on this project's 2-core machine: see docs/training.md.
+    "default": {},
+    # The paper's settings: clip 0.01, lr 1e-4 decaying exponentially, gamma 0.99, 30 games.
+    "paper": {
+        "clip_eps": 0.01,
+        "lr": 1e-4,
+        "lr_schedule": "exponential",
+        "gamma": 0.99,
+        "num_envs": 30,
+        "num_steps": 256,
+        "num_minibatches": 4,
+        "update_epochs": 10,
+        "ent_coef": 0.0,
+        "normalize_reward": False,
+        **PAPER_SETTINGS,
+    },
+}
+
+
+def resolve_config(
+    preset: str = "default", file_settings: dict[str, Any] | None = None, **overrides: Any
+) -> TrainConfig:
+    """Preset, then a config file's settings, then explicit overrides (None = not given)."""
+    if preset not in PRESETS:
+        raise PatrolError(f"--preset: unknown preset {preset!r} (choose from {', '.join(PRESETS)})")
+    settings: dict[str, Any] = dict(PRESETS[preset])
+    settings.update(file_settings or {})
+    settings.update({k: v for k, v in overrides.items() if v is not None})
+    return TrainConfig.from_dict(settings, source="config")

@@ -338,6 +338,8 @@ def make_learner(
             config.distill_when,
             config.reward_signal,
             config.idleness_cost,
+            config.idleness_limit,
+            config.overdue_cost,
         )
         seg, traj, next_values = policy.rollout(
             ts.params, obs_stats, step, Segment.of(learner), n_steps

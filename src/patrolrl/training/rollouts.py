@@ -19,6 +19,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
+from patrolrl.game.dynamics import overdue_area
 from patrolrl.game.family import PRIORITY, THETA_SIZE
 from patrolrl.game.graph_obs import mean_distance
 from patrolrl.game.types import EnvParams, EnvState
@@ -74,13 +75,17 @@ def game_step(
     distill_when: str,
     reward_signal: str = "sampled",
     idleness_cost: float = 0.0,
+    idleness_limit: float = 0.0,
+    overdue_cost: float = 0.0,
 ) -> Step:
     """One step of every game (the attacker models drawn by ``weights`` where a game starts
     afresh), and what the update keeps of it: the learner's reward (``reward_signal``: the
     sampled one, or the belief's expected capture), the sampled one (``score``), how the game
     ended, its final observation, its model (and favourite, :func:`favourite_of`) and running
     length and captures (the learner's reward less ``idleness_cost`` times the transition's
-    idleness integral, in units of ``m^2``, where it is on); and, with ``teachers``, the
+    idleness integral, and ``overdue_cost`` times the integral of each vertex's idleness
+    beyond ``idleness_limit`` (:func:`overdue_area`), both in units of ``m^2``, where they
+    are on); and, with ``teachers``, the
     log-probabilities of the teacher of each game's model and the weight of its term."""
 
     def step(key: jax.Array, state: EnvState, instance: jax.Array, action: jax.Array):
@@ -101,6 +106,11 @@ def game_step(
             paid = paid + env_params.capture_reward * info["capture_odds"]
         if idleness_cost:  # one instance (TrainConfig.validate): its m
             paid = paid - idleness_cost * info["idle_area"] / mean_distance(env_params) ** 2
+        if idleness_limit and overdue_cost:  # one instance too
+            over = overdue_area(
+                info["idle_start"], info["elapsed"], idleness_limit, env_params.vertex_mask
+            )
+            paid = paid - overdue_cost * over / mean_distance(env_params) ** 2
         out = {
             "reward": paid,
             "score": reward,
