@@ -91,7 +91,7 @@ class Game:
         self.params = make_params(inst, attacker, horizon=horizon, **kw)
         k = inst.num_vertices
         u_pos = (start + 0.5) / k
-        self.state = reset_from_draws(
+        self.state = jit_reset_from_draws(
             ResetDraws(jnp.float32(u_pos), jnp.float32(0.0), jnp.float32(0.0)), self.params
         )
         assert int(self.state.pos) == start

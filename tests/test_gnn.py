@@ -333,8 +333,8 @@ def test_message_passing_follows_its_formula():
     x, w = split_graph_observation(obs, F)
     real = x[:, 0] > 0.5
     trunk = GraphTrunk(width=8, layers=2)
-    variables = trunk.init(jax.random.key(4), x, w, real)
-    h_out, _ = trunk.apply(variables, x, w, real)
+    variables = jax.jit(trunk.init)(jax.random.key(4), x, w, real)  # one program, not one an op
+    h_out, _ = jax.jit(trunk.apply)(variables, x, w, real)
     p = jax.tree.map(np.asarray, variables["params"])
     xn, wn, keep = np.asarray(x), np.asarray(w), np.asarray(real, float)[:, None]
     edge = (wn > 0) & real[:, None] & real[None, :]
@@ -406,7 +406,7 @@ def test_the_actor_head_is_a_dense_layer_over_the_vertex_and_the_graph_state():
     h = jax.random.normal(jax.random.key(0), (3, 7, 4))
     g = jax.random.normal(jax.random.key(1), (3, 5))
     head = VertexGraphDense(6)
-    variables = head.init(jax.random.key(2), h, g)
+    variables = jax.jit(head.init)(jax.random.key(2), h, g)
     both = jnp.concatenate([h, jnp.broadcast_to(g[:, None, :], (3, 7, 5))], axis=-1)
     expected = nn.Dense(6).apply(variables, both)  # the same parameters, as a plain Dense
     assert np.allclose(head.apply(variables, h, g), expected, atol=1e-5)

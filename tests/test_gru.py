@@ -24,7 +24,7 @@ K, OBS, MEM = 4, 6, 8
 @pytest.fixture(scope="module")
 def net_and_params():
     net = GRUActorCritic(K, (16, 8), "tanh", MEM)
-    params = net.init(jax.random.key(0), jnp.zeros(MEM), jnp.zeros(OBS), jnp.asarray(True))
+    params = jax.jit(net.init)(jax.random.key(0), jnp.zeros(MEM), jnp.zeros(OBS), jnp.asarray(True))
     return net, params
 
 
@@ -59,10 +59,15 @@ def test_unroll_is_the_network_called_step_by_step(net_and_params):
     """The update's fast unroll (the layers without memory outside the scan) gives the
     rollout's outputs, one ``net.apply`` per step, and the same parameter gradients."""
     net, params = net_and_params
-    leaves, tree = jax.tree.flatten(params)  # biases off zero, so that each one counts
-    keys = jax.random.split(jax.random.key(6), len(leaves))
-    noise = [0.3 * jax.random.normal(k, x.shape) for x, k in zip(leaves, keys, strict=True)]
-    params = tree.unflatten([x + n for x, n in zip(leaves, noise, strict=True)])
+
+    @jax.jit
+    def perturbed(params):  # biases off zero, so that each one counts
+        leaves, tree = jax.tree.flatten(params)
+        keys = jax.random.split(jax.random.key(6), len(leaves))
+        noise = [0.3 * jax.random.normal(k, x.shape) for x, k in zip(leaves, keys, strict=True)]
+        return tree.unflatten([x + n for x, n in zip(leaves, noise, strict=True)])
+
+    params = perturbed(params)
     t, b = 6, 3
     obs = jax.random.normal(jax.random.key(4), (t, b, OBS))
     start = jnp.zeros((t, b), bool).at[0, 0].set(True).at[3, 2].set(True)
@@ -82,12 +87,15 @@ def test_unroll_is_the_network_called_step_by_step(net_and_params):
         picked = jax.nn.log_softmax(logits)[..., 2]
         return jnp.sum(picked * jnp.arange(t)[:, None]) + jnp.sum(values**2) + jnp.sum(memory)
 
-    fast = unroll(net, params, memory0, obs, start, mask)
-    for a, e in zip(fast, stepwise(params), strict=True):
+    def both(p):  # one program (each primitive run eagerly would compile one of its own)
+        fast = unroll(net, p, memory0, obs, start, mask)
+        g_fast = jax.grad(lambda q: loss(unroll(net, q, memory0, obs, start, mask)))(p)
+        return fast, stepwise(p), g_fast, jax.grad(lambda q: loss(stepwise(q)))(p)
+
+    fast, slow, g_fast, g_step = jax.jit(both)(params)
+    for a, e in zip(fast, slow, strict=True):
         np.testing.assert_allclose(a, e, rtol=1e-5, atol=1e-6)
     assert np.all(np.asarray(fast[1])[..., 1] == -1e9)  # the masked action
-    g_fast = jax.grad(lambda p: loss(unroll(net, p, memory0, obs, start, mask)))(params)
-    g_step = jax.grad(lambda p: loss(stepwise(p)))(params)
     assert jax.tree.structure(g_fast) == jax.tree.structure(g_step)
     for a, e in zip(jax.tree.leaves(g_fast), jax.tree.leaves(g_step), strict=True):
         np.testing.assert_allclose(a, e, rtol=1e-4, atol=1e-6)

@@ -30,8 +30,11 @@ from patrolrl.instances import generate_instance
 ONLY_MIA = ObsConfig(belief=True, belief_mode="particles", particles=0, known=("MIA",))
 
 
+jit_block = jax.jit(belief_block)  # one program per game's shapes, not one per operation
+
+
 def block(g: Game) -> list[np.ndarray]:
-    return [np.asarray(x) for x in belief_block(g.state.belief, g.params)]
+    return [np.asarray(x) for x in jit_block(g.state.belief, g.params)]
 
 
 def test_bank_and_block_by_hand():

@@ -79,7 +79,7 @@ def test_sparse_messages_give_the_dense_networks_outputs_and_gradients(pad_to):
     k = pad_to or 11
     assert (sparse.shape[-1], dense.shape[-1]) == (k * (F + 2 * degree), k * (F + k))
     net_d, net_s = GraphActorCritic(F, 16, 2), GraphActorCritic(F, 16, 2, degree=degree)
-    variables = net_d.init(jax.random.key(0), dense)
+    variables = jax.jit(net_d.init)(jax.random.key(0), dense)  # one program, not one an op
 
     def loss(net, v, obs):
         logits, value = net.apply(v, obs)
@@ -99,8 +99,15 @@ def test_sparse_messages_give_the_dense_networks_outputs_and_gradients(pad_to):
     assert all(jax.tree.leaves(close))
     # The normalizer scales the features as the dense layout's does, and leaves the table.
     norm, norm_d = ObsNormalizer("graph", F, degree=degree), ObsNormalizer("graph", F)
-    z = norm.normalize(norm.update(norm.create(sparse.shape[-1]), sparse), sparse)
-    zd = norm_d.normalize(norm_d.update(norm_d.create(dense.shape[-1]), dense), dense)
+
+    @jax.jit
+    def normalized(obs):
+        return (
+            norm.normalize(norm.update(norm.create(obs.shape[-1]), obs), obs),
+            norm_d.normalize(norm_d.update(norm_d.create(dense.shape[-1]), dense), dense),
+        )
+
+    z, zd = normalized(sparse)
     assert np.array_equal(z[..., k * F :], sparse[..., k * F :])
     xz = split_graph_observation(z, F, degree)[0]
     assert np.allclose(xz, split_graph_observation(zd, F)[0], atol=1e-6)
