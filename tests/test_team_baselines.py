@@ -274,3 +274,15 @@ def test_the_idleness_beyond_a_limit_is_integrated_exactly_and_the_learner_pays_
         paid[limit] = np.asarray(out["reward"])
     assert np.all(paid[0.0] == 0.0)
     np.testing.assert_allclose(paid[4.0], -2.0 * 36.0 / float(mean_distance(params)) ** 2)
+
+
+def test_a_run_can_train_against_no_attacker_too():
+    """A held-out model named among the attackers (NONE: games with no intruder, where only
+    the idleness costs pay) joins the run's models, and its belief weighs it."""
+    from patrolrl.game.attackers import attacker_names
+    from patrolrl.training.config import TrainConfig
+
+    cfg = TrainConfig(attacker="MIA,NONE")
+    assert cfg.model_names == [*attacker_names(), "NONE"] == list(cfg.with_models().models)
+    assert "NONE" in cfg.known_models
+    assert "NONE" not in TrainConfig().model_names  # the default set leaves it out

@@ -289,13 +289,17 @@ class TrainConfig:
 
     @property
     def model_names(self) -> list[str]:
-        """The game's attacker models: ``models``, or every registered one, and the members
-        of the scoring family that ``attacker`` names (``family``, ``score:...``)."""
-        from patrolrl.game.attackers import attacker_names, canonical_name
+        """The game's attacker models: ``models``, or every registered one but the held-out
+        ones, and what else ``attacker`` names: members of the scoring family (``family``,
+        ``score:...``) and held-out models (e.g. ``NONE``), as a game's models are
+        (:func:`patrolrl.game.params.game_models`)."""
+        from patrolrl.game.attackers import attacker_names, canonical_name, registered_names
         from patrolrl.game.family import is_member_name
 
         names = [canonical_name(n) for n in self.models] if self.models else attacker_names()
-        extra = [canonical_name(n) for n in self.named_attackers if is_member_name(n)]
+        held = registered_names()
+        named = [canonical_name(n) for n in self.named_attackers]
+        extra = [n for n in named if is_member_name(n) or n in held]
         return names + [n for n in dict.fromkeys(extra) if n not in names]
 
     @property
