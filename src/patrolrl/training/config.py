@@ -87,8 +87,9 @@ class TrainConfig:
     reward_signal: str = "sampled"
     # the learner also pays idleness_cost times the integral of the mean idleness over each
     # transition, and overdue_cost times that of each vertex's idleness beyond idleness_limit
-    # (the instance's time; 0: off), in units of m^2 (m: the mean distance); returns count
-    idleness_cost: float = 0.0  # captures only
+    # (the instance's time; 0: off), both in units of m^2 (m: the mean distance); returns
+    # and evaluation count the captures alone
+    idleness_cost: float = 0.0
     idleness_limit: float = 0.0
     overdue_cost: float = 1.0
     include_time: bool = True
