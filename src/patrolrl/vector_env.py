@@ -89,7 +89,7 @@ def _step_next(u, state, actions, needs_reset, params):
     obs = _v_obs(state, params)
     reward = jnp.where(needs_reset, 0.0, reward)
     term, trunc = term & ~needs_reset, trunc & ~needs_reset
-    info = {k: jnp.where(needs_reset, jnp.zeros_like(v), v) for k, v in info.items()}
+    info = _where(needs_reset, jax.tree.map(jnp.zeros_like, info), info)  # (K,) entries too
     info["attacker"] = state.attacker
     return state, _pack(obs, reward, term, trunc, info), term | trunc
 
