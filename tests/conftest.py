@@ -1,4 +1,6 @@
-"""Shared fixtures: tiny hand-made instances and a helper that plays a scripted game."""
+"""The suite's hooks and fixtures: the compilation cache, the order of the files, the
+per-test JAX report and Ctrl-C handling. The game kit the tests import is ``support.py``;
+this module imports no JAX at its top, so xdist's controller starts the workers at once."""
 
 from __future__ import annotations
 
@@ -10,110 +12,10 @@ import tempfile
 from collections import Counter
 from pathlib import Path
 
-# XLA's settings for the suite, before JAX loads
-import xla_flags  # noqa: F401
-
-# isort: split
-import jax
-import jax.numpy as jnp
 import pytest
+import xla_flags
 
 from patrolrl.cache import cache_enabled_by_default, enable_compile_cache
-from patrolrl.game import ResetDraws, StepDraws, make_params, reset_from_draws, transition
-from patrolrl.game.belief import belief_posterior
-from patrolrl.game.env import observation, reset, step
-from patrolrl.instances import make_instance
-
-# For the few tests whose running time, not their compile, dominates: the machine code
-# optimized as users get it (``jax.jit(f).lower(...).compile(OPTIMIZED)``).
-OPTIMIZED = {"xla_backend_optimization_level": 3}
-
-# One compiled transition, reset and observation serve every test (params are an argument,
-# not a constant, so games that differ only in their data share the program).
-jit_transition = jax.jit(transition)
-jit_reset_from_draws = jax.jit(reset_from_draws)
-jit_observation = jax.jit(observation)
-jit_reset, jit_step = jax.jit(reset), jax.jit(step)
-jit_resets = jax.jit(jax.vmap(reset, in_axes=(0, None)))  # a batch of games, one params
-jit_posterior = jax.jit(belief_posterior)
-
-# Exact games and reference maps, kept with the tests so that a fresh clone runs all of them.
-SHARED = Path(__file__).resolve().parent / "data"
-TRACES = sorted((SHARED / "traces").glob("*.json"))
-assert TRACES, f"no traces in {SHARED / 'traces'}"
-
-
-def line(
-    weights=(10.0,),
-    values=(1.0, 2.0),
-    attack_times=(15.0, 15.0),
-    deadlines=(5.0,),
-    subset=(1,),
-    preference=(0.5, 0.5),
-):
-    """A path graph 0 - 1 - ... with the given edge weights."""
-    edges = [[i, i + 1, w] for i, w in enumerate(weights)]
-    return make_instance(
-        edges=edges,
-        values=values,
-        attack_times=attack_times,
-        deadlines=deadlines,
-        subset=subset,
-        preference=preference,
-        name="line",
-    )
-
-
-def triangle(
-    w=10.0,
-    values=(1.0, 1.0, 1.0),
-    attack_times=(30.0, 30.0, 30.0),
-    deadlines=(5.0,),
-    subset=(2,),
-    preference=(0.2, 0.3, 0.5),
-):
-    edges = [[0, 1, w], [1, 2, w], [0, 2, w]]
-    return make_instance(
-        edges=edges,
-        values=values,
-        attack_times=attack_times,
-        deadlines=deadlines,
-        subset=subset,
-        preference=preference,
-        name="tri",
-    )
-
-
-class Game:
-    """A scripted game on the JAX engine with explicit draws."""
-
-    def __init__(self, inst, attacker, start=0, horizon=1000, **kw):
-        self.params = make_params(inst, attacker, horizon=horizon, **kw)
-        k = inst.num_vertices
-        u_pos = (start + 0.5) / k
-        self.state = jit_reset_from_draws(
-            ResetDraws(jnp.float32(u_pos), jnp.float32(0.0), jnp.float32(0.0)), self.params
-        )
-        assert int(self.state.pos) == start
-
-    def move(self, action, neighbour=0.0, stay=0.5, deadline=0.0, target=0.0):
-        draws = StepDraws(*(jnp.float32(x) for x in (neighbour, stay, deadline, target)))
-        self.state, reward, term, trunc, info = jit_transition(
-            self.state, action, draws, self.params
-        )
-        return float(reward), bool(term), bool(trunc), info
-
-    @property
-    def t(self):
-        return float(self.state.t)
-
-    @property
-    def target(self):
-        return int(self.state.target)
-
-    @property
-    def end(self):
-        return float(self.state.end)
 
 
 @pytest.fixture
@@ -140,8 +42,15 @@ def pytest_configure(config):
     every subprocess share it, so a program that several tests build (a tiny training, an
     evaluation) compiles once. It starts empty and goes at the end, so the suite stays
     hermetic (tests/test_cache.py checks the cache itself in folders of its own);
-    ``PATROLRL_NO_CACHE=1`` runs the suite without it."""
-    if config.getoption("jax_report"):
+    ``PATROLRL_NO_CACHE=1`` runs the suite without it.
+
+    xdist's controller runs no test, so it does not load JAX (which takes seconds before it
+    can start the workers): only the processes that run tests do."""
+    xla_flags.set_flags(lambda key, ask: _remembered(config, key, ask))  # before any JAX
+    runs_tests = hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", 0)
+    if runs_tests and config.getoption("jax_report"):
+        import jax
+
         jax.monitoring.register_event_duration_secs_listener(_on_jax_event)
     if not cache_enabled_by_default():
         return
@@ -150,7 +59,20 @@ def pytest_configure(config):
         os.environ["PATROLRL_CACHE_DIR"] = os.path.join(folder, "jax")
         os.environ["PATROLRL_NO_EXPORT"] = "1"  # most programs here are built once
         config.stash[_CACHE_ROOT] = folder
-    enable_compile_cache(os.environ["PATROLRL_CACHE_DIR"])
+    if runs_tests:
+        enable_compile_cache(os.environ["PATROLRL_CACHE_DIR"])
+
+
+def _remembered(config: pytest.Config, key: str, ask) -> bool:
+    """``ask()``, kept in pytest's cache under ``key`` (none with ``-p no:cacheprovider``)."""
+    cache = getattr(config, "cache", None)
+    name = f"patrolrl/xla_flags/{key}"
+    known = None if cache is None else cache.get(name, None)
+    if known is None:
+        known = bool(ask())
+        if cache is not None:
+            cache.set(name, known)
+    return known
 
 
 # Each test file's seconds in a whole run (``pytest --store-durations`` writes them): the

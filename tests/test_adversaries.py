@@ -9,7 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import triangle
+from support import triangle
 
 from patrolrl.adversaries import AttackerConfig, AttackerGame, train_attacker
 from patrolrl.adversaries.learned import (

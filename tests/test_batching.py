@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import jit_reset
+from support import jit_reset
 
 from patrolrl.game import make_params, reset, stack_params, step
 from patrolrl.instances import generate_instance

@@ -9,11 +9,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import jit_resets
+from support import jit_observation, jit_resets
 from test_training import TINY
 
 from patrolrl.errors import PatrolError
-from patrolrl.game import make_params, observation
+from patrolrl.game import make_params
 from patrolrl.game.attackers import attacker_index
 from patrolrl.instances import generate_instance
 from patrolrl.training.config import PAPER_SETTINGS, TrainConfig
@@ -55,24 +55,28 @@ def test_each_game_reads_its_own_models_teacher(specialists):
     keys = jax.random.split(jax.random.key(0), 4)
     _, state = jit_resets(keys, env_params)
     state = state.replace(attacker=models)
-    logp, has = teacher_log_probs(teachers, state, env_params)
+    logp, has = jax.jit(lambda s: teacher_log_probs(teachers, s, env_params))(state)
     assert has.tolist() == [True, True, False, True]
+    game_of = jax.jit(lambda s, g: jax.tree.map(lambda x: x[g], s))
     for g, model in enumerate(("MIA", "PA")):
         p = teachers.policies[attacker_index(model)]
         # The teacher reads the paper's state, not the student's longer one.
-        one = jax.tree.map(lambda x, g=g: x[g], state)
-        obs = observation(one, env_params.replace(obs=p.env_params.obs))
+        one = game_of(state, g)
+        obs = jit_observation(one, env_params.replace(obs=p.env_params.obs))
         assert obs.shape[0] < env_params.observation_size
-        expected = jax.nn.log_softmax(p.logits(p.tree["params"], p.tree["obs_stats"], obs))
+        expected = jax.jit(
+            lambda o, p=p: jax.nn.log_softmax(p.logits(p.tree["params"], p.tree["obs_stats"], o))
+        )(obs)
         np.testing.assert_allclose(logp[g], expected, rtol=1e-5, atol=1e-6)
     # After the first capture only (and never without a teacher).
     state = state.replace(captures=jnp.array([0, 2, 3, 1]))
-    w = distill_weight("after-first-capture", state, has, env_params)
+    weight = jax.jit(distill_weight, static_argnums=0)
+    w = weight("after-first-capture", state, has, env_params)
     assert w.tolist() == [0.0, 1.0, 0.0, 1.0]
-    assert distill_weight("always", state, has, env_params).tolist() == [1.0, 1.0, 0.0, 1.0]
+    assert weight("always", state, has, env_params).tolist() == [1.0, 1.0, 0.0, 1.0]
     # At reset the belief is uniform over the six models.
     np.testing.assert_allclose(
-        distill_weight("belief", state, has, env_params), [1 / 6, 1 / 6, 0, 1 / 6], rtol=1e-5
+        weight("belief", state, has, env_params), [1 / 6, 1 / 6, 0, 1 / 6], rtol=1e-5
     )
 
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import pytest
-from conftest import line
+from support import line
 
 from patrolrl.experiments.evaluate import evaluate
 from patrolrl.game import make_params

@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import OPTIMIZED, Game, line
+from support import OPTIMIZED, Game, line
 
 from patrolrl.errors import PatrolError
 from patrolrl.game import ObsConfig, make_params

@@ -7,7 +7,7 @@ import math
 
 import jax.numpy as jnp
 import pytest
-from conftest import TRACES, Game, jit_transition, line, triangle
+from support import TRACES, Game, jit_transition, line, triangle
 
 from patrolrl.game import ResetDraws, StepDraws, make_params, reset_from_draws
 from patrolrl.instances import instance_from_dict

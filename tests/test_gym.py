@@ -84,7 +84,7 @@ def test_stable_baselines3_runs_unchanged():
 def test_shared_traces_replay_through_gymnasium(name):
     import json
 
-    from conftest import SHARED
+    from support import SHARED
 
     from patrolrl.instances import instance_from_dict
 

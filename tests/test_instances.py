@@ -7,7 +7,7 @@ import json
 import networkx as nx
 import numpy as np
 import pytest
-from conftest import SHARED
+from support import SHARED
 
 from patrolrl.errors import InstanceError
 from patrolrl.instances import (

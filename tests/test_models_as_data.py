@@ -12,7 +12,7 @@ from pathlib import Path
 
 import jax
 import pytest
-from conftest import jit_reset
+from support import jit_reset
 
 from patrolrl.errors import PatrolError
 from patrolrl.experiments.evaluate import evaluate

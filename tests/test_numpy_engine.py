@@ -10,7 +10,7 @@ import gymnasium as gym
 import jax
 import numpy as np
 import pytest
-from conftest import TRACES, jit_observation, jit_reset_from_draws, jit_transition
+from support import TRACES, jit_observation, jit_reset_from_draws, jit_transition
 
 from patrolrl.experiments.evaluate import evaluate
 from patrolrl.game import (

@@ -5,7 +5,7 @@ from __future__ import annotations
 import jax
 import numpy as np
 import pytest
-from conftest import Game, jit_posterior, jit_reset, jit_step, line
+from support import Game, jit_posterior, jit_reset, jit_step, line
 
 from patrolrl.errors import PatrolError
 from patrolrl.game import ObsConfig, make_params, observation

@@ -9,9 +9,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import Game, line
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from support import Game, line
 
 from patrolrl.errors import PatrolError
 from patrolrl.game import ObsConfig, make_params

@@ -8,9 +8,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import Game, jit_resets, line
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from support import Game, jit_resets, line
 
 from patrolrl.errors import PatrolError
 from patrolrl.game import ObsConfig, make_params, step_autoreset

@@ -8,8 +8,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import jit_resets
 from flax import serialization
+from support import jit_resets
 from test_training import TINY, _rows
 
 from patrolrl.errors import PatrolError

@@ -7,7 +7,7 @@ from functools import partial
 import jax
 import numpy as np
 import pytest
-from conftest import jit_observation, jit_reset_from_draws, jit_transition
+from support import jit_observation, jit_reset_from_draws, jit_transition
 
 from patrolrl.game import (
     ObsConfig,

@@ -9,7 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import jit_reset, jit_step
+from support import jit_reset, jit_step
 
 from patrolrl.errors import PatrolError
 from patrolrl.game import make_params

@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import (
+from support import (
     TRACES,
     jit_posterior,
     jit_reset,

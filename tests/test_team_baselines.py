@@ -7,12 +7,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import line
 from scipy.optimize import linear_sum_assignment
+from support import jit_reset_from_draws, jit_transition, line
 
 from patrolrl.cli.main import main
 from patrolrl.experiments.evaluate import evaluate
-from patrolrl.game import ResetDraws, StepDraws, make_params, reset_from_draws, transition
+from patrolrl.game import ResetDraws, StepDraws, make_params
 from patrolrl.instances import generate_instance, make_instance
 from patrolrl.patrollers import bind, get_patroller, max_idleness_patroller
 from patrolrl.patrollers.team import (
@@ -21,6 +21,8 @@ from patrolrl.patrollers.team import (
     min_cost_assignment,
     mip_team,
 )
+
+jit_mip, jit_hcr = jax.jit(mip_team), jax.jit(hcr_team)
 
 
 def _square(n_patrollers: int, starts: tuple[float, ...]):
@@ -38,7 +40,7 @@ def _square(n_patrollers: int, starts: tuple[float, ...]):
     draws = ResetDraws(
         jnp.float32(starts[0]), jnp.float32(0), jnp.float32(0), others=jnp.asarray(starts[1:])
     )
-    return inst, params, reset_from_draws(draws, params)
+    return inst, params, jit_reset_from_draws(draws, params)
 
 
 def test_mip_team_avoids_teammates_vertices_and_destinations():
@@ -46,11 +48,11 @@ def test_mip_team_avoids_teammates_vertices_and_destinations():
     assert state.positions.tolist() == [0, 1, 2]
     # Patroller 0: vertices 1 and 2 are occupied, so 3 (the only free one) whatever the key.
     for seed in range(5):
-        assert int(mip_team(jax.random.key(seed), None, state, params)) == 3
-    state, *_ = transition(state, 3, StepDraws(*(jnp.float32(0.5),) * 4), params)
+        assert int(jit_mip(jax.random.key(seed), None, state, params)) == 3
+    state, *_ = jit_transition(state, 3, StepDraws(*(jnp.float32(0.5),) * 4), params)
     # Patroller 1: 0 and 2 are occupied, 3 is patroller 0's destination: none is left, so
     # any vertex but its own of largest idleness (all 0 at t = 0: drawn among 0, 2, 3).
-    picks = {int(mip_team(jax.random.key(s), None, state, params)) for s in range(40)}
+    picks = {int(jit_mip(jax.random.key(s), None, state, params)) for s in range(40)}
     assert picks == {0, 2, 3}
 
 
@@ -64,13 +66,15 @@ def test_hcr_scores_idleness_over_distance():
         preference=(0.3, 0.3, 0.4),
     )
     params = make_params(inst, "MIA")
-    state = reset_from_draws(ResetDraws(jnp.float32(0.5), jnp.float32(0), jnp.float32(0)), params)
+    state = jit_reset_from_draws(
+        ResetDraws(jnp.float32(0.5), jnp.float32(0), jnp.float32(0)), params
+    )
     assert int(state.pos) == 1
     # Idleness 40 at 0 (10 away) and 41 at 2 (30 away): MI-P takes 2, HCR 0 (4 > 1.37).
     state = state.replace(t=jnp.float32(41.0), last=jnp.asarray([1.0, 41.0, 0.0]))
     key = jax.random.key(0)
-    assert int(mip_team(key, None, state, params)) == 2
-    assert int(hcr_team(key, None, state, params)) == 0
+    assert int(jit_mip(key, None, state, params)) == 2
+    assert int(jit_hcr(key, None, state, params)) == 0
 
 
 @pytest.mark.slow
@@ -105,23 +109,24 @@ def test_cyclic_cuts_the_tour_into_equal_arcs_and_walks_it():
     # Two arcs of length 20: they start at vertex 0 and at the vertex opposite it, 2.
     assert plan["starts"].tolist() == [0, 2]
     spec = bind(get_patroller("cyclic"), params)
+    act = jax.jit(spec.act)
     # Patroller 0 (at 1) and patroller 1 (at 0): the least total distance sends patroller 1
     # to 0 (it is there: it walks on) and patroller 0 to 2.
     draws = StepDraws(*(jnp.float32(0.5),) * 4)
     key = jax.random.key(0)
-    a0 = int(spec.act(key, None, state, params))
+    a0 = int(act(key, None, state, params))
     assert a0 == 2
-    state, *_ = transition(state, a0, draws, params)
-    a1 = int(spec.act(key, None, state, params))
+    state, *_ = jit_transition(state, a0, draws, params)
+    a1 = int(act(key, None, state, params))
     assert a1 == succ[0]
-    state, *_ = transition(state, a1, draws, params)
+    state, *_ = jit_transition(state, a1, draws, params)
     # From then on each walks the tour: the next vertex after its own.
     for _ in range(8):
         k = int(state.decider)
         own = int(state.positions[k])
-        a = int(spec.act(key, None, state, params))
+        a = int(act(key, None, state, params))
         assert a == succ[own]
-        state, *_ = transition(state, a, draws, params)
+        state, *_ = jit_transition(state, a, draws, params)
 
 
 def test_idleness_metrics_by_hand():
@@ -214,11 +219,13 @@ def test_each_arrival_reports_its_idleness_integral_and_training_can_pay_for_it(
     # 0 -10- 1: from 0 at t = 0 to 1 at t = 10, both idleness grow from 0 to 10 (area 50);
     # then back to 0 at t = 20: the mean goes from 5 to 15 (area 100).
     params = make_params(line(attack_times=(50.0, 50.0)), "NONE")
-    state = reset_from_draws(ResetDraws(jnp.float32(0.0), jnp.float32(0), jnp.float32(0)), params)
+    state = jit_reset_from_draws(
+        ResetDraws(jnp.float32(0.0), jnp.float32(0), jnp.float32(0)), params
+    )
     draws = StepDraws(*(jnp.float32(0.5),) * 4)
-    state, _, _, _, info = transition(state, 1, draws, params)
+    state, _, _, _, info = jit_transition(state, 1, draws, params)
     assert float(info["idle_area"]) == pytest.approx(50.0)
-    state, _, _, _, info = transition(state, 0, draws, params)
+    state, _, _, _, info = jit_transition(state, 0, draws, params)
     assert float(info["idle_area"]) == pytest.approx(100.0)
     TrainConfig(idleness_cost=0.1, idleness_limit=50.0).validate()
     for bad in (
@@ -242,23 +249,25 @@ def test_the_idleness_beyond_a_limit_is_integrated_exactly_and_the_learner_pays_
     # limit at the end (area 18 each); back to 0, vertex 0's goes from 10 to 20 (its excess
     # from 6 to 16: (16^2 - 6^2) / 2 = 110) and vertex 1's from 0 to 10 (18).
     params = make_params(line(attack_times=(50.0, 50.0)), "NONE")
-    state = reset_from_draws(ResetDraws(jnp.float32(0.0), jnp.float32(0), jnp.float32(0)), params)
+    draws = ResetDraws(jnp.float32(0.0), jnp.float32(0), jnp.float32(0))
+    state = jit_reset_from_draws(draws, params)
     draws = StepDraws(*(jnp.float32(0.5),) * 4)
     mask = params.vertex_mask
+    area_of = jax.jit(overdue_area)
     for j, area in ((1, 36.0), (0, 128.0)):
-        state, _, _, _, info = transition(state, j, draws, params)
+        state, _, _, _, info = jit_transition(state, j, draws, params)
         assert float(info["elapsed"]) == 10.0
-        assert float(overdue_area(info["idle_start"], info["elapsed"], 4.0, mask)) == area
+        assert float(area_of(info["idle_start"], info["elapsed"], 4.0, mask)) == area
     assert info["idle_start"].tolist() == [10.0, 0.0]
     # A padding vertex never counts; a vertex already over the limit pays only the new part.
     starts, elapsed = jnp.array([[30.0, 2.0, 99.0]]), jnp.array([5.0])
-    assert overdue_area(starts, elapsed, 4.0, jnp.array([True, True, False])).tolist() == [
+    assert area_of(starts, elapsed, 4.0, jnp.array([True, True, False])).tolist() == [
         0.5 * (31.0**2 - 26.0**2) + 0.5 * 3.0**2
     ]
     # The learner is paid its reward less overdue_cost times that area in units of m^2.
     games = Games(params)
     weights = params.attacker_weights
-    _, state, idx = games.reset(jax.random.key(0), 4, weights)
+    _, state, idx = jax.jit(games.reset, static_argnums=1)(jax.random.key(0), 4, weights)
     paid = {}
     for limit in (0.0, 4.0):
         step = game_step(
@@ -270,7 +279,7 @@ def test_the_idleness_beyond_a_limit_is_integrated_exactly_and_the_learner_pays_
             idleness_limit=limit,
             overdue_cost=2.0,
         )
-        _, _, _, out = step(jax.random.key(1), state, idx, 1 - state.pos)
+        _, _, _, out = jax.jit(step)(jax.random.key(1), state, idx, 1 - state.pos)
         paid[limit] = np.asarray(out["reward"])
     assert np.all(paid[0.0] == 0.0)
     np.testing.assert_allclose(paid[4.0], -2.0 * 36.0 / float(mean_distance(params)) ** 2)

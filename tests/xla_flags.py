@@ -1,4 +1,4 @@
-"""XLA's compile settings for the test suite: ``conftest`` imports this module before JAX.
+"""XLA's compile settings for the test suite: ``conftest`` sets them before any JAX loads.
 
 The tests' programs are tiny and run a few steps, so their compile dominates the suite. They
 compile with XLA's backend (LLVM) optimizations off, which roughly halves it, and with the CPU
@@ -13,6 +13,8 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+from collections.abc import Callable
+from importlib import metadata
 
 FLAGS = ("--xla_backend_optimization_level=0", "--xla_cpu_use_fusion_emitters=false")
 
@@ -26,13 +28,24 @@ def accepted(flag: str) -> bool:
     return done.returncode == 0
 
 
-def set_flags() -> str:
-    """Add :data:`FLAGS` to ``XLA_FLAGS`` (once: a worker finds them set by the controller)."""
+def set_flags(remembered: Callable[[str, Callable[[], bool]], bool] | None = None) -> str:
+    """Add :data:`FLAGS` to ``XLA_FLAGS`` (once: a worker finds them set by the controller).
+
+    Whether the installed jaxlib knows the emitters' switch takes a child process that loads
+    JAX (seconds); ``remembered(key, ask)`` may keep the answer between runs (conftest keeps
+    it in pytest's cache, under the jaxlib version)."""
     current = os.environ.get("XLA_FLAGS", "")
     new = [f for f in FLAGS if f.split("=")[0] not in current]
-    new = [f for f in new if "fusion_emitters" not in f or accepted(f)]
+    try:
+        version = metadata.version("jaxlib")
+    except metadata.PackageNotFoundError:
+        version = "unknown"
+
+    def knows(flag: str) -> bool:
+        if remembered is None:
+            return accepted(flag)
+        return remembered(f"{flag.split('=')[0]}@jaxlib-{version}", lambda: accepted(flag))
+
+    new = [f for f in new if "fusion_emitters" not in f or knows(f)]
     os.environ["XLA_FLAGS"] = " ".join(filter(None, (current, *new)))
     return os.environ["XLA_FLAGS"]
-
-
-set_flags()

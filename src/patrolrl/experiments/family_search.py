@@ -112,15 +112,16 @@ def worst_member(
     key, k_init = jax.random.split(key)
     # Start at MIA's point: idleness on, everything else off, beta = inf.
     start = jnp.array([1.0, -0.5, 0.0, 0.0, -0.5, 0.0, -0.5, 0.5])
-    state = es.init(k_init, start, es_params)
+    state = jax.jit(es.init)(k_init, start, es_params)
+    # The strategy's steps compiled once each, not run an operation at a time.
+    ask, tell, decode_all = jax.jit(es.ask), jax.jit(es.tell), jax.jit(jax.vmap(decode))
     best_g, best_f = None, math.inf
     history = []
     for gen in range(generations):
         key, k_ask, k_eval, k_tell = jax.random.split(key, 4)
-        genomes, state = es.ask(k_ask, state, es_params)
-        thetas = jax.vmap(decode)(genomes)
-        fitness = jnp.mean(evaluate(k_eval, thetas), axis=1)
-        state, _ = es.tell(k_tell, genomes, fitness, state, es_params)
+        genomes, state = ask(k_ask, state, es_params)
+        fitness = jnp.mean(evaluate(k_eval, decode_all(genomes)), axis=1)
+        state, _ = tell(k_tell, genomes, fitness, state, es_params)
         i = int(jnp.argmin(fitness))
         if float(fitness[i]) < best_f:
             best_f, best_g = float(fitness[i]), genomes[i]
