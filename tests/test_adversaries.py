@@ -221,9 +221,9 @@ def test_a_watching_attacker_wins_every_game_where_it_has_a_sure_win_everywhere(
     game = AttackerGame.create(params, stateless_apply(max_idleness_patroller))
     wins = jnp.asarray(inst.sure_wins)
     n = 256
-    _, _, carry = jax.vmap(game.reset)(jax.random.split(jax.random.key(0), n))
+    _, _, carry = jax.jit(jax.vmap(game.reset))(jax.random.split(jax.random.key(0), n))
     target = jnp.argmax(wins[carry.state.pos], axis=1)  # a sure win from where it stands
-    _, _, carry, reward, ended = jax.vmap(game.step)(
+    _, _, carry, reward, ended = jax.jit(jax.vmap(game.step))(
         jax.random.split(jax.random.key(1), n), carry, target
     )
     assert bool(ended.failed.all()) and float(jnp.abs(reward).sum()) == 0.0

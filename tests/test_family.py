@@ -143,7 +143,7 @@ def test_a_zero_preference_under_a_negative_weight_is_never_a_candidate():
 
 def test_the_prior_matches_the_spec():
     u = jax.random.uniform(jax.random.key(0), (40_000, 9))
-    theta = np.asarray(jax.vmap(prior_theta)(u))
+    theta = np.asarray(jax.jit(jax.vmap(prior_theta))(u))
     on = theta[:, :4] > 0
     assert on.any(axis=1).all()
     # Each feature on with probability 1/2, given that one is: 8/15.

@@ -21,7 +21,7 @@ from patrolrl.patrollers import get_patroller
 
 def test_genomes_decode_to_members_of_the_family():
     g = jax.random.normal(jax.random.key(0), (256, 8)) * 3
-    theta = np.asarray(jax.vmap(decode)(g))
+    theta = np.asarray(jax.jit(jax.vmap(decode))(g))
     assert theta.shape == (256, 7)
     assert (theta[:, :2] >= 0).all() and (np.abs(theta[:, :4]) <= 3).all()
     assert set(np.unique(theta[:, 4])) <= {0.0, 1.0} and set(np.unique(theta[:, 6])) <= {0, 1}

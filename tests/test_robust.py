@@ -64,7 +64,7 @@ def test_a_mixture_draws_its_member_once_per_game():
     init, _ = make_episode_runner(apply, n, 1)
     carry = init(jax.random.key(0), 0, params)
     keys = jax.random.split(jax.random.key(1), n)
-    act = jax.vmap(apply, in_axes=(None, 0, 0, 0, None))
+    act = jax.jit(jax.vmap(apply, in_axes=(None, 0, 0, 0, None)))
     first = np.asarray(act(policy, keys, carry.obs, carry.state, params))
     again = np.asarray(act(policy, keys[::-1], carry.obs, carry.state, params))
     np.testing.assert_array_equal(first, again)  # the member is the game's, not the step's

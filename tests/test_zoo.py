@@ -100,14 +100,16 @@ def test_the_declared_odds_of_the_random_rules_are_their_draws_frequencies():
             unregister_attacker(name)
     rng = np.random.default_rng(1)
     draws = (np.arange(8400) + 0.5) / 8400
+    # Each rule's draws compiled once, for every view.
+    rules = {
+        name: jax.jit(lambda u, v, f=ZOO[name][1]: jax.vmap(lambda x: f(v._replace(draw=x)))(u))
+        for name in ODDS
+    }
     for _ in range(5):
         view = _random_view(rng)
         for name, odds in ODDS.items():
-            fn = ZOO[name][1]
-            picks = jax.vmap(lambda u, f=fn, v=view: f(v._replace(draw=u)))(
-                draws.astype(np.float32)
-            )
-            hits = jax.nn.one_hot(picks[0], 7) * picks[1][:, None]
+            target, attacks = (np.asarray(x) for x in rules[name](draws.astype(np.float32), view))
+            hits = np.eye(7)[target] * attacks[:, None]
             np.testing.assert_allclose(np.mean(hits, axis=0), odds(view), atol=1e-3, err_msg=name)
 
 
