@@ -31,28 +31,27 @@ PREF3 = (0.2, 0.3, 0.5)
 
 
 def _play(params, games, steps, seed):
-    """``(targets, ends, rewards)`` of ``games`` random-walk games, every transition."""
-    k = params.num_vertices
+    """``(targets, ends, rewards)``, each ``(steps, games)``, of ``games`` random-walk games,
+    every transition."""
     keys = jax.random.split(jax.random.key(seed), games)
     _, state = jit_resets(keys, params)
-    rng = np.random.default_rng(seed)
+    moves = np.random.default_rng(seed).integers(params.num_vertices, size=(steps, games))
+    out = _walk(state, jnp.asarray(moves, jnp.int32), jax.random.key(seed + 1), params)
+    return tuple(np.asarray(x) for x in out)
 
-    @jax.jit
-    def one(state, actions, key):
-        keys = jax.random.split(key, games)
+
+@jax.jit
+def _walk(state, moves, key, params):
+    def one(carry, actions):
+        state, key = carry
+        key, sub = jax.random.split(key)
+        keys = jax.random.split(sub, actions.shape[0])
         _, state, reward, *_ = jax.vmap(step_autoreset, in_axes=(0, 0, 0, None))(
             keys, state, actions, params
         )
-        return state, reward
+        return (state, key), (state.target, state.end, reward)
 
-    out = []
-    key = jax.random.key(seed + 1)
-    for _ in range(steps):
-        key, sub = jax.random.split(key)
-        actions = jnp.asarray(rng.integers(k, size=games), jnp.int32)
-        state, reward = one(state, actions, sub)
-        out.append((np.asarray(state.target), np.asarray(state.end), np.asarray(reward)))
-    return out
+    return jax.lax.scan(one, (state, key), moves)[1]
 
 
 @pytest.mark.slow
@@ -62,11 +61,9 @@ def test_each_model_is_a_member_that_plays_its_game_draw_for_draw(model):
     name = member_name(SIX[model])
     as_model = _play(make_params(inst, model, models=[model]), 64, 300, seed=5)
     as_member = _play(make_params(inst, name, models=[name]), 64, 300, seed=5)
-    for (t1, e1, r1), (t2, e2, r2) in zip(as_model, as_member, strict=True):
-        np.testing.assert_array_equal(t1, t2)
-        np.testing.assert_array_equal(e1, e2)
-        np.testing.assert_array_equal(r1, r2)
-    assert sum(float(r.sum()) for *_, r in as_model) > 0  # the games had captures
+    for a, b in zip(as_model, as_member, strict=True):  # targets, ends, rewards
+        np.testing.assert_array_equal(a, b)
+    assert as_model[2].sum() > 0  # the games had captures
 
 
 def test_names_read_and_write():
