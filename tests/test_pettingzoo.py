@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 from pettingzoo.test import parallel_api_test, parallel_seed_test, state_test
 from pettingzoo.utils.conversions import parallel_to_aec
+from support import jit_reset, jit_step
 
 from patrolrl.game import make_params
-from patrolrl.game.env import reset, step
 from patrolrl.instances import generate_instance
 from patrolrl.integrations.pettingzoo import ATTACKER, PATROLLER, PatrolParallelEnv
 
@@ -54,14 +54,14 @@ def test_same_game_as_the_engine_against_mia(seed):
     params = make_params(inst, "MIA", horizon=300)
     key = jax.random.key(seed)
     key, k_reset = jax.random.split(key)
-    o, state = reset(k_reset, params)
+    o, state = jit_reset(k_reset, params)
     state = state.replace(attacker=0)
     rewards, positions = [], []
     done = False
     while not done:
         key, k_step = jax.random.split(key)
         move = greedy_patroller(np.asarray(o), k)
-        o, state, r, term, trunc, _ = step(k_step, state, move, params)
+        o, state, r, term, trunc, _ = jit_step(k_step, state, move, params)
         rewards.append(float(r))
         positions.append(int(state.pos))
         done = bool(term) or bool(trunc)
