@@ -46,8 +46,9 @@ def test_a_game_boundary_inside_a_sequence_forgets_the_game_before(net_and_param
     t, b = 7, 3
     obs = jax.random.normal(jax.random.key(3), (t, b, OBS))
     start = jnp.zeros((t, b), bool).at[0].set(True).at[4, 1].set(True)  # env 1: new game at 4
-    memory, logits, values = unroll(net, params, jnp.zeros((b, MEM)), obs, start)
-    tail_mem, tail_logits, _ = unroll(
+    run = jax.jit(unroll, static_argnums=0)
+    memory, logits, values = run(net, params, jnp.zeros((b, MEM)), obs, start)
+    tail_mem, tail_logits, _ = run(
         net, params, jnp.zeros((1, MEM)), obs[4:, 1:2], jnp.zeros((3, 1), bool)
     )
     np.testing.assert_allclose(memory[1], tail_mem[0], rtol=1e-5, atol=1e-6)

@@ -68,7 +68,8 @@ def test_the_favourites_weights_by_hand():
         done=[[True, True, True], [False, False, True]],
         captures=[[0, 3, 5], [9, 9, 2]],
     )
-    new, metrics = model_statistics(stats, traj, 2, temperature=2.0, floor=0.1)
+    statistics = jax.jit(model_statistics, static_argnums=(2, 3, 4))
+    new, metrics = statistics(stats, traj, 2, 2.0, 0.1)
     fav = new.favourites
     np.testing.assert_allclose(fav.catch, [0.5, 1.0, 0.0, 0.0])
     assert fav.seen.tolist() == [True, True, False, False]
@@ -78,7 +79,7 @@ def test_the_favourites_weights_by_hand():
     assert float(metrics["priority_worst_first_catch"]) == 0.5
     assert float(metrics["priority_top_weight"]) == pytest.approx(1 / 3)
     # The next rollout moves the moving averages (weight 0.1): favourite 1 is caught 0 of 1.
-    again, _ = model_statistics(new, _traj([[1]], [[True]], [[0]]), 2, 2.0, 0.1)
+    again, _ = statistics(new, _traj([[1]], [[True]], [[0]]), 2, 2.0, 0.1)
     np.testing.assert_allclose(again.favourites.catch, [0.5, 0.9, 0.0, 0.0], rtol=1e-6)
     # Without the curriculum, no favourites and no metrics of theirs.
     plain, m = model_statistics(ModelStats.create(2), traj, 2)
