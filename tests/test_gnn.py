@@ -9,7 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from support import jit_reset, jit_step
+from support import jit_observation, jit_reset, jit_step
 
 from patrolrl.cli.main import main
 from patrolrl.errors import PatrolError
@@ -143,16 +143,14 @@ def test_observation_is_permutation_equivariant():
     inv = np.argsort(perm)
     _, state = _played(make_params(inst, obs=cfg))
     state = state.replace(v_cap=jnp.asarray(int(state.pos)), captures=jnp.asarray(2))
-    from patrolrl.game.env import observation
-
-    obs = observation(state, make_params(inst, obs=cfg))
+    obs = jit_observation(state, make_params(inst, obs=cfg))
     moved = state.replace(
         pos=jnp.asarray(perm[int(state.pos)]),
         last=state.last[inv],
         avg=state.avg[inv],
         v_cap=jnp.asarray(perm[int(state.v_cap)]),
     )
-    relabelled = observation(moved, make_params(_relabel(inst, perm), obs=cfg))
+    relabelled = jit_observation(moved, make_params(_relabel(inst, perm), obs=cfg))
     f = len(graph_feature_names(cfg))
     assert np.allclose(relabelled, _permuted(obs, perm, f), rtol=1e-5, atol=1e-6)
 
@@ -356,13 +354,19 @@ def test_the_messages_gradient_is_the_transposed_product():
     w = jax.random.uniform(jax.random.key(0), (3, 6, 6)) * (jax.random.uniform(
         jax.random.key(1), (3, 6, 6)) > 0.4)  # fmt: skip
     real = jnp.arange(6)[None, :] < jnp.array([[6], [5], [4]])
-    kernels, kernels_t = edge_kernels(w, real)
+    kernels, kernels_t = jax.jit(edge_kernels)(w, real)
     assert np.allclose(kernels_t, jnp.swapaxes(kernels, -1, -2))
     h = jax.random.normal(jax.random.key(2), (3, 6, 5))
-    mine = jax.grad(lambda h: jnp.sum(jnp.sin(aggregate(kernels, kernels_t, h))))(h)
-    plain = jax.grad(lambda h: jnp.sum(jnp.sin(kernels @ h)))(h)
+
+    @jax.jit
+    def both(kernels, kernels_t, h):  # one program: the gradients and the product
+        mine = jax.grad(lambda h: jnp.sum(jnp.sin(aggregate(kernels, kernels_t, h))))(h)
+        plain = jax.grad(lambda h: jnp.sum(jnp.sin(kernels @ h)))(h)
+        return mine, plain, aggregate(kernels, kernels_t, h), kernels @ h
+
+    mine, plain, product, expected = both(kernels, kernels_t, h)
     assert np.allclose(mine, plain, atol=1e-6)
-    assert np.allclose(aggregate(kernels, kernels_t, h), kernels @ h)
+    assert np.allclose(product, expected)
 
 
 @pytest.mark.slow
