@@ -44,15 +44,7 @@ def line(
 ):
     """A path graph 0 - 1 - ... with the given edge weights."""
     edges = [[i, i + 1, w] for i, w in enumerate(weights)]
-    return make_instance(
-        edges=edges,
-        values=values,
-        attack_times=attack_times,
-        deadlines=deadlines,
-        subset=subset,
-        preference=preference,
-        name="line",
-    )
+    return _hand_made(edges, "line", values, attack_times, deadlines, subset, preference)
 
 
 def triangle(
@@ -63,7 +55,12 @@ def triangle(
     subset=(2,),
     preference=(0.2, 0.3, 0.5),
 ):
+    """The triangle 0 - 1 - 2 - 0 with every edge of weight ``w``."""
     edges = [[0, 1, w], [1, 2, w], [0, 2, w]]
+    return _hand_made(edges, "tri", values, attack_times, deadlines, subset, preference)
+
+
+def _hand_made(edges, name, values, attack_times, deadlines, subset, preference):
     return make_instance(
         edges=edges,
         values=values,
@@ -71,7 +68,7 @@ def triangle(
         deadlines=deadlines,
         subset=subset,
         preference=preference,
-        name="tri",
+        name=name,
     )
 
 
