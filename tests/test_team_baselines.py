@@ -249,8 +249,8 @@ def test_the_idleness_beyond_a_limit_is_integrated_exactly_and_the_learner_pays_
     # limit at the end (area 18 each); back to 0, vertex 0's goes from 10 to 20 (its excess
     # from 6 to 16: (16^2 - 6^2) / 2 = 110) and vertex 1's from 0 to 10 (18).
     params = make_params(line(attack_times=(50.0, 50.0)), "NONE")
-    draws = ResetDraws(jnp.float32(0.0), jnp.float32(0), jnp.float32(0))
-    state = jit_reset_from_draws(draws, params)
+    start = ResetDraws(jnp.float32(0.0), jnp.float32(0), jnp.float32(0))
+    state = jit_reset_from_draws(start, params)
     draws = StepDraws(*(jnp.float32(0.5),) * 4)
     mask = params.vertex_mask
     area_of = jax.jit(overdue_area)

@@ -99,7 +99,7 @@ def test_the_declared_odds_of_the_random_rules_are_their_draws_frequencies():
         for name in set(registered_names()) - before:
             unregister_attacker(name)
     rng = np.random.default_rng(1)
-    draws = (np.arange(8400) + 0.5) / 8400
+    draws = ((np.arange(8400) + 0.5) / 8400).astype(np.float32)
     # Each rule's draws compiled once, for every view.
     rules = {
         name: jax.jit(lambda u, v, f=ZOO[name][1]: jax.vmap(lambda x: f(v._replace(draw=x)))(u))
@@ -108,7 +108,7 @@ def test_the_declared_odds_of_the_random_rules_are_their_draws_frequencies():
     for _ in range(5):
         view = _random_view(rng)
         for name, odds in ODDS.items():
-            target, attacks = (np.asarray(x) for x in rules[name](draws.astype(np.float32), view))
+            target, attacks = (np.asarray(x) for x in rules[name](draws, view))
             hits = np.eye(7)[target] * attacks[:, None]
             np.testing.assert_allclose(np.mean(hits, axis=0), odds(view), atol=1e-3, err_msg=name)
 
