@@ -219,6 +219,7 @@ def test_train_evaluate_plot_from_the_command_line(tmp_path, capsys):
         (["train", "--vertices", "4", "--dr-floor", "1.5", "--out", "x"], "--dr-floor"),
         (["reproduce", "table1", "--instance-seeds", "0,a", "--out", "x"], "--instance-seeds"),
         (["reproduce", "table1", "--skip", "BR,FOO", "--out", "x"], "--skip"),
+        (["reproduce", "table1", "--unseen", "Z-SECOND,NOPE", "--out", "x"], "--unseen: unknown"),
         (["reproduce", "table1", "--specialist-obs", "x", "--out", "x"], "--specialist-obs"),
         (["plot", "curves", "/nonexistent", "--out", "x.png"], "/nonexistent"),
     ],

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 
+import numpy as np
 import pytest
 
 from patrolrl.experiments.reproduce import reproduce_ablation
@@ -120,7 +121,7 @@ def test_table2_without_best_responses_has_no_br_column():
 
 
 def test_multi_instance_summary_has_min_normalized_and_each_instance_worst_case(tmp_path):
-    from patrolrl.experiments.table1 import summarize
+    from patrolrl.experiments.tables import summarize
 
     def means(spec: float, dr: list[float]) -> dict[str, list[float]]:
         return {"PPO-MIA": [spec] * 6, "DR-PPO": dr}
@@ -178,6 +179,26 @@ def test_table1_skips_parts_and_resumes_its_evaluation_from_each_rows_cells(tmp_
     assert training["specialists"] == {"skipped": True} and training["dr"] == {"skipped": True}
     assert training["dr_beyond_paper"]["DR-PPO-belief"] == {"skipped": True}
     assert {p: p.stat().st_mtime_ns for p in (tmp_path / "cells").iterdir()} == stamps
+    # Table II's unseen columns: two attackers no row trained against. Only their specialists
+    # train, and each row's cells against them are new; Table I's cells are as they were.
+    unseen = [n for n in skip if n != "unseen"]
+    reproduce_table1(tmp_path, skip=unseen, unseen=["Z-SECOND", "Z-LEAST"], **kwargs)
+    assert {p: p.stat().st_mtime_ns for p in (tmp_path / "cells").iterdir()} == stamps
+    with open(tmp_path / "unseen" / "unseen.csv") as fh:
+        means = {r.pop("patroller"): [float(v) for v in r.values()] for r in csv.DictReader(fh)}
+    assert list(means) == [*names, "DR-PPO-uniform", "DR-PPO-belief", "MI-P", "specialist"]
+    ceiling = np.array(means.pop("specialist"))
+    with open(tmp_path / "table2.csv") as fh:
+        table = {r["patroller"]: r for r in csv.DictReader(fh)}
+    for name, vals in means.items():
+        row = table["DR-PPO" if name == "DR-PPO-belief" else name]
+        kept = (np.array(vals) / ceiling)[ceiling >= 1.0]  # a specialist under 1: no reference
+        expect = (kept.mean(), kept.min()) if kept.size else (np.nan, np.nan)
+        got = (float(row["unseen_mean"]), float(row["unseen_min"]))
+        assert np.allclose(got, expect, atol=1e-4, equal_nan=True), (name, got, expect)
+    saved = json.loads((tmp_path / "run.json").read_text())
+    stages = saved["stage_seconds"]
+    assert saved["unseen"] == ["Z-SECOND", "Z-LEAST"] and "train_unseen_specialists" in stages
     # Specialists of another observation are not read as these: a one-line refusal.
     with pytest.raises(PatrolError, match=r"PPO-MIA: holds a run with belief=True, not False"):
         reproduce_table1(tmp_path, skip=skip, specialist_obs="paper", **kwargs)

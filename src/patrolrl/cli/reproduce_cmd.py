@@ -8,6 +8,7 @@ from typing import Any
 
 import typer
 
+from patrolrl.choices import split_attackers
 from patrolrl.cli.common import (
     PROGRESS_EVERY_HELP,
     WATCHDOG_HELP,
@@ -49,9 +50,12 @@ def table1_stages(
     dr_steps: int | None,
     episodes: int | None,
     skip: frozenset[str],
+    unseen: tuple[str, ...] = (),
 ) -> list[Any]:
     """The stages of `reproduce table1` (:func:`patrolrl.experiments.table1.reproduce_one`,
-    per instance): its trainings, in their order, then the evaluation."""
+    per instance): its trainings, in their order, then the evaluation (the specialists of
+    the ``unseen`` columns train there, unless ``skip`` has them)."""
+    from patrolrl.experiments.generalization import specialist_dir
     from patrolrl.experiments.stages import base_config, make_budget
     from patrolrl.experiments.table1 import BEYOND_PAPER, DR_VARIANTS
     from patrolrl.experiments.tables import MODELS
@@ -76,6 +80,11 @@ def table1_stages(
         for name in BEYOND_PAPER:
             if name not in skip:
                 plan.append(stage(f"training {name}", [name], budget["beyond_paper_steps"]))
+        if "unseen" not in skip:
+            dirs = [specialist_dir(where.parent / "unseen", i, c) for i, c in enumerate(unseen)]
+            steps_each = _run_steps(base, budget["specialist_steps"])
+            label = f"{prefix}training the unseen suite's specialists"
+            plan.append(Stage(label, frozenset(dirs), len(dirs) * steps_each))
         label = "evaluation" + ("" if "BR" in skip else ", best responses") + " and figures"
         plan.append(Stage(f"{prefix}{label}", evaluation=True))
     return plan
@@ -135,6 +144,13 @@ def table1(
         "column (one attacker training per row, most of a quick run's time) unless --br.",
     ),
     br: bool = typer.Option(False, "--br", help="With --quick: keep the best-response column."),
+    unseen: str | None = typer.Option(
+        None,
+        "--unseen",
+        help="The attackers of Table II's unseen columns (mean and min of each row's return "
+        "over a specialist's on each), a comma list; default zoo, the unseen suite. --quick "
+        "leaves them out unless given; --skip unseen leaves them out.",
+    ),
     use_ray: bool = typer.Option(
         False, "--ray", help="Run each instance as a Ray task (pip install -e '.[ray]')."
     ),
@@ -179,6 +195,15 @@ def table1(
     if quick and not br and "BR" not in parts:
         parts = parts | {"BR"}
         stderr("--quick leaves out the best-response column (BR); --quick --br keeps it")
+    if quick and unseen is None and "unseen" not in parts:
+        parts = parts | {"unseen"}
+        stderr("--quick leaves out the unseen suite's columns; --quick --unseen zoo keeps them")
+    from patrolrl.experiments.unseen import unseen_columns
+
+    try:
+        suite = () if "unseen" in parts else tuple(unseen_columns(split_attackers(unseen or "")))
+    except PatrolError as e:
+        raise PatrolError(f"--unseen: {e}") from None
     map_calls = None
     if use_ray:
         import functools
@@ -194,7 +219,7 @@ def table1(
         with lines as reporter:
             _plan(
                 reporter,
-                table1_stages(out, seeds, quick, seed, steps, dr_steps, episodes, parts),
+                table1_stages(out, seeds, quick, seed, steps, dr_steps, episodes, parts, suite),
             )
             res = reproduce_table1(
                 out,
@@ -211,6 +236,7 @@ def table1(
                 map_calls=map_calls,
                 skip=sorted(parts),
                 specialist_obs=specialist_obs,
+                unseen=suite,
             )
     except KeyboardInterrupt:
         raise interrupted() from None

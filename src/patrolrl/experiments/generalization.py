@@ -32,7 +32,7 @@ from patrolrl.experiments.stages import (
 from patrolrl.experiments.tables import MODELS, table_csv, table_md
 from patrolrl.fileio import atomic_write_csv, atomic_write_text
 from patrolrl.game.attackers import attacker_set, canonical_name
-from patrolrl.instances import generate_instance
+from patrolrl.instances import Instance, generate_instance
 from patrolrl.training.config import DR_DEFAULTS, TrainConfig
 
 # The worst-case rows' priority_temperature: a favourite whose first-catch rate is lower by
@@ -91,6 +91,61 @@ def specialist_config(base: TrainConfig, attacker: str, steps: int) -> TrainConf
         dr_mode="uniform",
         total_steps=steps,
     )
+
+
+def specialist_dir(out: Path, i: int, column: str) -> Path:
+    """Where the specialist of the ``i``-th column, ``column``, trains under ``out``."""
+    return out / "specialists" / f"{i:02d}-{column.replace(':', '_').replace(',', '_')}"
+
+
+def train_specialists(
+    out: Path,
+    inst: Instance,
+    base: TrainConfig,
+    columns: Sequence[str],
+    steps: int,
+    runner: Stages,
+    show_progress: bool,
+    stage: str = "train_specialists",
+) -> dict[str, Path]:
+    """Train (or find trained) the specialist of each column in ``out/specialists/``, as the
+    stage ``stage`` of ``runner``; returns ``{column: run_dir}``."""
+    specialists: dict[str, Path] = {}
+    for i, col in enumerate(columns):
+        cfg = specialist_config(base, col, steps)
+        run_dir = specialist_dir(out, i, col)
+        with runner.stage(stage):
+            train_single(cfg, inst, run_dir, show_progress, runner.command)
+        specialists[col] = run_dir
+    return specialists
+
+
+def specialist_cells(
+    out: Path,
+    inst: Instance,
+    base: TrainConfig,
+    specialists: Mapping[str, Path],
+    episodes: int,
+    seed: int,
+    show_progress: bool,
+) -> list[dict[str, Any]]:
+    """Each specialist's cell against its own column (kept in ``out/cells/specialists/``),
+    in a game of the specialists' columns."""
+    columns = list(specialists)
+    return [
+        cached_cells(
+            out / "cells" / "specialists" / f"{i:02d}.json",
+            run_dir,
+            inst,
+            base,
+            episodes,
+            seed,
+            show_progress,
+            [col],
+            columns,
+        )[0]
+        for i, (col, run_dir) in enumerate(specialists.items())
+    ]
 
 
 # A column whose specialist scores less than this per game (a fifth of a capture) gives no
@@ -199,13 +254,9 @@ def reproduce_generalization(
     for name, path in (runs or {}).items():
         patrollers[name] = Path(path)
     patrollers["MI-P"] = None
-    specialists: dict[str, Path] = {}
-    for i, col in enumerate(columns):
-        cfg = specialist_config(base, col, budget["specialist_steps"])
-        run_dir = out / "specialists" / f"{i:02d}-{col.replace(':', '_').replace(',', '_')}"
-        with runner.stage("train_specialists"):
-            train_single(cfg, inst, run_dir, show_progress, runner.command)
-        specialists[col] = run_dir
+    specialists = train_specialists(
+        out, inst, base, columns, budget["specialist_steps"], runner, show_progress
+    )
     loo_rows = list(leave_one_out_rows) if held_out else []
     without = {(r, m): out / _loo_dir(r) / f"without-{m}" for r in loo_rows for m in held_out}
     for (r, m), run_dir in without.items():
@@ -228,13 +279,12 @@ def reproduce_generalization(
             means[name] = [c["mean_return"] for c in row]
             errs[name] = [c["stderr"] for c in row]
             first[name] = [c.get("first_catch_rate", float("nan")) for c in row]
-        ceiling, ceiling_err = [], []
-        first["specialist"] = []
-        for i, (col, run_dir) in enumerate(specialists.items()):
-            (cell,) = cells(out / "cells" / "specialists" / f"{i:02d}.json", run_dir, [col])
-            ceiling.append(cell["mean_return"])
-            ceiling_err.append(cell["stderr"])
-            first["specialist"].append(cell.get("first_catch_rate", float("nan")))
+        spec = specialist_cells(
+            out, inst, base, specialists, budget["episodes"], seed, show_progress
+        )
+        ceiling = [c["mean_return"] for c in spec]
+        ceiling_err = [c["stderr"] for c in spec]
+        first["specialist"] = [c.get("first_catch_rate", float("nan")) for c in spec]
         loo = {
             key: cells(out / "cells" / _loo_dir(key[0]) / f"{key[1]}.json", run_dir, [key[1]])[0]
             for key, run_dir in without.items()

@@ -42,10 +42,12 @@ from patrolrl.experiments.tables import (
     MODELS,
     WITH_BR,
     normalize_by_specialists,
+    summarize,
     table2,
     table_csv,
     table_md,
 )
+from patrolrl.experiments.unseen import unseen_columns, unseen_summary
 from patrolrl.fileio import atomic_write_text
 from patrolrl.instances import Instance, generate_instance
 from patrolrl.provenance import git_commit, machine_info
@@ -90,7 +92,11 @@ SPECIALIST_OBS: dict[str, dict[str, Any]] = {
 
 
 # What `--skip` may leave out: the BR column and every row but the paper's and ``DR-PPO``.
-SKIPPABLE = ("BR", *(n for n in (*DR_VARIANTS, *BEYOND_PAPER) if n != RECOMMENDED_DR))
+SKIPPABLE = (
+    "BR",
+    "unseen",  # the unseen suite's columns of Table II (experiments.unseen)
+    *(n for n in (*DR_VARIANTS, *BEYOND_PAPER) if n != RECOMMENDED_DR),
+)
 
 
 def check_skip(names: Sequence[str]) -> frozenset[str]:
@@ -129,10 +135,12 @@ def reproduce_one(
     command: str,
     skip: frozenset[str] = frozenset(),
     specialist_obs: str = "dr",
+    unseen: Sequence[str] = (),
 ) -> dict[str, Any]:
     """Table I/II and figures for one instance into ``out``, without the parts in ``skip``
     (names from :data:`SKIPPABLE`). Each row's cells are kept in ``out/cells/``, so an
-    interrupted evaluation resumes at the row it lost."""
+    interrupted evaluation resumes at the row it lost. Table II's unseen columns play the
+    attackers ``unseen`` (by default the unseen suite) in ``out/unseen/``."""
     out.mkdir(parents=True, exist_ok=True)
     runner = Stages(command)
     runs = out / "runs"
@@ -185,6 +193,13 @@ def reproduce_one(
             )
             cells[name] = [CellResult(**r) for r in rows]
 
+    suite = None
+    if "unseen" not in skip:
+        rows = {n: (d, trained.get(n, config)) for n, d in row_dirs.items()}
+        names = unseen_columns(unseen)
+        suite = unseen_summary(
+            out / "unseen", instance, rows, config, names, budget, seed, runner, show_progress
+        )
     br: dict[str, dict[str, float]] | None = None
     if "BR" not in skip:
         with runner.stage("best_responses"):
@@ -220,7 +235,8 @@ def reproduce_one(
     atomic_write_text(out / "table1.md", table_md(with_br, errs_br, columns=columns))
     atomic_write_text(out / "table1_normalized.csv", table_csv(normalized))
     atomic_write_text(out / "table1_normalized.md", table_md(normalized, digits=2))
-    t2_csv, t2_md = table2(means, normalized, br_means)
+    by_row = {n: suite[source[n]] for n in order} if suite is not None else None
+    t2_csv, t2_md = table2(means, normalized, br_means, by_row)
     atomic_write_text(out / "table2.csv", t2_csv)
     atomic_write_text(out / "table2.md", t2_md)
     atomic_write_text(
@@ -256,6 +272,7 @@ def reproduce_one(
         recommended_dr=RECOMMENDED_DR,
         skipped=sorted(skip),
         specialist_obs=specialist_obs,
+        unseen=None if suite is None else names,
         seed=seed,
         training={"specialists": info_spec, "dr": info_dr, "dr_beyond_paper": info_beyond},
     )
@@ -278,6 +295,7 @@ def reproduce_table1(
     map_calls: MapCalls | None = None,
     skip: Sequence[str] = (),
     specialist_obs: str = "dr",
+    unseen: Sequence[str] = (),
 ) -> dict[str, Any]:
     """Table I, Table II and the figures on one or several generated instances.
 
@@ -313,6 +331,7 @@ def reproduce_table1(
                 command,
                 skipped,
                 specialist_obs,
+                tuple(unseen),
             )
         )
     if map_calls is not None:
@@ -345,42 +364,3 @@ def reproduce_table1(
             + "\n",
         )
     return {"results": results, **summary}
-
-
-def summarize(out: Path, results: dict[int, dict[str, Any]], seeds: Sequence[int]) -> None:
-    """Table I as mean ± sd of each cell across instances (``table1_mean.csv``, ``_sd.csv``),
-    and ``table1_summary.md`` with Table II's columns across instances."""
-    names = list(results[seeds[0]]["means"])
-    stack = {n: np.array([results[s]["means"][n] for s in seeds]) for n in names}
-    mean = {n: stack[n].mean(0).tolist() for n in names}
-    sd = {n: stack[n].std(0, ddof=1).tolist() for n in names}
-    atomic_write_text(out / "table1_mean.csv", table_csv(mean))
-    atomic_write_text(out / "table1_sd.csv", table_csv(sd))
-    md = [f"Mean ± sd across instance seeds {', '.join(map(str, seeds))}.", "", table_md(mean, sd)]
-    avg = {n: [float(stack[n].mean(1).mean()), float(stack[n].mean(1).std(ddof=1))] for n in names}
-    norm = {s: normalize_by_specialists(results[s]["means"]) for s in seeds}
-    min_norm = {n: np.array([min(norm[s][n]) for s in seeds]) for n in names}
-    md += [
-        "",
-        "Average and worst case over the six attackers, and the smallest cell divided by the best"
-        " specialist of its column (min normalized), as mean ± sd across instances; then the"
-        " worst case on each instance.",
-        "",
-        "| patroller | average | worst case | min normalized | worst case per instance ("
-        + ", ".join(f"seed {s}" for s in seeds)
-        + ") |",
-        "|---|---|---|---|---|",
-    ]
-    worsts = {n: stack[n].min(1) for n in names}  # (instances,): each instance's worst case
-    best_worst = np.max([worsts[n] for n in names], axis=0)
-    for n in names:
-        per = [
-            f"**{w:.1f}**" if w == b else f"{w:.1f}"
-            for w, b in zip(worsts[n], best_worst, strict=True)
-        ]
-        md.append(
-            f"| {n} | {avg[n][0]:.1f} ± {avg[n][1]:.1f} "
-            f"| {worsts[n].mean():.1f} ± {worsts[n].std(ddof=1):.1f} "
-            f"| {min_norm[n].mean():.2f} ± {min_norm[n].std(ddof=1):.2f} | {' / '.join(per)} |"
-        )
-    atomic_write_text(out / "table1_summary.md", "\n".join(md) + "\n")
