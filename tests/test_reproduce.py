@@ -199,6 +199,9 @@ def test_table1_skips_parts_and_resumes_its_evaluation_from_each_rows_cells(tmp_
     saved = json.loads((tmp_path / "run.json").read_text())
     stages = saved["stage_seconds"]
     assert saved["unseen"] == ["Z-SECOND", "Z-LEAST"] and "train_unseen_specialists" in stages
+    assert saved["training"]["specialists"] == {"skipped": True}
+    assert len(list((tmp_path / "unseen" / "cells").glob("*.json"))) == len(means)
+    assert len(list((tmp_path / "unseen" / "specialists").iterdir())) == 2
     # Specialists of another observation are not read as these: a one-line refusal.
     with pytest.raises(PatrolError, match=r"PPO-MIA: holds a run with belief=True, not False"):
         reproduce_table1(tmp_path, skip=skip, specialist_obs="paper", **kwargs)
