@@ -188,6 +188,13 @@ def _loo_dir(row: str) -> str:
     return "leave-one-out" if row == "DR-PPO" else f"leave-one-out-{row}"
 
 
+def finite_mean_min(values: Sequence[float]) -> tuple[float, float]:
+    """The mean and the smallest of the finite ``values`` (a column with no reference is
+    NaN); NaN and NaN where none is finite."""
+    kept = [v for v in values if np.isfinite(v)]
+    return (float(np.mean(kept)), float(np.min(kept))) if kept else (np.nan, np.nan)
+
+
 def _summary(row: Sequence[float], columns: Sequence[str]) -> dict[str, float]:
     pairs = [(v, c) for v, c in zip(row, columns, strict=True) if np.isfinite(v)]
     six = [v for v, c in pairs if c in MODELS]
@@ -195,8 +202,7 @@ def _summary(row: Sequence[float], columns: Sequence[str]) -> dict[str, float]:
     out = {}
     for label, vals in (("six", six), ("unseen", unseen)):
         if vals:
-            out[f"mean {label}"] = float(np.mean(vals))
-            out[f"min {label}"] = float(np.min(vals))
+            out[f"mean {label}"], out[f"min {label}"] = finite_mean_min(vals)
     out["columns"] = len(pairs)
     return out
 

@@ -13,10 +13,9 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-import numpy as np
-
 from patrolrl.adversaries.zoo import zoo
 from patrolrl.experiments.generalization import (
+    finite_mean_min,
     over_ceiling,
     specialist_cells,
     train_specialists,
@@ -96,9 +95,6 @@ def unseen_summary(
     atomic_write_text(out / "unseen_normalized.csv", table_csv(normalized, columns=columns))
     summary = {}
     for name, vals in normalized.items():
-        kept = [v for v in vals if np.isfinite(v)]
-        summary[name] = {
-            "unseen_mean": float(np.mean(kept)) if kept else float("nan"),
-            "unseen_min": float(np.min(kept)) if kept else float("nan"),
-        }
+        mean, low = finite_mean_min(vals)
+        summary[name] = {"unseen_mean": mean, "unseen_min": low}
     return summary
