@@ -256,8 +256,9 @@ def test_config_presets_and_validation(tmp_path):
 @pytest.mark.slow
 def test_ctrl_c_saves_a_checkpoint_that_resumes(tmp_path):
     out = tmp_path / "run"
-    small = tmp_path / "small.json"  # small updates: this checks the plumbing, not learning
-    small.write_text('{"num_envs": 32, "num_steps": 32, "num_minibatches": 2}')
+    small = tmp_path / "small.json"  # small updates without the belief block (most of a
+    # compile): this checks the plumbing, not learning
+    small.write_text('{"num_envs": 32, "num_steps": 32, "num_minibatches": 2, "belief": false}')
     cmd = [
         sys.executable,
         "-m",
