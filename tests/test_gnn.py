@@ -26,6 +26,9 @@ from patrolrl.training.run import train_run
 
 OBS = ObsConfig(layout="graph", last_capture=True, mean_idleness=True, belief=True, targets=True)
 F = len(graph_feature_names(OBS))
+# The recommended settings without the belief block, whose filter is most of a compile: for the
+# tests of the trainer's plumbing, which the block does not take part in.
+SLIM = {"belief": False}
 
 
 def _played(params, moves=(3, 1, 4, 1, 5), seed=0):
@@ -311,7 +314,7 @@ def test_a_jitted_update_compiles_once(policy):
     from patrolrl.training.ppo import DRSetting, make_learner
 
     small = dict(num_envs=8, num_steps=4, num_minibatches=2, update_epochs=1)
-    cfg = TrainConfig(policy=policy, **small, **DR_DEFAULTS)
+    cfg = TrainConfig(policy=policy, **small, **{**DR_DEFAULTS, **SLIM})
     init, update = make_learner(cfg, env_params_for(cfg, generate_instance(6, 0)))
     dr = DRSetting.from_config(cfg)
     learner = jax.jit(init)(jax.random.key(0), dr)
@@ -378,7 +381,7 @@ def test_accumulated_gradients_train_as_one_pass():
     small = dict(num_envs=8, num_steps=4, num_minibatches=2, update_epochs=2, lr=1e-3)
     params = {}
     for chunk in (16, 4):
-        cfg = TrainConfig(policy="gnn", grad_chunk=chunk, **small, **DR_DEFAULTS)
+        cfg = TrainConfig(policy="gnn", grad_chunk=chunk, **small, **{**DR_DEFAULTS, **SLIM})
         assert gradient_chunks(cfg, 6) == 16 // chunk
         init, update = make_learner(cfg, env_params_for(cfg, generate_instance(6, 0)))
         dr = DRSetting.from_config(cfg)

@@ -14,6 +14,7 @@ from support import (
     TRACES,
     jit_posterior,
     jit_reset,
+    jit_observation,
     jit_reset_from_draws,
     jit_step,
     jit_transition,
@@ -204,6 +205,39 @@ def test_the_jax_team_against_the_plain_reference(patrollers):
         assert _compare_with_reference(inst, attacker, patrollers, seed=patrollers, steps=300)
     # N > K: start vertices with replacement.
     assert _compare_with_reference(generate_instance(3, seed=2), "SIA", 5, seed=1, steps=200)
+
+
+@pytest.mark.parametrize("layout", ["flat", "graph"])
+def test_a_padded_team_plays_as_the_smaller_team_draw_for_draw(layout):
+    """Four patrollers of which two play (``team_size``, how games of several team sizes
+    stack): the other two never decide, arrive, occupy a vertex (MVA waits on any that
+    is) or show in the view, so the game and the observation are the team of two's."""
+    inst = generate_instance(7, seed=3)
+    obs = ObsConfig(layout=layout, teammates=layout == "graph")
+    small = make_params(inst, "dr", obs=obs, patrollers=2)
+    padded = make_params(inst, "dr", obs=obs, patrollers=4, team_size=2)
+    rng = np.random.default_rng(1)
+    fields = ("t", "last", "avg", "target", "end", "deadline", "captures", "pos", "decider")
+    for _ in range(6):
+        u = jnp.asarray(rng.random(6), jnp.float32)
+        s2 = jit_reset_from_draws(ResetDraws(u[0], u[1], u[2], others=u[3:4]), small)
+        s4 = jit_reset_from_draws(ResetDraws(u[0], u[1], u[2], others=u[3:6]), padded)
+        for _ in range(300):
+            a = int(rng.integers(7))
+            d = StepDraws(*jnp.asarray(rng.random(4), jnp.float32))
+            s2, r2, te2, tr2, _ = jit_transition(s2, a, d, small)
+            s4, r4, te4, tr4, _ = jit_transition(s4, a, d, padded)
+            for f in fields:
+                np.testing.assert_array_equal(getattr(s2, f), getattr(s4, f), err_msg=f)
+            np.testing.assert_array_equal(s2.positions, s4.positions[:2])
+            np.testing.assert_array_equal(
+                jit_observation(s2, small), jit_observation(s4, padded)
+            )
+            assert (float(r2), bool(te2), bool(tr2)) == (float(r4), bool(te4), bool(tr4))
+            if te2 or tr2:
+                break
+    with pytest.raises(PatrolError, match="team_size: 1 to patrollers"):
+        make_params(inst, patrollers=2, team_size=3)
 
 
 def test_team_observation_is_the_deciders_view():

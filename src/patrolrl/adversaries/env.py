@@ -22,8 +22,9 @@ from flax import struct
 
 from patrolrl.game.attackers import view_of_state
 from patrolrl.game.env import attack_pending, reset, start_attack, step
+from patrolrl.game.indices import categorical_from_uniform
 from patrolrl.game.learned_attackers import attacker_observation, attacker_observation_size
-from patrolrl.game.types import EnvParams, EnvState, categorical_from_uniform
+from patrolrl.game.types import EnvParams, EnvState
 from patrolrl.patrollers.base import Apply
 
 

@@ -40,7 +40,7 @@ from patrolrl.game.family import (
     member_pick,
     parse_member,
 )
-from patrolrl.game.types import categorical_from_uniform, occupied_by
+from patrolrl.game.indices import categorical_from_uniform, occupied_by, playing
 
 
 class AttackerView(NamedTuple):
@@ -356,7 +356,7 @@ def view_of_state(state: Any, params: Any) -> AttackerView:
     positions = getattr(state, "positions", None)  # a team's: every patroller's vertex
     occupied = None
     if positions is not None:
-        occupied = occupied_by(positions, params.vertex_mask.shape[-1])
+        occupied = occupied_by(positions, params.vertex_mask.shape[-1], playing(params))
     return AttackerView(
         pos=state.pos,
         idle=state.t - state.last,

@@ -15,8 +15,9 @@ import jax.numpy as jnp
 
 from patrolrl.game.attackers import AttackerView
 from patrolrl.game.belief import capture_odds, update_belief
+from patrolrl.game.indices import index_from_uniform
 from patrolrl.game.learned_attackers import attacker_observation, learned_pick
-from patrolrl.game.types import EnvParams, EnvState, StepDraws, index_from_uniform
+from patrolrl.game.types import EnvParams, EnvState, StepDraws
 
 
 def move_time(pos: jax.Array, j: jax.Array, draws: StepDraws, params: EnvParams) -> jax.Array:

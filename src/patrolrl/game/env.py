@@ -23,6 +23,7 @@ from patrolrl.game.belief import belief_block, init_belief
 from patrolrl.game.dynamics import arrive, move_time
 from patrolrl.game.family import PRIOR_DRAWS, prior_theta, priority_pair
 from patrolrl.game.graph_obs import graph_observation
+from patrolrl.game.indices import categorical_from_uniform, index_from_uniform
 from patrolrl.game.params import (  # re-exported: the game's parameters
     AttackerSpec,
     ModelsSpec,
@@ -39,9 +40,7 @@ from patrolrl.game.types import (
     EnvState,
     ResetDraws,
     StepDraws,
-    categorical_from_uniform,
     family_draws,
-    index_from_uniform,
 )
 
 __all__ = [

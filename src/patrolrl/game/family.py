@@ -35,7 +35,7 @@ import jax
 import jax.numpy as jnp
 
 from patrolrl.errors import PatrolError
-from patrolrl.game.types import categorical_from_uniform, index_from_uniform
+from patrolrl.game.indices import categorical_from_uniform, index_from_uniform
 
 FAMILY = "FAMILY"
 PRIORITY = "PRIORITY"

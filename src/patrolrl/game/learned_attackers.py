@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 
 from patrolrl.game.attackers import AttackerView
-from patrolrl.game.types import categorical_from_uniform
+from patrolrl.game.indices import categorical_from_uniform
 
 AttackerPolicy = Callable[[object, jax.Array, jax.Array], jax.Array]
 

@@ -111,6 +111,7 @@ def make_params(
     pad_deadlines_to: int | None = None,
     models: ModelsSpec = None,
     patrollers: int = 1,
+    team_size: int | None = None,
 ) -> EnvParams:
     """Game parameters for ``instance``.
 
@@ -122,6 +123,8 @@ def make_params(
     so that instances of different sizes batch together; padding vertices are masked out
     everywhere. ``patrollers`` is the size of the team (SPEC section 7,
     :mod:`patrolrl.game.team`); a team observes the team layout, not ``obs``'s blocks.
+    ``team_size`` pads a team: only the first ``team_size`` of the ``patrollers`` play, so
+    games of several team sizes stack (:func:`stack_params`) and train together.
     """
     k = instance.num_vertices
     size = pad_to or k
@@ -136,6 +139,8 @@ def make_params(
             "patrollers: a team observes the team layout (game.team), or the graph layout "
             "with its teammates' features (teammates=True)"
         )
+    if team_size is not None and not 1 <= team_size <= patrollers:
+        raise PatrolError(f"team_size: 1 to patrollers ({patrollers}), got {team_size}")
     nd = instance.deadlines.shape[0]
     dsize = pad_deadlines_to or nd
 
@@ -180,6 +185,7 @@ def make_params(
         obs=obs,
         pass_through=pass_through,
         patrollers=int(patrollers),
+        team_size=None if team_size is None else jnp.asarray(team_size, jnp.int32),
         models=models,
         known=known,
         particles=draw_particles(obs.particles)

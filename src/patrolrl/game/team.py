@@ -31,14 +31,8 @@ import jax.numpy as jnp
 from flax import struct
 
 from patrolrl.game.dynamics import arrive, move_time
-from patrolrl.game.types import (
-    EnvParams,
-    EnvState,
-    ResetDraws,
-    StepDraws,
-    index_from_uniform,
-    occupied_by,
-)
+from patrolrl.game.indices import index_from_uniform, occupied_by, playing
+from patrolrl.game.types import EnvParams, EnvState, ResetDraws, StepDraws
 
 
 @struct.dataclass
@@ -56,6 +50,11 @@ class TeamState(EnvState):
     chosen: Any = None
 
 
+def team_count(params: EnvParams) -> Any:
+    """How many patrollers play: N, or a padded team's ``team_size`` (traced)."""
+    return params.patrollers if params.team_size is None else params.team_size
+
+
 def team_draws(key: jax.Array, patrollers: int) -> jax.Array:
     """The ``N - 1`` uniforms for the other patrollers' start vertices, from ``key`` folded
     (so patroller 0 starts where the one-patroller game would)."""
@@ -70,7 +69,7 @@ def start_vertices(draws: ResetDraws, params: EnvParams) -> jax.Array:
     num_real = jnp.sum(params.vertex_mask).astype(jnp.int32)
     first = index_from_uniform(draws.pos, num_real)
     others = jnp.full(params.patrollers - 1, 0.5) if draws.others is None else draws.others
-    replace = params.patrollers > num_real
+    replace = team_count(params) > num_real
     free = params.vertex_mask.at[first].set(False)
     chosen = [first]
     for i in range(params.patrollers - 1):
@@ -90,6 +89,7 @@ def team_reset(state: EnvState, draws: ResetDraws, params: EnvParams) -> TeamSta
     n = params.patrollers
     positions = start_vertices(draws, params)
     zeros = jnp.zeros(n, state.t.dtype)
+    never = jnp.where(playing(params), zeros, jnp.inf)  # a padded team's others never arrive
     fields = {f: getattr(state, f) for f in EnvState.__dataclass_fields__}
     fields.update(pos=positions[0], history=jnp.full_like(state.history, positions[0]))
     return TeamState(
@@ -97,7 +97,7 @@ def team_reset(state: EnvState, draws: ResetDraws, params: EnvParams) -> TeamSta
         positions=positions,
         dest=positions,
         depart=zeros,
-        arrive=zeros,
+        arrive=never,
         decider=jnp.zeros((), jnp.int32),
         chosen=jnp.zeros((), jnp.int32),
     )
@@ -114,22 +114,23 @@ def team_transition(
     dest = state.dest.at[k].set(j)
     depart = state.depart.at[k].set(state.t)
     arrival = state.arrive.at[k].set(state.t + dt)
-    chosen = jnp.minimum(state.chosen + 1, params.patrollers)
+    count = team_count(params)
+    chosen = jnp.minimum(state.chosen + 1, count)
     # 2. While some patroller has not chosen at t = 0, the lowest such index decides next.
-    waiting = chosen < params.patrollers
+    waiting = chosen < count
     chose = state.replace(
         dest=dest,
         depart=depart,
         arrive=arrival,
         chosen=chosen,
         decider=chosen,
-        pos=state.positions[jnp.minimum(chosen, params.patrollers - 1)],
+        pos=state.positions[jnp.minimum(chosen, count - 1)],
     )
     # 3. Otherwise time moves to the next arrival (ties to the lowest index).
     nxt = jnp.argmin(arrival).astype(jnp.int32)
     to = dest[nxt]
     positions = state.positions.at[nxt].set(to)
-    occupied = occupied_by(positions, params.num_vertices)
+    occupied = occupied_by(positions, params.num_vertices, playing(params))
     moved, reward, term, trunc, info = arrive(
         chose, state.positions[nxt], depart[nxt], to, arrival[nxt], draws, params, occupied
     )
@@ -154,7 +155,7 @@ def teammates(state: TeamState, params: EnvParams) -> tuple[jax.Array, jax.Array
     how many head there, and the time until the first of them heading there arrives (0 if
     none)."""
     k = params.num_vertices
-    others = jnp.arange(params.patrollers) != state.decider
+    others = (jnp.arange(params.patrollers) != state.decider) & playing(params)
     at = jnp.zeros(k).at[state.positions].add(others.astype(jnp.float32))
     heading = jnp.zeros(k).at[state.dest].add(others.astype(jnp.float32))
     left = jnp.where(others, state.arrive - state.t, jnp.inf)

@@ -13,7 +13,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import jax
-import jax.numpy as jnp
 from flax import struct
 
 from patrolrl.choices import BELIEF_MODES as BELIEF_MODES  # re-exported for the game's callers
@@ -246,6 +245,8 @@ class EnvParams:
         attacker_policy_params: the parameters of the learned attackers (SPEC section 3),
             stacked along a leading axis, one per learned slot; None without any.
         patrollers: N, the size of the team (static; SPEC section 7, :mod:`patrolrl.game.team`).
+        team_size: ``()`` int32, how many of the N play, the first ones (games of several team
+            sizes stacked pad them to one N: :func:`patrolrl.game.indices.playing`); None: all.
         attacker_policy: the learned attackers' shared ``logits(policy, obs, allowed)``
             (static; see :mod:`patrolrl.game.attackers`), or None. A game whose model index
             is ``A + l`` (past the ``A`` models) faces learned attacker ``l``;
@@ -272,6 +273,7 @@ class EnvParams:
     particles: Any = None  # (P, PARTICLE_SIZE) the belief's family members (game.belief)
     neighbours: Any = None  # (K, D) the graph layout's table of edges (graph_degree D)
     priority_weights: Any = None  # (K,) a curriculum's odds of each favourite; None: uniform
+    team_size: Any = None  # () how many of the N patrollers play; None: all of them
     obs: ObsConfig = struct.field(pytree_node=False, default=ObsConfig())
     pass_through: bool = struct.field(pytree_node=False, default=False)
     attacker_policy: Any = struct.field(pytree_node=False, default=None)
@@ -378,21 +380,3 @@ class ResetDraws:
 def family_draws(key: jax.Array) -> jax.Array:
     """The uniforms a reset's member of the scoring family takes, from ``key`` folded."""
     return jax.random.uniform(jax.random.fold_in(key, 1), (9,))
-
-
-def occupied_by(positions: jax.Array, num_vertices: int) -> jax.Array:
-    """``(K,)`` True on every vertex in ``positions`` (a team's occupied set, SPEC section 7)."""
-    return jnp.zeros(num_vertices, bool).at[positions].set(True)
-
-
-def index_from_uniform(u: jax.Array, count: jax.Array) -> jax.Array:
-    """``floor(u * count)``, clipped to ``count - 1``: a uniform index in ``0..count-1``."""
-    return jnp.minimum(jnp.floor(u * count).astype(jnp.int32), count - 1)
-
-
-def categorical_from_uniform(u: jax.Array, probs: jax.Array) -> jax.Array:
-    """The smallest i with ``cumsum(probs)[i] > u * sum(probs)``, never a zero-probability entry."""
-    c = jnp.cumsum(probs)
-    idx = jnp.sum(c <= u * c[-1]).astype(jnp.int32)
-    last_positive = probs.shape[-1] - 1 - jnp.argmax((probs > 0)[::-1]).astype(jnp.int32)
-    return jnp.minimum(idx, last_positive)

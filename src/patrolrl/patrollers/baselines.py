@@ -5,7 +5,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from patrolrl.game.types import EnvParams, EnvState, index_from_uniform
+from patrolrl.game.indices import index_from_uniform
+from patrolrl.game.types import EnvParams, EnvState
 
 
 def uniform_best(key: jax.Array, scores: jax.Array, allowed: jax.Array) -> jax.Array:

@@ -22,7 +22,8 @@ import numpy as np
 
 from patrolrl.errors import PatrolError
 from patrolrl.fileio import atomic_write_text
-from patrolrl.game.types import EnvParams, EnvState, categorical_from_uniform
+from patrolrl.game.indices import categorical_from_uniform
+from patrolrl.game.types import EnvParams, EnvState
 from patrolrl.patrollers.base import Apply
 
 MIXTURE = "mixture.json"

@@ -26,7 +26,8 @@ import jax.numpy as jnp
 import networkx as nx
 import numpy as np
 
-from patrolrl.game.types import EnvParams, EnvState, occupied_by
+from patrolrl.game.indices import occupied_by
+from patrolrl.game.types import EnvParams, EnvState
 from patrolrl.patrollers.baselines import uniform_best
 
 
