@@ -26,9 +26,13 @@ TINY = [
 def test_a_team_config_refuses_what_a_team_does_not_train_with():
     TrainConfig(patrollers=2).validate()  # the recommended blocks, belief included
     TrainConfig(patrollers=2, policy="gnn").validate()  # one graph network for the team
-    for other in ({"policy": "gru"}, {"instances": "8:0-3"}):
+    TrainConfig(patrollers=4, policy="gnn", instances="8:0-3", team_sizes=(2, 4)).validate()
+    for other in ({"policy": "gru"}, {"init": "pretrained"}):
         with pytest.raises(PatrolError, match="team"):
             TrainConfig(patrollers=2, **other).validate()
+    for sizes in ((2, 3), (1, 4)):  # the largest is patrollers; each a team
+        with pytest.raises(PatrolError, match="team_sizes"):
+            TrainConfig(patrollers=4, team_sizes=sizes).validate()
     with pytest.raises(PatrolError, match="patrollers"):
         TrainConfig(patrollers=0).validate()
 
@@ -117,3 +121,32 @@ def test_a_graph_network_team_with_sparse_messages_trains_and_plays_in_another_s
     mlp = [a if a != "gnn" else "mlp" for a in argv]
     assert main([*mlp, "--gnn-degree", "2", "--out", str(tmp_path / "mlp")]) == 2
     assert "gnn_degree" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_one_graph_network_trains_across_maps_and_team_sizes(tmp_path, capsys):
+    """``--patrollers 2,3 --instances ... --policy gnn``: each game draws a map and a team
+    size (a team of two is padded to three, its third never playing); the policy then plays
+    a map and a team size it never trained on."""
+    from patrolrl.training.policy import read_run
+    from patrolrl.training.run import training_params
+
+    settings = tmp_path / "tiny.json"
+    small = {"num_envs": 8, "num_steps": 16, "num_minibatches": 2, "horizon": 40}
+    settings.write_text(json.dumps({**small, "update_epochs": 1, "gnn_width": 8}))
+    run = tmp_path / "across"
+    argv = ["train", "--policy", "gnn", "--instances", "6-7:0", "--steps", "256", "--attacker"]
+    argv += ["dr", "--no-progress", "--config", str(settings), "--out", str(run)]
+    assert main([*argv, "--patrollers", "3,2"]) == 0
+    config, _ = read_run(run)
+    assert (config.patrollers, config.team_sizes) == (3, (2, 3))
+    params = training_params(config, None)  # two maps, each with both team sizes
+    assert params.team_size.tolist() == [2, 3, 2, 3] and params.num_vertices == 7
+    capsys.readouterr()
+    play = ["evaluate", "--patroller", str(run), "--episodes", "4", "--json", "--no-progress"]
+    assert main([*play, "--attacker", "MIA", "--vertices", "9", "--patrollers", "4"]) == 0
+    (cell,) = json.loads(capsys.readouterr().out)
+    assert cell["patroller"].endswith("x4") and cell["episodes"] == 4
+    assert main([*argv, "--patrollers", "1,2"]) == 2
+    err = capsys.readouterr().err
+    assert "--patrollers: teams of 1 or more, several of 2 or more" in err

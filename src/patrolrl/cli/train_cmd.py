@@ -20,6 +20,7 @@ from patrolrl.cli.common import (
     check_instance_args,
     check_positive,
     command_line,
+    parse_seeds,
     resolve_instance,
     stderr,
     text_progress,
@@ -128,11 +129,11 @@ def train(
     mean_idleness: bool | None = typer.Option(
         None, "--mean-idleness/--no-mean-idleness", help="The mean-idleness block (SPEC 4)."
     ),
-    patrollers: int | None = typer.Option(
+    patrollers: str | None = typer.Option(
         None,
         "--patrollers",
-        help="N > 1 trains a team (SPEC 7): one shared MLP acts for each patroller in turn, "
-        "on the team layout and the blocks (docs/teams.md).",
+        help="N > 1 trains a team (SPEC 7): one shared policy acts for each patroller in "
+        "turn (docs/teams.md); several sizes (2,4 or 2-4) train it across them.",
     ),
     belief: bool | None = typer.Option(
         None,
@@ -287,8 +288,9 @@ def train(
             )
     if steps is not None:
         check_positive(steps, "--steps")
-    if patrollers is not None:
-        check_positive(patrollers, "--patrollers")
+    sizes = sorted(set(parse_seeds(patrollers, "--patrollers"))) if patrollers else [None]
+    if sizes[0] is not None and sizes[0] < (2 if len(sizes) > 1 else 1):
+        raise PatrolError(f"--patrollers: teams of 1 or more, several of 2 or more: {patrollers}")
     if memory_size is not None:
         check_positive(memory_size, "--memory-size")
     if preset not in PRESETS:
@@ -352,7 +354,8 @@ def train(
         "teachers": [str(t.resolve()) for t in teachers] if teachers else None,
         "distill_coef": distill_coef,
         "distill_when": distill_when,
-        "patrollers": patrollers,
+        "patrollers": sizes[-1],
+        "team_sizes": tuple(sizes) if len(sizes) > 1 else None,
     }
     if init:
         from patrolrl.training.run import init_settings

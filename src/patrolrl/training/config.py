@@ -111,6 +111,7 @@ class TrainConfig:
     instances: str = ""  # a set of instances to train across (instances.sets); "" = one
     # N > 1: a team (SPEC section 7), one MLP for every patroller (the team layout + blocks)
     patrollers: int = 1
+    team_sizes: tuple[int, ...] = ()  # a team across sizes (padded to patrollers, the largest)
     init: str = ""  # a run directory whose policy starts this one (fine-tuning); "" = fresh
     # distillation from specialist teachers
     teachers: tuple[str, ...] = ()
@@ -200,11 +201,18 @@ class TrainConfig:
         check_choice(self.dr_mode, DR_MODES, "config: dr_mode")
         if self.patrollers < 1:
             raise PatrolError(f"config: patrollers must be >= 1, got {self.patrollers}")
-        alone = ("teachers", "instances", "init")  # what a team does not train with yet
+        alone = ("teachers", "init")  # what a team does not train with yet
         if self.patrollers > 1 and (self.policy == "gru" or any(getattr(self, f) for f in alone)):
             raise PatrolError(
                 "config: a team (patrollers > 1) trains one MLP on the team layout or one graph "
-                "network (--policy gnn), without teachers, instance sets or init"
+                "network (--policy gnn), without teachers or init"
+            )
+        if self.team_sizes and (
+            min(self.team_sizes) < 2 or max(self.team_sizes) != self.patrollers
+        ):
+            raise PatrolError(
+                f"config: team_sizes {list(self.team_sizes)} must be teams of 2 or more, the "
+                f"largest of them patrollers ({self.patrollers})"
             )
         if not self.adaptive_temperature >= 0 or not 0 <= self.adaptive_floor <= 1:
             raise PatrolError(
@@ -324,7 +332,14 @@ class TrainConfig:
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
-        for key in ("hidden", "teachers", "models", "attacker_weights", "dr_reference"):
+        for key in (
+            "hidden",
+            "team_sizes",
+            "teachers",
+            "models",
+            "attacker_weights",
+            "dr_reference",
+        ):
             d[key] = None if d[key] is None else list(d[key])
         return d
 
@@ -337,8 +352,9 @@ class TrainConfig:
         if unknown:
             raise PatrolError(f"{source}: unknown setting {unknown[0]!r}")
         data = dict(data)
-        if "hidden" in data:
-            data["hidden"] = tuple(int(h) for h in data["hidden"])
+        for key in ("hidden", "team_sizes"):
+            if key in data:
+                data[key] = tuple(int(h) for h in data[key])
         if "teachers" in data:
             if isinstance(data["teachers"], str) or not isinstance(data["teachers"], list | tuple):
                 raise PatrolError(f"{source}: teachers must be a list of run directories")

@@ -84,8 +84,10 @@ def env_params_for(
     instance: Instance,
     pad_to: int | None = None,
     pad_deadlines_to: int | None = None,
+    team_size: int | None = None,
 ) -> EnvParams:
-    """The game parameters a config trains on (padded, to stack with other instances)."""
+    """The game parameters a config trains on (padded, to stack with other instances, or
+    other team sizes: ``team_size`` of the config's ``patrollers`` play)."""
     return game_params(
         instance,
         config,
@@ -93,6 +95,7 @@ def env_params_for(
         models=config.model_names,
         pad_to=pad_to,
         pad_deadlines_to=pad_deadlines_to,
+        team_size=team_size,
     )
 
 

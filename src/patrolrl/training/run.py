@@ -54,12 +54,13 @@ class RunResult:
 
 def training_params(config: TrainConfig, instance: Instance) -> EnvParams:
     """The game a config trains on: ``instance``'s, or its set of instances
-    (``config.instances``) padded to their largest size and stacked (each game draws one)."""
-    if not config.instances:
+    (``config.instances``) padded to their largest size, each with every team size of
+    ``config.team_sizes`` (padded to ``patrollers``), stacked: each game draws one."""
+    if not config.instances and not config.team_sizes:
         return env_params_for(config, instance)
     from patrolrl.instances.sets import parse_instance_set
 
-    members = parse_instance_set(config.instances)
+    members = parse_instance_set(config.instances) if config.instances else [instance]
     sizes = sorted({m.num_vertices for m in members})
     if len(sizes) > 1 and config.policy != "gnn":
         raise PatrolError(
@@ -68,8 +69,9 @@ def training_params(config: TrainConfig, instance: Instance) -> EnvParams:
         )
     pad = sizes[-1]
     pad_d = max(m.deadlines.shape[0] for m in members)
+    teams = config.team_sizes or [None]
     return stack_instances(
-        [env_params_for(config, m, pad_to=pad, pad_deadlines_to=pad_d) for m in members]
+        [env_params_for(config, m, pad, pad_d, n) for m in members for n in teams]
     )
 
 
