@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 from support import (
     TRACES,
+    jit_observation,
     jit_posterior,
     jit_reset,
-    jit_observation,
     jit_reset_from_draws,
     jit_step,
     jit_transition,
@@ -230,9 +230,7 @@ def test_a_padded_team_plays_as_the_smaller_team_draw_for_draw(layout):
             for f in fields:
                 np.testing.assert_array_equal(getattr(s2, f), getattr(s4, f), err_msg=f)
             np.testing.assert_array_equal(s2.positions, s4.positions[:2])
-            np.testing.assert_array_equal(
-                jit_observation(s2, small), jit_observation(s4, padded)
-            )
+            np.testing.assert_array_equal(jit_observation(s2, small), jit_observation(s4, padded))
             assert (float(r2), bool(te2), bool(tr2)) == (float(r4), bool(te4), bool(tr4))
             if te2 or tr2:
                 break
