@@ -251,6 +251,9 @@ def test_config_presets_and_validation(tmp_path):
     with pytest.raises(PatrolError, match="--preset"):
         resolve_config("fast")
     assert TrainConfig.from_dict(TrainConfig().to_dict()) == TrainConfig()
+    for bad in ({"team_sizes": "2,4"}, {"hidden": 200}, {"hidden": ["x"]}):  # not digit by digit
+        with pytest.raises(PatrolError, match="must be a list of whole numbers"):
+            TrainConfig.from_dict(bad)
 
 
 @pytest.mark.slow

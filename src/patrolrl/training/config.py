@@ -30,6 +30,9 @@ from patrolrl.errors import PatrolError
 DRMode = Literal["uniform", "balanced", "adaptive", "regret"]
 Schedule = Literal["linear", "exponential", "constant"]
 
+# The settings that are lists in config.json (tuples in TrainConfig).
+LIST_SETTINGS = ("hidden", "team_sizes", "teachers", "models", "attacker_weights", "dr_reference")
+
 
 @dataclass(frozen=True)
 class TrainConfig:
@@ -332,14 +335,7 @@ class TrainConfig:
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
-        for key in (
-            "hidden",
-            "team_sizes",
-            "teachers",
-            "models",
-            "attacker_weights",
-            "dr_reference",
-        ):
+        for key in LIST_SETTINGS:
             d[key] = None if d[key] is None else list(d[key])
         return d
 
@@ -352,9 +348,13 @@ class TrainConfig:
         if unknown:
             raise PatrolError(f"{source}: unknown setting {unknown[0]!r}")
         data = dict(data)
-        for key in ("hidden", "team_sizes"):
-            if key in data:
+        for key in [k for k in ("hidden", "team_sizes") if k in data]:
+            try:
+                if not isinstance(data[key], list | tuple):
+                    raise TypeError  # a string or a number is not read digit by digit
                 data[key] = tuple(int(h) for h in data[key])
+            except (TypeError, ValueError):
+                raise PatrolError(f"{source}: {key} must be a list of whole numbers") from None
         if "teachers" in data:
             if isinstance(data["teachers"], str) or not isinstance(data["teachers"], list | tuple):
                 raise PatrolError(f"{source}: teachers must be a list of run directories")
