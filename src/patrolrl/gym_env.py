@@ -77,10 +77,13 @@ def env_instance(
 
 def env_obs_config(obs: ObsConfig | dict[str, Any] | None) -> ObsConfig:
     """An :class:`ObsConfig` from the ``obs`` keyword (a config, a dict of its fields, None);
-    an oracle observation (the attacker's model) is refused: it is for ablations only."""
+    an oracle observation (the attacker's model) is refused: it is for ablations only; so is
+    the critic's block (the game's hidden state), which only a trainer's critic reads."""
     cfg = ObsConfig(**obs) if isinstance(obs, dict) else (obs or ObsConfig())
     if cfg.oracle_model != "none":
         raise PatrolError("obs: oracle_model shows the attacker's model; ablations only")
+    if cfg.critic_state:
+        raise PatrolError("obs: critic_state shows the game's hidden state, to a trainer's critic")
     return cfg
 
 

@@ -26,6 +26,7 @@ from patrolrl.cli.common import (
     text_progress,
     watch,
 )
+from patrolrl.cli.train_resume import interruptible, quiet, resume_run
 from patrolrl.errors import PatrolError
 from patrolrl.training.config_files import (  # no JAX
     PRESETS,
@@ -223,6 +224,13 @@ def train(
         help="Ablation bound only: the actor sees the attacker's model, always or "
         "after-first-capture (default none). Evaluation and replays refuse such a run.",
     ),
+    critic_state: bool | None = typer.Option(
+        None,
+        "--critic-state/--no-critic-state",
+        help="The critic also sees the game's hidden state (the attacker's model, an attack "
+        "under way, its time left), in training only (CTDE); the policy plays without it. Not "
+        "with --policy gru.",
+    ),
     teachers: list[Path] | None = typer.Option(
         None,
         "--teachers",
@@ -247,20 +255,7 @@ def train(
     lines = text_progress(progress, progress_every)  # checks --progress-every
     files = load_attackers_files(attackers_file)
     if resume is not None:
-        if out is not None and Path(out) != resume:
-            raise PatrolError("--resume and --out name different directories: give one")
-        if not (Path(resume) / "config.json").is_file():
-            raise PatrolError(f"--resume: {resume}: not a run directory (no config.json)")
-        watch(watchdog, ["train", "--resume", str(resume), *files, *_quiet(progress)])
-        from patrolrl.training.run import train_run
-
-        def again():  # the run's own config and instance, from its directory
-            return train_run(None, None, resume, resume=True, show_progress=progress)  # type: ignore[arg-type]
-
-        with lines:
-            result = _run(again)
-        stderr(f"{result.run_dir}: {result.env_steps} steps, {result.wall_time:.0f} s in all")
-        return
+        return resume_run(resume, out, files, progress, lines, watchdog)
     if out is None:
         raise PatrolError("--out: give the run directory to create (or --resume DIR)")
     if attacker is not None and attackers is not None:
@@ -311,7 +306,7 @@ def train(
     if init and init.lower() != "pretrained" and not (Path(init) / "config.json").is_file():
         raise PatrolError(f"--init: {init}: not a run directory (no config.json)")
     settings = load_config_file(config)
-    watch(watchdog, ["train", "--resume", str(out), *files, *_quiet(progress)])
+    watch(watchdog, ["train", "--resume", str(out), *files, *quiet(progress)])
 
     # The heavy part: JAX, the game and the trainer.
     from patrolrl.game.env import attacker_weights
@@ -346,6 +341,7 @@ def train(
         "idleness_limit": idleness_limit,
         "targets": targets,
         "oracle_model": oracle_model,
+        "critic_state": critic_state,
         "policy": policy,
         "memory_size": memory_size,
         "gnn_degree": gnn_degree,
@@ -375,25 +371,14 @@ def train(
     else:
         inst = resolve_instance(instance, vertices, instance_seed, deadlines=deadlines)
     with lines:
-        result = _run(lambda: train_run(cfg, inst, out, show_progress=progress, command=command))
+        result = interruptible(
+            lambda: train_run(cfg, inst, out, show_progress=progress, command=command)
+        )
     stderr(
         f"{result.run_dir}: {result.env_steps} steps in {result.wall_time:.0f} s; "
         f"last mean return {result.last_metrics.get('mean_return', float('nan')):.2f}"
     )
 
 
-def _run(fn):
-    try:
-        return fn()
-    except KeyboardInterrupt:
-        stderr("interrupted: checkpoint saved; continue with `patrolrl train --resume RUN_DIR`")
-        raise typer.Exit(130) from None
-
-
 def register(app: typer.Typer) -> None:
     app.command("train")(train)
-
-
-def _quiet(progress: bool) -> list[str]:
-    """The restart's progress option: the command's own."""
-    return [] if progress else ["--no-progress"]

@@ -23,6 +23,7 @@ from patrolrl.game.belief import belief_block, init_belief
 from patrolrl.game.dynamics import arrive, move_time
 from patrolrl.game.family import PRIOR_DRAWS, prior_theta, priority_pair
 from patrolrl.game.graph_obs import graph_observation
+from patrolrl.game.hidden_state import hidden_state
 from patrolrl.game.indices import categorical_from_uniform, index_from_uniform
 from patrolrl.game.params import (  # re-exported: the game's parameters
     AttackerSpec,
@@ -66,10 +67,18 @@ __all__ = [
 # ---------------------------------------------------------------- observation
 def observation(state: EnvState, params: EnvParams) -> jax.Array:
     """The patroller's observation vector (SPEC section 4; a team's, :mod:`patrolrl.game.team`,
-    with the same optional blocks after it), float32."""
+    with the same optional blocks after it), float32; with ``critic_state``, the game's hidden
+    state after it all, for the critic (:mod:`patrolrl.game.hidden_state`)."""
     cfg = params.obs
-    if cfg.layout == "graph":
-        return graph_observation(state, params)
+    obs = graph_observation(state, params) if cfg.layout == "graph" else _vector(state, params)
+    if cfg.critic_state:
+        return jnp.concatenate([obs, hidden_state(state, params)])
+    return obs
+
+
+def _vector(state: EnvState, params: EnvParams) -> jax.Array:
+    """The flat layout's vector (:func:`observation` without the critic's block)."""
+    cfg = params.obs
     k = params.num_vertices
     parts = []
     if params.patrollers > 1:  # the team's own layout (game.team), then the blocks

@@ -81,8 +81,9 @@ class NumpyGame:
     def __init__(self, params: EnvParams) -> None:
         if params.obs.belief:
             raise PatrolError("the belief block needs the JAX engine (backend='jax')")
-        if params.obs.layout != "flat":
-            raise PatrolError("the graph layout needs the JAX engine (backend='jax')")
+        if params.obs.layout != "flat" or params.obs.critic_state:
+            what = "the critic's block" if params.obs.critic_state else "the graph layout"
+            raise PatrolError(f"{what} needs the JAX engine (backend='jax')")
         p = {k: np.asarray(v) for k, v in vars(params).items() if k not in ("obs", "pass_through")}
         self.obs_cfg = params.obs
         self.pass_through = params.pass_through

@@ -9,7 +9,7 @@ static field, since it fixes shapes. ``EnvState`` is one game's state (SPEC sect
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import jax
@@ -20,6 +20,7 @@ from patrolrl.choices import LAYOUTS as LAYOUTS
 from patrolrl.choices import ORACLE_MODES as ORACLE_MODES
 
 TEAM_BLOCKS = 5  # the per-vertex blocks of a team's observation (game.team)
+HIDDEN_STATE_EXTRA = 5  # the critic's block after the model's one-hot (game.hidden_state)
 
 
 @dataclass(frozen=True)
@@ -65,6 +66,10 @@ class ObsConfig:
       one-hot of the game's attacker model, ``"always"`` or from the game's first capture on
       (``"after-first-capture"``, zeros before). Evaluation, replays and the Gymnasium env
       refuse a policy that reads it.
+
+    ``critic_state`` (length ``A + 5``, last of all, after a graph layout's weights too)
+    is the game's hidden state for a critic that trains with it
+    (:mod:`patrolrl.game.hidden_state`); the networks keep it from the actor.
     """
 
     include_time: bool = True
@@ -87,55 +92,40 @@ class ObsConfig:
     belief_hesitation: float = 0.0  # > 0: the belief also weighs each known model, hesitant
     graph_degree: int = 0  # graph layout: 0, the K x K weights; D, each vertex's edges in D slots
     teammates: bool = False  # graph layout: a team's per-vertex features (graph_obs)
+    critic_state: bool = False  # the hidden state at the end, for the critic (hidden_state)
 
     def __post_init__(self) -> None:
+        from patrolrl.errors import PatrolError
+
         if self.known is not None:
             object.__setattr__(self, "known", tuple(str(m).upper() for m in self.known))
         if self.layout not in LAYOUTS:
-            from patrolrl.errors import PatrolError
-
             raise PatrolError(f"layout: {self.layout!r} is not one of {', '.join(LAYOUTS)}")
         if self.targets and self.layout != "graph":
-            from patrolrl.errors import PatrolError
-
             raise PatrolError("targets: a block of the graph layout (layout='graph')")
         if self.teammates and self.layout != "graph":
-            from patrolrl.errors import PatrolError
-
             raise PatrolError("teammates: features of the graph layout (layout='graph')")
         if self.graph_degree < 0 or (self.graph_degree and self.layout != "graph"):
-            from patrolrl.errors import PatrolError
-
             raise PatrolError(
                 f"graph_degree: {self.graph_degree} edge slots per vertex; a table of the "
                 "graph layout (layout='graph') has at least 1, and 0 is the K x K weights"
             )
         if self.belief_mode not in BELIEF_MODES:
-            from patrolrl.errors import PatrolError
-
             raise PatrolError(
                 f"belief_mode: {self.belief_mode!r} is not one of {', '.join(BELIEF_MODES)}"
             )
         if self.particles < 0:
-            from patrolrl.errors import PatrolError
-
             raise PatrolError(f"particles: must be >= 0, got {self.particles}")
         if not (0.0 <= self.belief_switch <= 1.0 and 0.0 <= self.belief_hesitation < 1.0):
-            from patrolrl.errors import PatrolError
-
             raise PatrolError(
                 f"belief_switch must be in [0, 1] and belief_hesitation in [0, 1), got "
                 f"{self.belief_switch} and {self.belief_hesitation}"
             )
         if self.pair_hypotheses and self.belief_mode != "particles":
-            from patrolrl.errors import PatrolError
-
             raise PatrolError(
                 "pair_hypotheses: hypotheses of the particles belief (belief_mode='particles')"
             )
         if self.oracle_model not in ORACLE_MODES:
-            from patrolrl.errors import PatrolError
-
             raise PatrolError(
                 f"oracle_model: {self.oracle_model!r} is not one of {', '.join(ORACLE_MODES)}"
             )
@@ -146,7 +136,7 @@ class ObsConfig:
         if self.layout == "graph":
             features = graph_feature_names(self, [str(i) for i in range(num_models)])
             edges = 2 * self.graph_degree if self.graph_degree else num_vertices
-            return num_vertices * (len(features) + edges)
+            return num_vertices * (len(features) + edges) + self.critic_size(num_models)
         m = self.history_length or num_vertices
         hist = m * (num_vertices if self.one_hot_history else 1)
         return (
@@ -154,7 +144,16 @@ class ObsConfig:
             + (hist if self.include_history else 0)
             + (num_vertices if self.include_idleness else 0)
             + self.blocks_size(num_vertices, num_models)
+            + self.critic_size(num_models)
         )
+
+    def played(self) -> ObsConfig:
+        """The layout a trained policy plays with: this one without the critic's block."""
+        return replace(self, critic_state=False)
+
+    def critic_size(self, num_models: int) -> int:
+        """The length of the critic's block (``critic_state``), 0 without it."""
+        return num_models + HIDDEN_STATE_EXTRA if self.critic_state else 0
 
     def blocks_size(self, num_vertices: int, num_models: int) -> int:
         """The length of the optional blocks (last capture, mean idleness, belief, oracle),
@@ -299,7 +298,10 @@ class EnvParams:
     def observation_size(self) -> int:
         if self.patrollers > 1 and self.obs.layout == "flat":  # the team's (game.team), blocks
             k = self.num_vertices
-            return 1 + TEAM_BLOCKS * k + self.obs.blocks_size(k, self.num_models)
+            blocks = self.obs.blocks_size(k, self.num_models) + self.obs.critic_size(
+                self.num_models
+            )
+            return 1 + TEAM_BLOCKS * k + blocks
         return self.obs.size(self.num_vertices, self.num_models)
 
 

@@ -107,7 +107,14 @@ def load_patroller(run_dir: str | os.PathLike[str], greedy: bool = False):
     # A graph network plays any instance; the others, observations of their own length.
     size = None if config.policy == "gnn" else env_params.observation_size
     return PatrollerSpec(
-        name, act, obs_config(config), size, instance, apply, tree, patrollers=config.patrollers
+        name,
+        act,
+        obs_config(config).played(),
+        size,
+        instance,
+        apply,
+        tree,
+        patrollers=config.patrollers,
     )
 
 

@@ -111,6 +111,7 @@ class TrainConfig:
     belief_hesitation: float = 0.0  # > 0: the belief also weighs each known model, hesitant
     targets: bool = False  # graph layout (--policy gnn): each model's odds of attacking now
     oracle_model: str = "none"  # an ablation's upper bound: the actor sees the model
+    critic_state: bool = False  # the critic also sees the game's hidden state (CTDE; not a gru)
     instances: str = ""  # a set of instances to train across (instances.sets); "" = one
     # N > 1: a team (SPEC section 7), one MLP for every patroller (the team layout + blocks)
     patrollers: int = 1
@@ -145,13 +146,11 @@ class TrainConfig:
     memory_size: int = 64  # the GRU's units (see docs/training.md for the speed)
     gnn_width: int = 32  # the graph network's units per vertex
     gnn_layers: int = 2  # its rounds of message passing
-    # its messages over each vertex's edges in this many slots of the observation (for large
-    # maps: K D numbers a step, not K^2); 0: the K x K weights. Not a network setting: a
-    # network plays and fine-tunes with either
+    # its messages over each vertex's edges in this many slots (large maps: K D numbers a step,
+    # not K^2); 0: the K x K weights. Not a network setting: a network plays with either
     gnn_degree: int = 0
-    # the graph network normalizes each per-vertex feature by running statistics over real
-    # vertices (with normalize_obs), and its readout reads the current vertex's state; runs
-    # saved before these settings existed did neither
+    # the graph network normalizes each feature over real vertices (with normalize_obs), and
+    # reads the current vertex's state; runs saved before these settings did neither
     graph_norm: bool = True
     gnn_ego: bool = True
     normalize_obs: bool = True
@@ -258,8 +257,9 @@ class TrainConfig:
                 f"config: grad_chunk ({self.grad_chunk}) must be 0 (automatic) or divide a "
                 f"minibatch's {samples} samples"
             )
-        if self.policy == "gru" and self.memory_size < 1:
-            raise PatrolError("config: memory_size must be >= 1")
+        if self.policy == "gru" and (self.memory_size < 1 or self.critic_state):
+            bad = "memory_size must be >= 1" if self.memory_size < 1 else "critic_state: not built"
+            raise PatrolError(f"config: a GRU's {bad} (critic_state takes --policy mlp or gnn)")
         check_choice(self.oracle_model, ORACLE_MODES, "config: oracle_model")
         check_choice(self.belief_mode, BELIEF_MODES, "config: belief_mode")
         check_choice(self.reward_signal, REWARD_SIGNALS, "config: reward_signal")

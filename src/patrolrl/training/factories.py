@@ -16,6 +16,7 @@ from collections.abc import Callable
 from typing import Any
 
 import jax
+import jax.numpy as jnp
 
 from patrolrl.game.env import AttackerSpec, ModelsSpec, make_params
 from patrolrl.game.graph_obs import graph_feature_names
@@ -51,6 +52,7 @@ def obs_config(config: TrainConfig) -> ObsConfig:
         known=tuple(config.known_models),
         graph_degree=config.gnn_degree if config.policy == "gnn" else 0,
         teammates=config.policy == "gnn" and config.patrollers > 1,
+        critic_state=config.critic_state,
     )
 
 
@@ -109,8 +111,20 @@ def obs_normalizer(config: TrainConfig) -> ObsNormalizer:
     if not config.normalizes_obs:
         return ObsNormalizer("none", clip=config.obs_clip)
     if config.policy == "gnn":
-        return ObsNormalizer("graph", graph_features(config), config.obs_clip, config.gnn_degree)
+        return ObsNormalizer(
+            "graph",
+            graph_features(config),
+            config.obs_clip,
+            config.gnn_degree,
+            critic_inputs(config),
+        )
     return ObsNormalizer("flat", clip=config.obs_clip)
+
+
+def critic_inputs(config: TrainConfig) -> int:
+    """How many entries at the end of the config's training observations are the critic's
+    alone (the game's hidden state, ``critic_state``), 0 without them."""
+    return obs_config(config).critic_size(len(config.model_names))
 
 
 def policy_network(config: TrainConfig, num_vertices: int) -> Any:
@@ -123,21 +137,27 @@ def policy_network(config: TrainConfig, num_vertices: int) -> Any:
             config.gnn_layers,
             config.gnn_ego,
             config.gnn_degree,
+            critic_inputs(config),
         )
     if config.policy == "gru":
         return GRUActorCritic(
             num_vertices, tuple(config.hidden), config.activation, config.memory_size
         )
-    return ActorCritic(num_vertices, tuple(config.hidden), config.activation)
+    return ActorCritic(num_vertices, tuple(config.hidden), config.activation, critic_inputs(config))
 
 
 @functools.cache
 def network_logits(net: Any, normalizer: ObsNormalizer) -> Logits:
     """``logits(net_params, obs_stats, obs, mask)`` of a feed-forward network (an MLP or the
     graph network): the observation normalized, then the actor's logits over the ``mask``.
-    Cached: flax modules compare by their fields, so one network shape gets one function."""
+    Cached: flax modules compare by their fields, so one network shape gets one function.
+    A policy plays without the critic's block (``ObsConfig.played``): zeros stand in for it,
+    which the actor never reads."""
+    pad = getattr(net, "critic_inputs", 0)
 
     def logits(net_params: Any, obs_stats: RunningStats, obs: jax.Array, mask: jax.Array):
+        if pad:
+            obs = jnp.concatenate([obs, jnp.zeros(obs.shape[:-1] + (pad,), obs.dtype)], -1)
         return net.apply(net_params, normalizer.normalize(obs_stats, obs), mask)[0]
 
     return logits

@@ -44,7 +44,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from patrolrl.game.graph_obs import split_graph_observation
-from patrolrl.training.networks import orthogonal, rows
+from patrolrl.training.networks import actor_view, orthogonal, rows
 
 KERNEL_SCALES = (0.5, 2.0)  # the edge kernels' length scales, in units of m
 
@@ -261,17 +261,22 @@ class VertexGraphDense(nn.Module):
 class GraphActorCritic(nn.Module):
     """``(logits (..., K), value (...))`` of flat graph observations of ``num_features``
     features per vertex (and a table of ``degree`` edge slots, 0: the weights);
-    ``action_mask`` (optional) is applied on top of the padding mask."""
+    ``action_mask`` (optional) is applied on top of the padding mask. The last
+    ``critic_inputs`` entries (the game's hidden state, after the graph) are the critic's:
+    its head reads them beside the pooled graph state, and the actor never does."""
 
     num_features: int
     width: int = 32
     layers: int = 2
     ego: bool = True
     degree: int = 0
+    critic_inputs: int = 0
 
     @nn.compact
     def __call__(self, obs: jax.Array, action_mask: jax.Array | None = None):
-        x, w = split_graph_observation(obs, self.num_features, self.degree)
+        hidden = obs[..., obs.shape[-1] - self.critic_inputs :]
+        graph = actor_view(obs, self.critic_inputs)
+        x, w = split_graph_observation(graph, self.num_features, self.degree)
         real = x[..., 0] > 0.5
         h, pooled = GraphTrunk(self.width, self.layers, self.ego, name="trunk")(x, w, real)
 
@@ -285,6 +290,7 @@ class GraphActorCritic(nn.Module):
         allowed = real if action_mask is None else real & action_mask
         logits = jnp.where(allowed, logits, -1e9)
 
-        v = nn.tanh(dense("critic_head", 2 * self.width)(pooled))
+        seen = jnp.concatenate([pooled, hidden], axis=-1) if self.critic_inputs else pooled
+        v = nn.tanh(dense("critic_head", 2 * self.width)(seen))
         value = dense("critic_out", 1, 1.0)(v)[..., 0]
         return logits, value

@@ -65,19 +65,28 @@ class MLP(nn.Module):
 
 
 class ActorCritic(nn.Module):
-    """``(logits, value)`` for a batch of (normalized) observations."""
+    """``(logits, value)`` for a batch of (normalized) observations. The last
+    ``critic_inputs`` entries of an observation (the game's hidden state,
+    :mod:`patrolrl.game.hidden_state`) are the critic's alone: the actor never reads them."""
 
     num_actions: int
     hidden: Sequence[int] = (200, 100)
     activation: str = "tanh"
+    critic_inputs: int = 0
 
     @nn.compact
     def __call__(self, obs: jax.Array, action_mask: jax.Array | None = None):
-        logits = MLP(self.hidden, self.num_actions, self.activation, 0.01, name="actor")(obs)
+        own = actor_view(obs, self.critic_inputs)
+        logits = MLP(self.hidden, self.num_actions, self.activation, 0.01, name="actor")(own)
         if action_mask is not None:
             logits = jnp.where(action_mask, logits, -1e9)
         value = MLP(self.hidden, 1, self.activation, 1.0, name="critic")(obs)
         return logits, value[..., 0]
+
+
+def actor_view(obs: jax.Array, critic_inputs: int) -> jax.Array:
+    """``obs`` without its last ``critic_inputs`` entries (the critic's own)."""
+    return obs[..., : obs.shape[-1] - critic_inputs] if critic_inputs else obs
 
 
 class GRUActorCritic(nn.Module):

@@ -20,6 +20,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from patrolrl.game.graph_obs import split_graph_observation
+from patrolrl.training.networks import actor_view
 
 
 @struct.dataclass
@@ -94,6 +95,7 @@ class ObsNormalizer:
     num_features: int = 0
     clip: float = 10.0
     degree: int = 0  # the graph layout's edge slots (0: the K x K weights)
+    tail: int = 0  # graph: entries after the graph (the critic's block), left as they are
 
     def create(self, obs_dim: int) -> RunningStats:
         """Fresh statistics for observations of length ``obs_dim`` (of size 1, unused,
@@ -106,12 +108,12 @@ class ObsNormalizer:
             return obs
         if self.mode == "flat":
             return stats.normalize(obs, self.clip)
-        x, _ = split_graph_observation(obs, self.num_features, self.degree)
+        x, _ = split_graph_observation(actor_view(obs, self.tail), self.num_features, self.degree)
         real = x[..., :1]
         z = jnp.where(real > 0.5, stats.normalize(x, self.clip), 0.0)
         z = jnp.concatenate([real, z[..., 1:]], axis=-1)
         lead = obs.shape[:-1]
-        edges = obs[..., z.shape[-2] * self.num_features :]
+        edges = obs[..., z.shape[-2] * self.num_features :]  # and the tail
         return jnp.concatenate([z.reshape(lead + (-1,)), edges], axis=-1)
 
     def update(self, stats: RunningStats, batch: jax.Array) -> RunningStats:
@@ -120,5 +122,5 @@ class ObsNormalizer:
             return stats
         if self.mode == "flat":
             return stats.update(batch)
-        x, _ = split_graph_observation(batch, self.num_features, self.degree)
+        x, _ = split_graph_observation(actor_view(batch, self.tail), self.num_features, self.degree)
         return stats.update(x, x[..., 0] > 0.5)

@@ -127,8 +127,9 @@ def load_trained(run_dir: str | Path) -> TrainedPolicy:
     """The policy of a finished run, or the latest checkpoint of an unfinished one."""
     run_dir = Path(run_dir)
     config, instance = read_run(run_dir)
-    env_params = env_params_for(config, instance)
-    init, _ = make_learner(config, env_params)
+    trained_on = env_params_for(config, instance)
+    init, _ = make_learner(config, trained_on)
+    env_params = trained_on.replace(obs=trained_on.obs.played())  # what its policy reads
     dr = DRSetting.from_config(config)
     if (run_dir / POLICY).exists():
         # The policy's structure, traced without compiling anything.

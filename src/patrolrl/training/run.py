@@ -86,6 +86,7 @@ def network_settings(policy: str) -> tuple[str, ...]:
         "belief_switch",
         "belief_hesitation",
         "oracle_model",
+        "critic_state",
         "normalize_obs",
         "obs_clip",
     )

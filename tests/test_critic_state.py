@@ -1,0 +1,134 @@
+"""The critic's block (``critic_state``): the game's hidden state at the end of a training
+observation, read by the critic and never by the actor, and left out when a policy plays."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from support import jit_observation, jit_reset, line
+
+from patrolrl.cli.main import main
+from patrolrl.errors import PatrolError
+from patrolrl.game import make_params
+from patrolrl.game.env import start_attack
+from patrolrl.game.graph_obs import mean_distance
+from patrolrl.game.hidden_state import hidden_state
+from patrolrl.game.types import ObsConfig
+from patrolrl.gym_env import PatrolEnv
+from patrolrl.training.graph_networks import GraphActorCritic
+from patrolrl.training.networks import ActorCritic
+
+MODELS = ["MIA", "AIA", "PA"]
+
+
+def _game(patrollers=1, team_size=None, **obs):
+    # 0 -10- 1 -10- 2: m = (10 + 10 + 20) / 3
+    inst = line(weights=(10.0, 10.0), values=(1, 2, 3), attack_times=(15, 25, 35),
+                subset=(1,), preference=(0.2, 0.3, 0.5))  # fmt: skip
+    cfg = ObsConfig(critic_state=True, **obs)
+    return make_params(
+        inst, "AIA", obs=cfg, models=MODELS, patrollers=patrollers, team_size=team_size
+    )
+
+
+def test_the_block_holds_the_model_the_attack_and_the_deadline_exactly():
+    params = _game()
+    m = 40.0 / 3.0
+    assert float(mean_distance(params)) == pytest.approx(m)
+    _, state = jit_reset(jax.random.key(0), params)
+    state = state.replace(pos=jnp.int32(0), t=jnp.float32(5.0), deadline=jnp.float32(12.0))
+    expected = [0, 1, 0, 0, 0, 0, 0, 7.0 / m]  # AIA; no attack; its next chance in 7
+    np.testing.assert_allclose(hidden_state(state, params), expected, rtol=1e-6)
+    attacked = start_attack(state, 2, params)  # ends at 5 + 35; 20 away from vertex 0
+    expected = [0, 1, 0, 1, 35.0 / m, 20.0 / m, 20.0 / m, 0]
+    np.testing.assert_allclose(hidden_state(attacked, params), expected, rtol=1e-6)
+    # Last of the observation, after everything the patroller sees, whose length counts it.
+    obs = jit_observation(attacked, params)
+    plain = jit_observation(attacked, params.replace(obs=params.obs.played()))
+    assert obs.shape == (params.observation_size,) == (plain.shape[0] + len(MODELS) + 5,)
+    np.testing.assert_array_equal(obs[: plain.shape[0]], plain)
+    np.testing.assert_array_equal(obs[plain.shape[0] :], hidden_state(attacked, params))
+
+
+@pytest.mark.parametrize("team_size", [None, 1])
+def test_a_team_block_has_the_least_distance_of_the_patrollers_that_play(team_size):
+    params = _game(patrollers=2, team_size=team_size)
+    _, state = jit_reset(jax.random.key(1), params)
+    state = state.replace(pos=jnp.int32(0), positions=jnp.array([0, 1], jnp.int32))
+    block = hidden_state(start_attack(state, 2, params), params)
+    m = 40.0 / 3.0
+    team = 20.0 if team_size == 1 else 10.0  # the second patroller, 10 away, plays or not
+    np.testing.assert_allclose(block[-3:-1], [20.0 / m, team / m], rtol=1e-6)
+
+
+def _perturbed(obs, tail):
+    return obs.at[..., obs.shape[-1] - tail :].add(3.0)
+
+
+def test_the_actor_never_reads_the_block_and_the_critic_does():
+    params = _game(patrollers=2, layout="graph", teammates=True)
+    tail = params.obs.critic_size(params.num_models)
+    obs = jnp.stack([jit_reset(jax.random.key(s), params)[0] for s in range(4)])
+    features = (obs.shape[-1] - tail) // params.num_vertices - params.num_vertices
+    nets = [
+        ActorCritic(params.num_vertices, (16, 8), critic_inputs=tail),
+        GraphActorCritic(features, width=8, critic_inputs=tail),
+    ]
+    flat, _ = jit_reset(jax.random.key(0), _game(patrollers=2))
+    for net, x in zip(nets, [jnp.stack([flat] * 4), obs], strict=True):
+        weights = net.init(jax.random.key(2), x)
+        logits, value = net.apply(weights, x)
+        logits2, value2 = net.apply(weights, _perturbed(x, tail))
+        np.testing.assert_array_equal(logits, logits2)
+        assert not np.allclose(value, value2)
+
+
+def test_a_gru_and_an_env_refuse_the_block(tmp_path, capsys):
+    argv = ["train", "--policy", "gru", "--critic-state", "--out", str(tmp_path / "r")]
+    assert main([*argv, "--vertices", "6", "--no-progress"]) != 0
+    err = capsys.readouterr().err.strip()
+    assert "critic_state" in err and len(err.splitlines()) == 1
+    with pytest.raises(PatrolError, match="critic_state"):
+        PatrolEnv(obs={"critic_state": True})
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("policy", ["mlp", "gnn"])
+def test_a_run_trains_with_the_block_and_plays_without_it(tmp_path, policy):
+    from patrolrl.patrollers.learned import load_patroller
+    from patrolrl.training.factories import obs_normalizer, policy_network
+    from patrolrl.training.policy import load_trained
+
+    settings = tmp_path / "tiny.json"
+    settings.write_text(json.dumps({"num_envs": 8, "num_steps": 16, "num_minibatches": 2}))
+    run = tmp_path / policy
+    argv = ["train", "--critic-state", "--policy", policy, "--patrollers", "2", "--vertices"]
+    argv += ["6", "--steps", "2048", "--out", str(run), "--no-progress", "--config", str(settings)]
+    assert main(argv) == 0
+    assert json.loads((run / "config.json").read_text())["config"]["critic_state"] is True
+    trained = load_trained(run)
+    assert not trained.env_params.obs.critic_state
+    assert not load_patroller(run).obs.critic_state
+    # On the same states: the policy's play (no block) gives the logits the network gives
+    # on what it trained with (the block's real numbers).
+    trained_obs = dataclasses.replace(trained.env_params.obs, critic_state=True)
+    train_params = trained.env_params.replace(obs=trained_obs)
+    net = policy_network(trained.config, train_params.num_vertices)
+    norm = obs_normalizer(trained.config)
+    stats, weights = trained.tree["obs_stats"], trained.tree["params"]
+    for seed in range(3):
+        _, state = jit_reset(jax.random.key(seed), train_params)
+        state = start_attack(state, 1, train_params)
+        full = jit_observation(state, train_params)
+        played = jit_observation(state, trained.env_params)
+        assert full.shape[0] > played.shape[0]
+        expected = net.apply(weights, norm.normalize(stats, full), train_params.vertex_mask)[0]
+        got = trained.logits(weights, stats, played)
+        np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-6)
+    argv = ["evaluate", "--patroller", str(run), "--patrollers", "2", "--attacker", "MIA"]
+    assert main([*argv, "--episodes", "4", "--json", "--no-progress"]) == 0
