@@ -18,10 +18,11 @@ from patrolrl.game import make_params
 from patrolrl.game.env import start_attack
 from patrolrl.game.graph_obs import mean_distance
 from patrolrl.game.hidden_state import hidden_state
+from patrolrl.game.numpy_engine import NumpyGame
 from patrolrl.game.types import ObsConfig
 from patrolrl.gym_env import PatrolEnv
 from patrolrl.training.graph_networks import GraphActorCritic
-from patrolrl.training.networks import ActorCritic
+from patrolrl.training.networks import ActorCritic, GRUActorCritic, unroll
 
 MODELS = ["MIA", "AIA", "PA"]
 
@@ -88,26 +89,42 @@ def test_the_actor_never_reads_the_block_and_the_critic_does():
         assert not np.allclose(value, value2)
 
 
-def test_a_gru_and_an_env_refuse_the_block(tmp_path, capsys):
-    argv = ["train", "--policy", "gru", "--critic-state", "--out", str(tmp_path / "r")]
-    assert main([*argv, "--vertices", "6", "--no-progress"]) != 0
-    err = capsys.readouterr().err.strip()
-    assert "critic_state" in err and len(err.splitlines()) == 1
+def test_the_gru_actor_never_reads_the_block_one_step_or_unrolled():
+    params = _game()
+    tail = params.obs.critic_size(params.num_models)
+    obs = jnp.stack([jit_reset(jax.random.key(s), params)[0] for s in range(6)]).reshape(3, 2, -1)
+    net = GRUActorCritic(params.num_vertices, (16, 8), memory_size=4, critic_inputs=tail)
+    memory, start = jnp.zeros((2, 4)), jnp.array([[True, True], [False, True], [False, False]])
+    weights = net.init(jax.random.key(3), memory, obs[0], start[0])
+    _, logits, value = unroll(net, weights, memory, obs, start)
+    _, logits2, value2 = unroll(net, weights, memory, _perturbed(obs, tail), start)
+    np.testing.assert_array_equal(logits, logits2)
+    assert not np.allclose(value, value2)
+    h = memory  # the unrolled values are the step-by-step ones
+    for i in range(3):
+        h, step_logits, step_value = net.apply(weights, h, obs[i], start[i])
+        np.testing.assert_allclose(step_value, value[i], rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(step_logits, logits[i], rtol=1e-5, atol=1e-6)
+
+
+def test_an_env_and_the_numpy_engine_refuse_the_block():
     with pytest.raises(PatrolError, match="critic_state"):
         PatrolEnv(obs={"critic_state": True})
+    with pytest.raises(PatrolError, match="critic's block"):
+        NumpyGame(_game())
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("policy", ["mlp", "gnn"])
-def test_a_run_trains_with_the_block_and_plays_without_it(tmp_path, policy):
+@pytest.mark.parametrize(("policy", "team"), [("mlp", "2"), ("gnn", "2"), ("gru", "1")])
+def test_a_run_trains_with_the_block_and_plays_without_it(tmp_path, policy, team):
     from patrolrl.patrollers.learned import load_patroller
-    from patrolrl.training.factories import obs_normalizer, policy_network
+    from patrolrl.training.factories import obs_normalizer, policy_network, recurrent_logits
     from patrolrl.training.policy import load_trained
 
     settings = tmp_path / "tiny.json"
     settings.write_text(json.dumps({"num_envs": 8, "num_steps": 16, "num_minibatches": 2}))
     run = tmp_path / policy
-    argv = ["train", "--critic-state", "--policy", policy, "--patrollers", "2", "--vertices"]
+    argv = ["train", "--critic-state", "--policy", policy, "--patrollers", team, "--vertices"]
     argv += ["6", "--steps", "2048", "--out", str(run), "--no-progress", "--config", str(settings)]
     assert main(argv) == 0
     assert json.loads((run / "config.json").read_text())["config"]["critic_state"] is True
@@ -121,14 +138,23 @@ def test_a_run_trains_with_the_block_and_plays_without_it(tmp_path, policy):
     net = policy_network(trained.config, train_params.num_vertices)
     norm = obs_normalizer(trained.config)
     stats, weights = trained.tree["obs_stats"], trained.tree["params"]
+    mask = train_params.vertex_mask
+    memory, start = jnp.zeros(trained.config.memory_size), jnp.asarray(True)
     for seed in range(3):
         _, state = jit_reset(jax.random.key(seed), train_params)
         state = start_attack(state, 1, train_params)
         full = jit_observation(state, train_params)
         played = jit_observation(state, trained.env_params)
         assert full.shape[0] > played.shape[0]
-        expected = net.apply(weights, norm.normalize(stats, full), train_params.vertex_mask)[0]
-        got = trained.logits(weights, stats, played)
+        x = norm.normalize(stats, full)
+        if policy == "gru":
+            expected = net.apply(weights, memory, x, start, mask)[1]
+            got = recurrent_logits(trained.config, trained.env_params)(
+                weights, stats, memory, played, start
+            )[1]
+        else:
+            expected = net.apply(weights, x, mask)[0]
+            got = trained.logits(weights, stats, played)
         np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-6)
-    argv = ["evaluate", "--patroller", str(run), "--patrollers", "2", "--attacker", "MIA"]
+    argv = ["evaluate", "--patroller", str(run), "--patrollers", team, "--attacker", "MIA"]
     assert main([*argv, "--episodes", "4", "--json", "--no-progress"]) == 0

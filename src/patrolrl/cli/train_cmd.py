@@ -228,8 +228,7 @@ def train(
         None,
         "--critic-state/--no-critic-state",
         help="The critic also sees the game's hidden state (the attacker's model, an attack "
-        "under way, its time left), in training only (CTDE); the policy plays without it. Not "
-        "with --policy gru.",
+        "under way, its time left), in training only (CTDE); the policy plays without it.",
     ),
     teachers: list[Path] | None = typer.Option(
         None,

@@ -111,7 +111,7 @@ class TrainConfig:
     belief_hesitation: float = 0.0  # > 0: the belief also weighs each known model, hesitant
     targets: bool = False  # graph layout (--policy gnn): each model's odds of attacking now
     oracle_model: str = "none"  # an ablation's upper bound: the actor sees the model
-    critic_state: bool = False  # the critic also sees the game's hidden state (CTDE; not a gru)
+    critic_state: bool = False  # the critic also sees the game's hidden state (CTDE)
     instances: str = ""  # a set of instances to train across (instances.sets); "" = one
     # N > 1: a team (SPEC section 7), one MLP for every patroller (the team layout + blocks)
     patrollers: int = 1
@@ -257,9 +257,8 @@ class TrainConfig:
                 f"config: grad_chunk ({self.grad_chunk}) must be 0 (automatic) or divide a "
                 f"minibatch's {samples} samples"
             )
-        if self.policy == "gru" and (self.memory_size < 1 or self.critic_state):
-            bad = "memory_size must be >= 1" if self.memory_size < 1 else "critic_state: not built"
-            raise PatrolError(f"config: a GRU's {bad} (critic_state takes --policy mlp or gnn)")
+        if self.policy == "gru" and self.memory_size < 1:
+            raise PatrolError("config: memory_size must be >= 1")
         check_choice(self.oracle_model, ORACLE_MODES, "config: oracle_model")
         check_choice(self.belief_mode, BELIEF_MODES, "config: belief_mode")
         check_choice(self.reward_signal, REWARD_SIGNALS, "config: reward_signal")

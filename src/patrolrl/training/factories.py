@@ -141,9 +141,20 @@ def policy_network(config: TrainConfig, num_vertices: int) -> Any:
         )
     if config.policy == "gru":
         return GRUActorCritic(
-            num_vertices, tuple(config.hidden), config.activation, config.memory_size
+            num_vertices,
+            tuple(config.hidden),
+            config.activation,
+            config.memory_size,
+            critic_inputs(config),
         )
     return ActorCritic(num_vertices, tuple(config.hidden), config.activation, critic_inputs(config))
+
+
+def with_critic_zeros(net: Any, obs: jax.Array) -> jax.Array:
+    """A played observation (no critic's block) with zeros where ``net``'s critic reads
+    the game's hidden state in training; ``obs`` itself for a network without it."""
+    pad = getattr(net, "critic_inputs", 0)
+    return jnp.concatenate([obs, jnp.zeros(obs.shape[:-1] + (pad,), obs.dtype)], -1) if pad else obs
 
 
 @functools.cache
@@ -151,14 +162,12 @@ def network_logits(net: Any, normalizer: ObsNormalizer) -> Logits:
     """``logits(net_params, obs_stats, obs, mask)`` of a feed-forward network (an MLP or the
     graph network): the observation normalized, then the actor's logits over the ``mask``.
     Cached: flax modules compare by their fields, so one network shape gets one function.
-    A policy plays without the critic's block (``ObsConfig.played``): zeros stand in for it,
-    which the actor never reads."""
-    pad = getattr(net, "critic_inputs", 0)
+    A policy plays without the critic's block (``ObsConfig.played``): zeros stand in for it
+    (:func:`with_critic_zeros`), which the actor never reads."""
 
     def logits(net_params: Any, obs_stats: RunningStats, obs: jax.Array, mask: jax.Array):
-        if pad:
-            obs = jnp.concatenate([obs, jnp.zeros(obs.shape[:-1] + (pad,), obs.dtype)], -1)
-        return net.apply(net_params, normalizer.normalize(obs_stats, obs), mask)[0]
+        x = normalizer.normalize(obs_stats, with_critic_zeros(net, obs))
+        return net.apply(net_params, x, mask)[0]
 
     return logits
 
@@ -170,7 +179,7 @@ def memory_logits(net: Any, normalizer: ObsNormalizer):
     :func:`network_logits`."""
 
     def step(net_params: Any, obs_stats: RunningStats, memory, obs, start, mask):
-        x = normalizer.normalize(obs_stats, obs)
+        x = normalizer.normalize(obs_stats, with_critic_zeros(net, obs))
         memory, out, _ = net.apply(net_params, memory, x, start, mask)
         return memory, out
 

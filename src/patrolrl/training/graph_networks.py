@@ -44,7 +44,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from patrolrl.game.graph_obs import split_graph_observation
-from patrolrl.training.networks import actor_view, orthogonal, rows
+from patrolrl.training.networks import actor_view, critic_view, orthogonal, rows
 
 KERNEL_SCALES = (0.5, 2.0)  # the edge kernels' length scales, in units of m
 
@@ -274,7 +274,6 @@ class GraphActorCritic(nn.Module):
 
     @nn.compact
     def __call__(self, obs: jax.Array, action_mask: jax.Array | None = None):
-        hidden = obs[..., obs.shape[-1] - self.critic_inputs :]
         graph = actor_view(obs, self.critic_inputs)
         x, w = split_graph_observation(graph, self.num_features, self.degree)
         real = x[..., 0] > 0.5
@@ -290,7 +289,7 @@ class GraphActorCritic(nn.Module):
         allowed = real if action_mask is None else real & action_mask
         logits = jnp.where(allowed, logits, -1e9)
 
-        seen = jnp.concatenate([pooled, hidden], axis=-1) if self.critic_inputs else pooled
+        seen = critic_view(pooled, obs, self.critic_inputs)
         v = nn.tanh(dense("critic_head", 2 * self.width)(seen))
         value = dense("critic_out", 1, 1.0)(v)[..., 0]
         return logits, value

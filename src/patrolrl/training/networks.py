@@ -89,6 +89,14 @@ def actor_view(obs: jax.Array, critic_inputs: int) -> jax.Array:
     return obs[..., : obs.shape[-1] - critic_inputs] if critic_inputs else obs
 
 
+def critic_view(seen: jax.Array, obs: jax.Array, critic_inputs: int) -> jax.Array:
+    """What a critic head reads: ``seen`` (its trunk's output), then ``obs``'s last
+    ``critic_inputs`` entries (the game's hidden state) where there are any."""
+    if not critic_inputs:
+        return seen
+    return jnp.concatenate([seen, obs[..., obs.shape[-1] - critic_inputs :]], axis=-1)
+
+
 class GRUActorCritic(nn.Module):
     """A recurrent actor-critic, ``(memory, logits, value)``, in the manner of PureJaxRL's
     ``ppo_rnn.py``: a dense embedding, a GRU of ``memory_size`` units, and actor and critic
@@ -103,6 +111,7 @@ class GRUActorCritic(nn.Module):
     hidden: Sequence[int] = (200, 100)
     activation: str = "tanh"
     memory_size: int = 64
+    critic_inputs: int = 0  # the critic's own last entries, read beside the GRU's output
 
     @nn.compact
     def __call__(
@@ -114,7 +123,8 @@ class GRUActorCritic(nn.Module):
     ):
         act = nn.tanh if self.activation == "tanh" else nn.relu
         memory = jnp.where(start[..., None], jnp.zeros_like(memory), memory)
-        x = act(nn.Dense(self.hidden[0], kernel_init=orthogonal(np.sqrt(2)), name="embed")(obs))
+        own = actor_view(obs, self.critic_inputs)
+        x = act(nn.Dense(self.hidden[0], kernel_init=orthogonal(np.sqrt(2)), name="embed")(own))
         cell = nn.GRUCell(
             features=self.memory_size,
             kernel_init=orthogonal(),
@@ -125,7 +135,8 @@ class GRUActorCritic(nn.Module):
         logits = MLP(self.hidden[1:], self.num_actions, self.activation, 0.01, name="actor")(y)
         if action_mask is not None:
             logits = jnp.where(action_mask, logits, -1e9)
-        value = MLP(self.hidden[1:], 1, self.activation, 1.0, name="critic")(y)
+        seen = critic_view(y, obs, self.critic_inputs)
+        value = MLP(self.hidden[1:], 1, self.activation, 1.0, name="critic")(seen)
         return memory, logits, value[..., 0]
 
 
@@ -164,7 +175,7 @@ def unroll(
     t, b = obs.shape[:2]
     m = net.memory_size
     act = nn.tanh if net.activation == "tanh" else nn.relu
-    x = act(_dense(p["embed"], rows(obs)))
+    x = act(_dense(p["embed"], rows(actor_view(obs, net.critic_inputs))))
     cell = p["gru"]
     gates = ("ir", "iz", "in")
     kernel = jnp.concatenate([cell[g]["kernel"] for g in gates], axis=1)
@@ -184,11 +195,11 @@ def unroll(
 
     memory, y = jax.lax.scan(step, memory, (inputs, start))
 
-    def head(name: str, out: int) -> jax.Array:
+    def head(name: str, out: int, x: jax.Array) -> jax.Array:
         mlp = MLP(tuple(net.hidden[1:]), out, net.activation)
-        return mlp.apply({"params": p[name]}, rows(y)).reshape(t, b, out)
+        return mlp.apply({"params": p[name]}, rows(x)).reshape(t, b, out)
 
-    logits = head("actor", net.num_actions)
+    logits = head("actor", net.num_actions, y)
     if action_mask is not None:
         logits = jnp.where(action_mask, logits, -1e9)
-    return memory, logits, head("critic", 1)[..., 0]
+    return memory, logits, head("critic", 1, critic_view(y, obs, net.critic_inputs))[..., 0]
