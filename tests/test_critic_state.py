@@ -3,7 +3,6 @@ observation, read by the critic and never by the actor, and left out when a poli
 
 from __future__ import annotations
 
-import dataclasses
 import json
 
 import jax
@@ -27,13 +26,15 @@ from patrolrl.training.networks import ActorCritic, GRUActorCritic, unroll
 MODELS = ["MIA", "AIA", "PA"]
 
 
+def _line():
+    """0 -10- 1 -10- 2: m = (10 + 10 + 20) / 3."""
+    return line((10.0, 10.0), (1, 2, 3), (15, 25, 35), subset=(1,), preference=(0.2, 0.3, 0.5))
+
+
 def _game(patrollers=1, team_size=None, **obs):
-    # 0 -10- 1 -10- 2: m = (10 + 10 + 20) / 3
-    inst = line(weights=(10.0, 10.0), values=(1, 2, 3), attack_times=(15, 25, 35),
-                subset=(1,), preference=(0.2, 0.3, 0.5))  # fmt: skip
     cfg = ObsConfig(critic_state=True, **obs)
     return make_params(
-        inst, "AIA", obs=cfg, models=MODELS, patrollers=patrollers, team_size=team_size
+        _line(), "AIA", obs=cfg, models=MODELS, patrollers=patrollers, team_size=team_size
     )
 
 
@@ -114,47 +115,60 @@ def test_an_env_and_the_numpy_engine_refuse_the_block():
         NumpyGame(_game())
 
 
+@pytest.mark.parametrize(("policy", "team"), [("mlp", 2), ("gnn", 2), ("gru", 1)])
+def test_a_policy_plays_without_the_block_as_its_network_reads_it_in_training(policy, team):
+    from patrolrl.training.config import TrainConfig
+    from patrolrl.training.factories import (
+        env_params_for,
+        memory_logits,
+        network_logits,
+        obs_normalizer,
+        policy_network,
+    )
+
+    config = TrainConfig(policy=policy, patrollers=team, critic_state=True, hidden=(16, 8))
+    config = config.with_models()
+    trained_on = env_params_for(config, _line())
+    played_on = trained_on.replace(obs=trained_on.obs.played())
+    net, norm = policy_network(config, trained_on.num_vertices), obs_normalizer(config)
+    mask, memory, start = trained_on.vertex_mask, jnp.zeros(config.memory_size), jnp.array(True)
+    full0, _ = jit_reset(jax.random.key(0), trained_on)
+    weights = (
+        net.init(jax.random.key(1), memory, full0, start)
+        if policy == "gru"
+        else net.init(jax.random.key(1), full0)
+    )
+    stats = norm.create(full0.shape[0])
+    for seed in range(3):
+        _, state = jit_reset(jax.random.key(seed), trained_on)
+        state = start_attack(state, 1, trained_on)
+        full = jit_observation(state, trained_on)
+        played = jit_observation(state, played_on)
+        assert played.shape[0] == played_on.observation_size < full.shape[0]
+        x = norm.normalize(stats, full)
+        if policy == "gru":
+            expected = net.apply(weights, memory, x, start, mask)[1]
+            got = memory_logits(net, norm)(weights, stats, memory, played, start, mask)[1]
+        else:
+            expected = net.apply(weights, x, mask)[0]
+            got = network_logits(net, norm)(weights, stats, played, mask)
+        np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-6)
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize(("policy", "team"), [("mlp", "2"), ("gnn", "2"), ("gru", "1")])
-def test_a_run_trains_with_the_block_and_plays_without_it(tmp_path, policy, team):
+def test_a_run_trains_with_the_block_and_plays_without_it(tmp_path):
     from patrolrl.patrollers.learned import load_patroller
-    from patrolrl.training.factories import obs_normalizer, policy_network, recurrent_logits
     from patrolrl.training.policy import load_trained
 
     settings = tmp_path / "tiny.json"
     settings.write_text(json.dumps({"num_envs": 8, "num_steps": 16, "num_minibatches": 2}))
-    run = tmp_path / policy
-    argv = ["train", "--critic-state", "--policy", policy, "--patrollers", team, "--vertices"]
-    argv += ["6", "--steps", "2048", "--out", str(run), "--no-progress", "--config", str(settings)]
+    run = tmp_path / "team"
+    argv = ["train", "--critic-state", "--patrollers", "2", "--vertices", "6", "--steps"]
+    argv += ["2048", "--out", str(run), "--no-progress", "--config", str(settings)]
     assert main(argv) == 0
     assert json.loads((run / "config.json").read_text())["config"]["critic_state"] is True
     trained = load_trained(run)
     assert not trained.env_params.obs.critic_state
     assert not load_patroller(run).obs.critic_state
-    # On the same states: the policy's play (no block) gives the logits the network gives
-    # on what it trained with (the block's real numbers).
-    trained_obs = dataclasses.replace(trained.env_params.obs, critic_state=True)
-    train_params = trained.env_params.replace(obs=trained_obs)
-    net = policy_network(trained.config, train_params.num_vertices)
-    norm = obs_normalizer(trained.config)
-    stats, weights = trained.tree["obs_stats"], trained.tree["params"]
-    mask = train_params.vertex_mask
-    memory, start = jnp.zeros(trained.config.memory_size), jnp.asarray(True)
-    for seed in range(3):
-        _, state = jit_reset(jax.random.key(seed), train_params)
-        state = start_attack(state, 1, train_params)
-        full = jit_observation(state, train_params)
-        played = jit_observation(state, trained.env_params)
-        assert full.shape[0] > played.shape[0]
-        x = norm.normalize(stats, full)
-        if policy == "gru":
-            expected = net.apply(weights, memory, x, start, mask)[1]
-            got = recurrent_logits(trained.config, trained.env_params)(
-                weights, stats, memory, played, start
-            )[1]
-        else:
-            expected = net.apply(weights, x, mask)[0]
-            got = trained.logits(weights, stats, played)
-        np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-6)
-    argv = ["evaluate", "--patroller", str(run), "--patrollers", team, "--attacker", "MIA"]
+    argv = ["evaluate", "--patroller", str(run), "--patrollers", "2", "--attacker", "MIA"]
     assert main([*argv, "--episodes", "4", "--json", "--no-progress"]) == 0
