@@ -295,3 +295,28 @@ def test_a_run_can_train_against_no_attacker_too():
     assert cfg.model_names == [*attacker_names(), "NONE"] == list(cfg.with_models().models)
     assert "NONE" in cfg.known_models
     assert "NONE" not in TrainConfig().model_names  # the default set leaves it out
+
+
+@pytest.mark.parametrize("name", ["mip", "hcr", "cyclic"])
+def test_a_baseline_on_a_padded_team_plays_as_the_smaller_team(name):
+    """Four patrollers of which two play (``team_size``): each baseline picks, step for step,
+    what it picks for a team of two (the others are no teammates, occupy nothing and take
+    no arc of Cyclic's tour)."""
+    inst = generate_instance(8, seed=4)
+    small = make_params(inst, "dr", patrollers=2)
+    padded = make_params(inst, "dr", patrollers=4, team_size=2)
+    acts = [jax.jit(bind(get_patroller(name), p).act) for p in (small, padded)]
+    rng = np.random.default_rng(2)
+    for game in range(3):
+        u = jnp.asarray(rng.random(6), jnp.float32)
+        s2 = jit_reset_from_draws(ResetDraws(u[0], u[1], u[2], others=u[3:4]), small)
+        s4 = jit_reset_from_draws(ResetDraws(u[0], u[1], u[2], others=u[3:6]), padded)
+        for i in range(200):
+            key = jax.random.key(100 * game + i)
+            a2, a4 = int(acts[0](key, None, s2, small)), int(acts[1](key, None, s4, padded))
+            assert a2 == a4, (game, i)
+            d = StepDraws(*jnp.asarray(rng.random(4), jnp.float32))
+            s2, _, te, tr, _ = jit_transition(s2, a2, d, small)
+            s4, *_ = jit_transition(s4, a4, d, padded)
+            if te or tr:
+                break

@@ -26,28 +26,35 @@ import jax.numpy as jnp
 import networkx as nx
 import numpy as np
 
-from patrolrl.game.indices import occupied_by
+from patrolrl.game.indices import occupied_by, playing
+from patrolrl.game.team import team_count
 from patrolrl.game.types import EnvParams, EnvState
 from patrolrl.patrollers.baselines import uniform_best
 
+COST_APART = 1e30  # a padded team: a real arc for a patroller that plays, and no other
 
-def team_view(state: EnvState) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
-    """``(positions (N,), destinations (N,), decider, first)`` of a team's state, or of a
-    one-patroller state as a team of one; ``first``: this is the decider's first decision."""
+
+def team_view(
+    state: EnvState, params: EnvParams
+) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array, Any]:
+    """``(positions (N,), destinations (N,), decider, first, plays)`` of a team's state, or
+    of a one-patroller state as a team of one; ``first``: this is the decider's first
+    decision; ``plays``: the patrollers that play (a padded team's first ``team_size``)."""
     positions = getattr(state, "positions", None)
     if positions is None:
         pos = jnp.asarray(state.pos)[None]
-        return pos, pos, jnp.zeros((), jnp.int32), state.n == 0
-    return positions, state.dest, state.decider, state.chosen < positions.shape[0]
+        return pos, pos, jnp.zeros((), jnp.int32), state.n == 0, True
+    first = state.chosen < team_count(params)
+    return positions, state.dest, state.decider, first, playing(params)
 
 
 def _candidates(state: EnvState, params: EnvParams) -> tuple[jax.Array, jax.Array]:
     """``(own vertex, candidates)``: the real vertices neither occupied nor a teammate's
     destination, or, if none is left, every real vertex but the decider's own."""
-    positions, dest, k, _ = team_view(state)
+    positions, dest, k, _, plays = team_view(state, params)
     size = params.num_vertices
-    mates = jnp.arange(positions.shape[0]) != k
-    taken = occupied_by(positions, size)
+    mates = (jnp.arange(positions.shape[0]) != k) & plays
+    taken = occupied_by(positions, size, plays)
     taken = taken | jnp.zeros(size, bool).at[dest].max(mates)
     own = positions[k]
     allowed = params.vertex_mask & ~taken
@@ -119,12 +126,13 @@ def cyclic_plan(params: EnvParams) -> dict[str, jax.Array]:
     steps = [d[a, b] for a, b in zip(tour, tour[1:] + tour[:1], strict=True)]
     at = np.concatenate([[0.0], np.cumsum(steps)[:-1]])  # each tour vertex's offset
     length = float(np.sum(steps))
-    n = params.patrollers
+    n = int(team_count(params))  # a padded team's others get arcs at the tour's start
     starts = []
     for a in range(n):
         share = a * length / n
         later = np.nonzero(at >= share - 1e-9)[0]
         starts.append(tour[int(later[0])] if len(later) else tour[0])
+    starts += [tour[0]] * (params.patrollers - n)
     return {"succ": jnp.asarray(succ, jnp.int32), "starts": jnp.asarray(starts, jnp.int32)}
 
 
@@ -132,9 +140,13 @@ def cyclic_apply(
     plan: dict[str, jax.Array], key: jax.Array, obs: jax.Array, state: EnvState, params: EnvParams
 ) -> jax.Array:
     """The Cyclic team's move for the decider, given its plan (:func:`cyclic_plan`)."""
-    positions, _, k, first = team_view(state)
+    positions, _, k, first, plays = team_view(state, params)
     succ, starts = plan["succ"], plan["starts"]
     cost = params.dist[positions[:, None], starts[None, :]]
+    # A padded team: the patrollers that play take the real arcs, the others the rest.
+    real_arc = jnp.arange(starts.shape[0]) < team_count(params)
+    plays = jnp.broadcast_to(plays, positions.shape)
+    cost = jnp.where(plays[:, None] == real_arc[None, :], cost, COST_APART)
     own_start = starts[min_cost_assignment(cost)[k]]
     own = positions[k]
     head = jnp.where(own == own_start, succ[own], own_start)
