@@ -20,8 +20,7 @@ from patrolrl.game.hidden_state import hidden_state
 from patrolrl.game.numpy_engine import NumpyGame
 from patrolrl.game.types import ObsConfig
 from patrolrl.gym_env import PatrolEnv
-from patrolrl.training.graph_networks import GraphActorCritic
-from patrolrl.training.networks import ActorCritic, GRUActorCritic, unroll
+from patrolrl.training.networks import GRUActorCritic, unroll
 
 MODELS = ["MIA", "AIA", "PA"]
 
@@ -72,24 +71,6 @@ def _perturbed(obs, tail):
     return obs.at[..., obs.shape[-1] - tail :].add(3.0)
 
 
-def test_the_actor_never_reads_the_block_and_the_critic_does():
-    params = _game(patrollers=2, layout="graph", teammates=True)
-    tail = params.obs.critic_size(params.num_models)
-    obs = jnp.stack([jit_reset(jax.random.key(s), params)[0] for s in range(4)])
-    features = (obs.shape[-1] - tail) // params.num_vertices - params.num_vertices
-    nets = [
-        ActorCritic(params.num_vertices, (16, 8), critic_inputs=tail),
-        GraphActorCritic(features, width=8, critic_inputs=tail),
-    ]
-    flat, _ = jit_reset(jax.random.key(0), _game(patrollers=2))
-    for net, x in zip(nets, [jnp.stack([flat] * 4), obs], strict=True):
-        weights = net.init(jax.random.key(2), x)
-        logits, value = net.apply(weights, x)
-        logits2, value2 = net.apply(weights, _perturbed(x, tail))
-        np.testing.assert_array_equal(logits, logits2)
-        assert not np.allclose(value, value2)
-
-
 def test_the_gru_actor_never_reads_the_block_one_step_or_unrolled():
     params = _game()
     tail = params.obs.critic_size(params.num_models)
@@ -124,6 +105,7 @@ def test_a_policy_plays_without_the_block_as_its_network_reads_it_in_training(po
         network_logits,
         obs_normalizer,
         policy_network,
+        with_critic_zeros,
     )
 
     config = TrainConfig(policy=policy, patrollers=team, critic_state=True, hidden=(16, 8))
@@ -146,13 +128,18 @@ def test_a_policy_plays_without_the_block_as_its_network_reads_it_in_training(po
         played = jit_observation(state, played_on)
         assert played.shape[0] == played_on.observation_size < full.shape[0]
         x = norm.normalize(stats, full)
+        zeroed = norm.normalize(stats, with_critic_zeros(net, played))
         if policy == "gru":
-            expected = net.apply(weights, memory, x, start, mask)[1]
+            expected, value = net.apply(weights, memory, x, start, mask)[1:]
             got = memory_logits(net, norm)(weights, stats, memory, played, start, mask)[1]
+            blind = net.apply(weights, memory, zeroed, start, mask)[2]
         else:
-            expected = net.apply(weights, x, mask)[0]
+            expected, value = net.apply(weights, x, mask)
             got = network_logits(net, norm)(weights, stats, played, mask)
+            blind = net.apply(weights, zeroed, mask)[1]
+        # The actor: the same logits with the block's numbers or zeros; the critic reads them.
         np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-6)
+        assert not np.isclose(value, blind)
 
 
 @pytest.mark.slow
