@@ -24,7 +24,7 @@ import jax.numpy as jnp
 
 from patrolrl.game.graph_obs import mean_distance
 from patrolrl.game.indices import playing
-from patrolrl.game.types import EnvParams, EnvState
+from patrolrl.game.types import HIDDEN_STATE_EXTRA, EnvParams, EnvState
 
 
 def hidden_state(state: EnvState, params: EnvParams) -> jax.Array:
@@ -42,4 +42,5 @@ def hidden_state(state: EnvState, params: EnvParams) -> jax.Array:
     wait = jnp.where(under, 0.0, jnp.maximum(state.deadline - state.t, 0.0)) / scale
     model = jax.nn.one_hot(state.attacker, params.num_models, dtype=jnp.float32)
     extra = jnp.stack([under.astype(jnp.float32), left, own, team, wait]).astype(jnp.float32)
+    assert extra.shape == (HIDDEN_STATE_EXTRA,)  # ObsConfig.critic_size counts them
     return jnp.concatenate([model, extra])
