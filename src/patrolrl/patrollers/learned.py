@@ -80,7 +80,6 @@ def load_patroller(run_dir: str | os.PathLike[str], greedy: bool = False):
     from patrolrl.training.factories import (
         memory_logits,
         network_logits,
-        obs_config,
         obs_normalizer,
         policy_network,
     )
@@ -109,7 +108,7 @@ def load_patroller(run_dir: str | os.PathLike[str], greedy: bool = False):
     return PatrollerSpec(
         name,
         act,
-        obs_config(config).played(),
+        env_params.obs,  # the played layout (load_trained's): no critic's block
         size,
         instance,
         apply,
