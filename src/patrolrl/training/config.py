@@ -1,7 +1,5 @@
 """The trainer's configuration: one dataclass, the paper's settings, and reading/writing it
-as JSON.
-
-``TrainConfig`` holds every setting of a training run; :data:`PAPER_SETTINGS` over its
+as JSON. ``TrainConfig`` holds every setting of a training run; :data:`PAPER_SETTINGS` over its
 defaults give the paper's patroller (the named presets are in
 :mod:`patrolrl.training.config_files`). A run directory stores the resolved config as
 ``config.json``, which is enough to rerun the run.
@@ -88,13 +86,14 @@ class TrainConfig:
     # what the learner is paid: the captures (sampled) or the belief's expected capture
     # (expected: game.belief.capture_odds); returns and evaluation count the captures
     reward_signal: str = "sampled"
-    # the learner also pays idleness_cost times the integral of the mean idleness over each
-    # transition, and overdue_cost times that of each vertex's idleness beyond idleness_limit
-    # (the instance's time; 0: off), both in units of m^2 (m: the mean distance); returns
-    # and evaluation count the captures alone
+    # the learner also pays idleness_cost times each transition's integral of the mean
+    # idleness, and overdue_cost times that of each vertex's idleness beyond idleness_limit
+    # (0: off), in units of m^2, in the games of idleness_games: "all", or one model's (NONE's
+    # cannot end at an attack to stop paying); returns and evaluation count the captures
     idleness_cost: float = 0.0
     idleness_limit: float = 0.0
     overdue_cost: float = 1.0
+    idleness_games: str = "all"
     include_time: bool = True
     include_history: bool = True
     include_idleness: bool = True
@@ -113,8 +112,7 @@ class TrainConfig:
     oracle_model: str = "none"  # an ablation's upper bound: the actor sees the model
     critic_state: bool = False  # the critic also sees the game's hidden state (CTDE)
     instances: str = ""  # a set of instances to train across (instances.sets); "" = one
-    # N > 1: a team (SPEC section 7), one MLP for every patroller (the team layout + blocks)
-    patrollers: int = 1
+    patrollers: int = 1  # N > 1: a team (SPEC section 7), one network for every patroller
     team_sizes: tuple[int, ...] = ()  # a team across sizes (padded to patrollers, the largest)
     init: str = ""  # a run directory whose policy starts this one (fine-tuning); "" = fresh
     # distillation from specialist teachers
@@ -267,6 +265,10 @@ class TrainConfig:
             raise PatrolError(
                 "config: idleness_cost, idleness_limit and overdue_cost must be >= 0, and the "
                 "first two train on one instance"
+            )
+        if self.idleness_games != "all" and self.idleness_games not in self.model_names:
+            raise PatrolError(
+                f"config: idleness_games is 'all' or a model's, not {self.idleness_games!r}"
             )
         if self.reward_signal == "expected" and not self.belief:
             raise PatrolError("config: reward_signal 'expected' needs the belief block (--belief)")

@@ -340,6 +340,9 @@ def make_learner(
             config.idleness_cost,
             config.idleness_limit,
             config.overdue_cost,
+            -1
+            if config.idleness_games == "all"
+            else config.model_names.index(config.idleness_games),
         )
         seg, traj, next_values = policy.rollout(
             ts.params, obs_stats, step, Segment.of(learner), n_steps

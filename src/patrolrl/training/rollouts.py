@@ -77,6 +77,7 @@ def game_step(
     idleness_cost: float = 0.0,
     idleness_limit: float = 0.0,
     overdue_cost: float = 0.0,
+    paying_model: int = -1,
 ) -> Step:
     """One step of every game (the attacker models drawn by ``weights`` where a game starts
     afresh), and what the update keeps of it: the learner's reward (``reward_signal``: the
@@ -85,7 +86,8 @@ def game_step(
     length and captures (the learner's reward less ``idleness_cost`` times the transition's
     idleness integral, and ``overdue_cost`` times the integral of each vertex's idleness
     beyond ``idleness_limit`` (:func:`overdue_area`), both in units of ``m^2``, where they
-    are on); and, with ``teachers``, the
+    are on, in every game or, with ``paying_model >= 0``, in that model's games only); and,
+    with ``teachers``, the
     log-probabilities of the teacher of each game's model and the weight of its term."""
 
     def step(key: jax.Array, state: EnvState, instance: jax.Array, action: jax.Array):
@@ -100,17 +102,19 @@ def game_step(
         next_obs, state, instance, reward, term, trunc, info = games.step(
             key, state, instance, action, weights
         )
-        paid = reward
+        paid, cost = reward, jnp.zeros_like(reward)
         if reward_signal == "expected":  # the failure penalty stays as it happened
             paid = reward - jnp.where(info["captured"], env_params.capture_reward, 0.0)
             paid = paid + env_params.capture_reward * info["capture_odds"]
         if idleness_cost:  # one instance (TrainConfig.validate): its m
-            paid = paid - idleness_cost * info["idle_area"] / mean_distance(env_params) ** 2
+            cost = cost + idleness_cost * info["idle_area"] / mean_distance(env_params) ** 2
         if idleness_limit and overdue_cost:  # one instance too
             over = overdue_area(
                 info["idle_start"], info["elapsed"], idleness_limit, env_params.vertex_mask
             )
-            paid = paid - overdue_cost * over / mean_distance(env_params) ** 2
+            cost = cost + overdue_cost * over / mean_distance(env_params) ** 2
+        paying = attacker == paying_model if paying_model >= 0 else True
+        paid = paid - jnp.where(paying, cost, 0.0)
         out = {
             "reward": paid,
             "score": reward,
