@@ -285,6 +285,38 @@ def test_the_idleness_beyond_a_limit_is_integrated_exactly_and_the_learner_pays_
     np.testing.assert_allclose(paid[4.0], -2.0 * 36.0 / float(mean_distance(params)) ** 2)
 
 
+def test_with_idleness_games_only_that_models_games_pay_the_costs():
+    """``idleness_games = "NONE"``: a game with an intruder pays no idleness cost (it could
+    stop paying by letting an attack succeed, which ends it); a game with none pays it all."""
+    from patrolrl.errors import PatrolError
+    from patrolrl.game.graph_obs import mean_distance
+    from patrolrl.training.config import TrainConfig
+    from patrolrl.training.games import Games
+    from patrolrl.training.rollouts import game_step
+
+    params = make_params(line(attack_times=(50.0, 50.0)), "dr", models=("MIA", "NONE"))
+    games = Games(params)
+    weights = params.attacker_weights
+    _, state, idx = jax.jit(games.reset, static_argnums=1)(jax.random.key(0), 4, weights)
+    state = state.replace(attacker=jnp.array([0, 1, 0, 1], jnp.int32))  # MIA, NONE, ...
+    paid = {}
+    for paying in (-1, 1):
+        step = game_step(
+            games, weights, params, None, "after-first-capture", idleness_limit=4.0,
+            overdue_cost=2.0, paying_model=paying,
+        )  # fmt: skip
+        _, _, _, out = jax.jit(step)(jax.random.key(1), state, idx, 1 - state.pos)
+        paid[paying] = np.asarray(out["reward"])
+    cost = 2.0 * 36.0 / float(mean_distance(params)) ** 2  # as in the test above
+    np.testing.assert_allclose(paid[1] - paid[-1], [cost, 0.0, cost, 0.0], rtol=1e-6)
+    assert paid[1][1] == paid[1][3] == pytest.approx(-cost)
+    # The setting names the model by its name; a name the game lacks is refused.
+    cfg = TrainConfig(attacker="MIA,NONE", idleness_limit=4.0, idleness_games="NONE")
+    assert cfg.validate().model_names[-1] == "NONE"  # the index the trainer pays in
+    with pytest.raises(PatrolError, match="config: idleness_games is 'all' or a model's"):
+        TrainConfig(idleness_games="NOBODY").validate()
+
+
 def test_a_run_can_train_against_no_attacker_too():
     """A held-out model named among the attackers (NONE: games with no intruder, where only
     the idleness costs pay) joins the run's models, and its belief weighs it."""
