@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import resource
 import shutil
 import signal
 import tempfile
@@ -106,24 +107,45 @@ JAX_EVENTS = {
     "/jax/compilation_cache/compile_time_saved_sec": "compile_saved_by_cache",
 }
 _JAX_NOW: dict[str, Counter] = {}  # the running test's sums, under its node id
+_CPU_START: dict[str, float] = {}  # the CPU seconds at its setup
+_COMPILED_NOW: dict[str, dict[str, list]] = {}  # its XLA compiles, by function: [seconds, n]
 
 
-def _on_jax_event(event: str, seconds: float, **_: object) -> None:
+def _on_jax_event(event: str, seconds: float, fun_name: str = "?", **_: object) -> None:
     if event not in JAX_EVENTS:
         return
     for sums in _JAX_NOW.values():
         sums[JAX_EVENTS[event]] += seconds
         sums["programs"] += JAX_EVENTS[event] == "compile"  # each XLA compile, a program
+    if JAX_EVENTS[event] == "compile":
+        for by_name in _COMPILED_NOW.values():
+            entry = by_name.setdefault(fun_name, [0.0, 0])
+            entry[0] += seconds
+            entry[1] += 1
+
+
+def _cpu_seconds() -> float:
+    """This process's CPU time and that of its children that have ended (user and system)."""
+    own, ended = map(resource.getrusage, (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN))
+    return own.ru_utime + own.ru_stime + ended.ru_utime + ended.ru_stime
 
 
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_protocol(item, nextitem):
-    """With --jax-report: time JAX's work from the test's setup to its teardown."""
-    if item.config.getoption("jax_report"):
+    """With --jax-report: time JAX's work from the test's setup to its teardown, and count the
+    CPU seconds spent meanwhile (by the worker and the processes it started that ended): on
+    two busy cores a test's wall time is partly its neighbour's, its CPU time is its own."""
+    report = item.config.getoption("jax_report")
+    if report:
         _JAX_NOW.clear()
         _JAX_NOW[item.nodeid] = Counter()
+        _COMPILED_NOW.clear()
+        _COMPILED_NOW[item.nodeid] = {}
+        _CPU_START[item.nodeid] = _cpu_seconds()
     yield
+    _CPU_START.clear()
     _JAX_NOW.clear()
+    _COMPILED_NOW.clear()
 
 
 @pytest.hookimpl(hookwrapper=True)
@@ -131,7 +153,10 @@ def pytest_runtest_makereport(item, call):
     """The sums ride on the teardown's report, which xdist hands to the controller."""
     outcome = yield
     if call.when == "teardown" and item.nodeid in _JAX_NOW:
-        outcome.get_result().user_properties.append(("jax", dict(_JAX_NOW[item.nodeid])))
+        _JAX_NOW[item.nodeid]["cpu"] = _cpu_seconds() - _CPU_START[item.nodeid]
+        properties = outcome.get_result().user_properties
+        properties.append(("jax", dict(_JAX_NOW[item.nodeid])))
+        properties.append(("compiled", dict(_COMPILED_NOW.get(item.nodeid, {}))))
 
 
 def pytest_collection_modifyitems(config, items):
@@ -150,6 +175,7 @@ def pytest_collection_modifyitems(config, items):
 
 
 _TESTS: dict[str, Counter] = {}  # the controller's seconds per test (and JAX's part)
+_COMPILED: dict[str, list[float]] = {}  # each function's compiles: [seconds, programs, tests]
 
 
 def pytest_runtest_logreport(report):
@@ -160,6 +186,12 @@ def pytest_runtest_logreport(report):
     for name, sums in report.user_properties:
         if name == "jax":
             test.update(sums)
+        elif name == "compiled":
+            for fun, (seconds, programs) in sums.items():
+                entry = _COMPILED.setdefault(fun, [0.0, 0, 0])
+                entry[0] += seconds
+                entry[1] += programs
+                entry[2] += 1
 
 
 def pytest_sessionfinish(session):
@@ -178,14 +210,21 @@ def pytest_sessionfinish(session):
 
 
 def _write_jax_report(path: Path) -> None:
-    """Totals, then each test (the most compiling first), in seconds."""
-    keys = ["seconds", *JAX_EVENTS.values(), "programs"]
+    """Totals, then each test (the most compiling first), in seconds, then each compiled
+    function's name with its compiles' seconds, programs and tests (the most compiling first):
+    a function compiled in many tests is a program the tests could share."""
+    keys = ["seconds", "cpu", *JAX_EVENTS.values(), "programs"]
     tests = {
         name: {k: round(sums[k], 3) for k in keys}
         for name, sums in sorted(_TESTS.items(), key=lambda kv: -kv[1]["compile"])
     }
     total = {k: round(sum(t[k] for t in tests.values()), 3) for k in keys}
-    path.write_text(json.dumps({"total": total, "tests": tests}, indent=1) + "\n")
+    functions = {
+        name: {"compile": round(seconds, 3), "programs": programs, "tests": count}
+        for name, (seconds, programs, count) in sorted(_COMPILED.items(), key=lambda kv: -kv[1][0])
+    }
+    report = {"total": total, "tests": tests, "functions": functions}
+    path.write_text(json.dumps(report, indent=1) + "\n")
 
 
 def pytest_unconfigure(config):
