@@ -27,7 +27,8 @@ def test_a_team_config_refuses_what_a_team_does_not_train_with():
     TrainConfig(patrollers=2).validate()  # the recommended blocks, belief included
     TrainConfig(patrollers=2, policy="gnn").validate()  # one graph network for the team
     TrainConfig(patrollers=4, policy="gnn", instances="8:0-3", team_sizes=(2, 4)).validate()
-    for other in ({"policy": "gru"}, {"init": "pretrained"}):
+    TrainConfig(patrollers=2, init="runs/team").validate()  # --init (start_from checks it)
+    for other in ({"policy": "gru"}, {"teachers": ("runs/PPO-MIA",)}):
         with pytest.raises(PatrolError, match="team"):
             TrainConfig(patrollers=2, **other).validate()
     for sizes in ((2, 3), (1, 4)):  # the largest is patrollers; each a team
@@ -70,6 +71,12 @@ def test_train_evaluate_and_replay_a_team(tmp_path, capsys):
     # Not alone: its observation is the team's.
     assert main(["evaluate", "--patroller", str(run), "--patrollers", "1"]) == 2
     assert "trained in a team of 3" in capsys.readouterr().err
+    # --init: a team run starts from another team run of its size (a curriculum of costs).
+    tuned = ["train", "--init", str(run), *TINY, str(settings), "--idleness-limit", "50"]
+    assert main([*tuned, "--patrollers", "3", "--out", str(tmp_path / "tuned")]) == 0
+    assert json.loads((tmp_path / "tuned" / "config.json").read_text())["config"]["init"]
+    assert main([*tuned, "--patrollers", "2", "--out", str(tmp_path / "bad")]) == 2
+    assert "plays a team of 3, not 2" in capsys.readouterr().err
     # In `reproduce teams` beside a baseline, as a team (not alone); its cells are its policy's.
     table = tmp_path / "table"
     argv = ["reproduce", "teams", "--out", str(table), "--instances", "6:0", "--patrollers"]

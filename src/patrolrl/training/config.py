@@ -201,11 +201,10 @@ class TrainConfig:
         check_choice(self.dr_mode, DR_MODES, "config: dr_mode")
         if self.patrollers < 1:
             raise PatrolError(f"config: patrollers must be >= 1, got {self.patrollers}")
-        alone = ("teachers", "init")  # what a team does not train with yet
-        if self.patrollers > 1 and (self.policy == "gru" or any(getattr(self, f) for f in alone)):
+        if self.patrollers > 1 and (self.policy == "gru" or self.teachers):  # not yet
             raise PatrolError(
                 "config: a team (patrollers > 1) trains one MLP on the team layout or one graph "
-                "network (--policy gnn), without teachers or init"
+                "network (--policy gnn), without teachers"
             )
         if self.team_sizes and (
             min(self.team_sizes) < 2 or max(self.team_sizes) != self.patrollers

@@ -117,6 +117,10 @@ def start_from(learner: Learner, config: TrainConfig) -> Learner:
     if differs:
         theirs = ", ".join(f"{k}={getattr(other, k)!r}" for k in differs)
         raise PatrolError(f"--init: {source} was trained with other settings: {theirs}")
+    if config.policy != "gnn" and other.patrollers != config.patrollers:  # the team layout
+        raise PatrolError(
+            f"--init: {source} plays a team of {other.patrollers}, not {config.patrollers}"
+        )
     tree = load_trained(source).tree
     ts = learner.train_state
     try:
