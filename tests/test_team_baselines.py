@@ -240,7 +240,7 @@ def test_each_arrival_reports_its_idleness_integral_and_training_can_pay_for_it(
 
 
 def test_the_idleness_beyond_a_limit_is_integrated_exactly_and_the_learner_pays_for_it():
-    from patrolrl.game.dynamics import overdue_area
+    from patrolrl.game.dynamics import overdue_area, overdue_time
     from patrolrl.game.graph_obs import mean_distance
     from patrolrl.training.games import Games
     from patrolrl.training.rollouts import game_step
@@ -253,23 +253,27 @@ def test_the_idleness_beyond_a_limit_is_integrated_exactly_and_the_learner_pays_
     state = jit_reset_from_draws(start, params)
     draws = StepDraws(*(jnp.float32(0.5),) * 4)
     mask = params.vertex_mask
-    area_of = jax.jit(overdue_area)
-    for j, area in ((1, 36.0), (0, 128.0)):
+    area_of, time_of = jax.jit(overdue_area), jax.jit(overdue_time)
+    # the time overdue: 6 + 6 in the first, (16 - 6) + 6 in the second
+    for j, area, late in ((1, 36.0, 12.0), (0, 128.0, 16.0)):
         state, _, _, _, info = jit_transition(state, j, draws, params)
         assert float(info["elapsed"]) == 10.0
         assert float(area_of(info["idle_start"], info["elapsed"], 4.0, mask)) == area
+        assert float(time_of(info["idle_start"], info["elapsed"], 4.0, mask)) == late
     assert info["idle_start"].tolist() == [10.0, 0.0]
     # A padding vertex never counts; a vertex already over the limit pays only the new part.
     starts, elapsed = jnp.array([[30.0, 2.0, 99.0]]), jnp.array([5.0])
-    assert area_of(starts, elapsed, 4.0, jnp.array([True, True, False])).tolist() == [
+    real = jnp.array([True, True, False])
+    assert area_of(starts, elapsed, 4.0, real).tolist() == [
         0.5 * (31.0**2 - 26.0**2) + 0.5 * 3.0**2
     ]
+    assert time_of(starts, elapsed, 4.0, real).tolist() == [5.0 + 3.0]
     # The learner is paid its reward less overdue_cost times that area in units of m^2.
     games = Games(params)
     weights = params.attacker_weights
     _, state, idx = jax.jit(games.reset, static_argnums=1)(jax.random.key(0), 4, weights)
     paid = {}
-    for limit in (0.0, 4.0):
+    for limit, by_time in ((0.0, False), (4.0, False), (4.0, True)):
         step = game_step(
             games,
             weights,
@@ -278,11 +282,14 @@ def test_the_idleness_beyond_a_limit_is_integrated_exactly_and_the_learner_pays_
             "after-first-capture",
             idleness_limit=limit,
             overdue_cost=2.0,
+            overdue_time=by_time,
         )
         _, _, _, out = jax.jit(step)(jax.random.key(1), state, idx, 1 - state.pos)
-        paid[limit] = np.asarray(out["reward"])
-    assert np.all(paid[0.0] == 0.0)
-    np.testing.assert_allclose(paid[4.0], -2.0 * 36.0 / float(mean_distance(params)) ** 2)
+        paid[limit, by_time] = np.asarray(out["reward"])
+    assert np.all(paid[0.0, False] == 0.0)
+    m = float(mean_distance(params))
+    np.testing.assert_allclose(paid[4.0, False], -2.0 * 36.0 / m**2)
+    np.testing.assert_allclose(paid[4.0, True], -2.0 * 12.0 / m)  # overdue_time: in units of m
 
 
 def test_with_idleness_games_only_that_models_games_pay_the_costs():

@@ -156,3 +156,15 @@ def overdue_area(
     over_end = jnp.maximum(idle_start + elapsed[..., None] - limit, 0.0)
     over_start = jnp.maximum(idle_start - limit, 0.0)
     return jnp.sum(jnp.where(mask, 0.5 * (over_end**2 - over_start**2), 0.0), axis=-1)
+
+
+def overdue_time(
+    idle_start: jax.Array, elapsed: jax.Array, limit: float, mask: jax.Array
+) -> jax.Array:
+    """The time each real vertex spends with its idleness above ``limit`` during a
+    transition, summed over the vertices (the arguments of :func:`overdue_area`):
+    ``max(0, a + e - L) - max(0, a - L)``. It grows with the time overdue, not with its
+    square, so a vertex left long past the limit costs at most ``e`` a transition."""
+    over_end = jnp.maximum(idle_start + elapsed[..., None] - limit, 0.0)
+    over_start = jnp.maximum(idle_start - limit, 0.0)
+    return jnp.sum(jnp.where(mask, over_end - over_start, 0.0), axis=-1)

@@ -66,9 +66,8 @@ class TrainConfig:
     where ``distill_when`` says (see :mod:`patrolrl.training.distill`).
     """
 
-    # instance and game
-    # the attacker models of the game, in index order: () is every registered model, named
-    # in the run's config.json when it starts (with_models), so it plays them ever after
+    # instance and game: the attacker models of the game, in index order; () is every
+    # registered model, named in config.json when it starts (with_models), ever after
     models: tuple[str, ...] = ()
     attacker: str = "dr"
     attacker_weights: tuple[float, ...] | None = None
@@ -88,11 +87,13 @@ class TrainConfig:
     reward_signal: str = "sampled"
     # the learner also pays idleness_cost times each transition's integral of the mean
     # idleness, and overdue_cost times that of each vertex's idleness beyond idleness_limit
-    # (0: off), in units of m^2, in the games of idleness_games: "all", or one model's (NONE's
-    # cannot end at an attack to stop paying); returns and evaluation count the captures
+    # (0: off), in units of m^2 (overdue_time: the time overdue instead, in units of m), in
+    # the games of idleness_games: "all", or one model's (NONE's cannot end at an attack to
+    # stop paying); returns and evaluation count the captures
     idleness_cost: float = 0.0
     idleness_limit: float = 0.0
     overdue_cost: float = 1.0
+    overdue_time: bool = False
     idleness_games: str = "all"
     include_time: bool = True
     include_history: bool = True
@@ -115,8 +116,7 @@ class TrainConfig:
     patrollers: int = 1  # N > 1: a team (SPEC section 7), one network for every patroller
     team_sizes: tuple[int, ...] = ()  # a team across sizes (padded to patrollers, the largest)
     init: str = ""  # a run directory whose policy starts this one (fine-tuning); "" = fresh
-    # distillation from specialist teachers
-    teachers: tuple[str, ...] = ()
+    teachers: tuple[str, ...] = ()  # distillation from specialist teachers
     distill_coef: float = 1.0
     distill_when: str = "after-first-capture"
     # PPO

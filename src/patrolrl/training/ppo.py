@@ -47,7 +47,7 @@ from patrolrl.training.factories import env_params_for, obs_normalizer, policy_n
 from patrolrl.training.gae import rollout_gae
 from patrolrl.training.games import Games
 from patrolrl.training.normalization import RewardScaler, RunningStats
-from patrolrl.training.rollouts import FeedForward, Recurrent, Segment, game_step
+from patrolrl.training.rollouts import FeedForward, Recurrent, Segment, game_step, paying_model
 from patrolrl.training.tunables import Tuned
 
 # DR_MODES, DRSetting and env_params_for are imported from here by many callers.
@@ -340,9 +340,8 @@ def make_learner(
             config.idleness_cost,
             config.idleness_limit,
             config.overdue_cost,
-            -1
-            if config.idleness_games == "all"
-            else config.model_names.index(config.idleness_games),
+            paying_model(config),
+            config.overdue_time,
         )
         seg, traj, next_values = policy.rollout(
             ts.params, obs_stats, step, Segment.of(learner), n_steps

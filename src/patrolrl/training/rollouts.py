@@ -20,6 +20,7 @@ import jax
 import jax.numpy as jnp
 
 from patrolrl.game.dynamics import overdue_area
+from patrolrl.game.dynamics import overdue_time as time_overdue
 from patrolrl.game.family import PRIORITY, THETA_SIZE
 from patrolrl.game.graph_obs import mean_distance
 from patrolrl.game.types import EnvParams, EnvState
@@ -67,6 +68,13 @@ def favourite_of(state: EnvState, params: EnvParams) -> jax.Array:
     return jnp.where(is_priority, state.theta[..., THETA_SIZE].astype(jnp.int32), -1)
 
 
+def paying_model(config: Any) -> int:
+    """The index of the model whose games alone pay the idleness costs (a ``TrainConfig``'s
+    ``idleness_games``), or -1: every game pays them."""
+    games = config.idleness_games
+    return -1 if games == "all" else config.model_names.index(games)
+
+
 def game_step(
     games: Games,
     weights: jax.Array,
@@ -78,6 +86,7 @@ def game_step(
     idleness_limit: float = 0.0,
     overdue_cost: float = 0.0,
     paying_model: int = -1,
+    overdue_time: bool = False,
 ) -> Step:
     """One step of every game (the attacker models drawn by ``weights`` where a game starts
     afresh), and what the update keeps of it: the learner's reward (``reward_signal``: the
@@ -86,7 +95,8 @@ def game_step(
     length and captures (the learner's reward less ``idleness_cost`` times the transition's
     idleness integral, and ``overdue_cost`` times the integral of each vertex's idleness
     beyond ``idleness_limit`` (:func:`overdue_area`), both in units of ``m^2``, where they
-    are on, in every game or, with ``paying_model >= 0``, in that model's games only); and,
+    are on (with ``overdue_time``, the time beyond the limit, :func:`overdue_time`, in units
+    of ``m``), in every game or, with ``paying_model >= 0``, in that model's games only); and,
     with ``teachers``, the
     log-probabilities of the teacher of each game's model and the weight of its term."""
 
@@ -109,10 +119,9 @@ def game_step(
         if idleness_cost:  # one instance (TrainConfig.validate): its m
             cost = cost + idleness_cost * info["idle_area"] / mean_distance(env_params) ** 2
         if idleness_limit and overdue_cost:  # one instance too
-            over = overdue_area(
-                info["idle_start"], info["elapsed"], idleness_limit, env_params.vertex_mask
-            )
-            cost = cost + overdue_cost * over / mean_distance(env_params) ** 2
+            over, power = (time_overdue, 1) if overdue_time else (overdue_area, 2)
+            over = over(info["idle_start"], info["elapsed"], idleness_limit, env_params.vertex_mask)
+            cost = cost + overdue_cost * over / mean_distance(env_params) ** power
         paying = attacker == paying_model if paying_model >= 0 else True
         paid = paid - jnp.where(paying, cost, 0.0)
         out = {
