@@ -71,8 +71,8 @@ def test_train_evaluate_and_replay_a_team(tmp_path, capsys):
     # Not alone: its observation is the team's.
     assert main(["evaluate", "--patroller", str(run), "--patrollers", "1"]) == 2
     assert "trained in a team of 3" in capsys.readouterr().err
-    # --init: a team run starts from another team run of its size (a curriculum of costs).
-    tuned = ["train", "--init", str(run), *TINY, str(settings), "--idleness-limit", "50"]
+    # --init: a team run starts from another team run of its size (its program, the first's).
+    tuned = ["train", "--init", str(run), *TINY, str(settings)]
     assert main([*tuned, "--patrollers", "3", "--out", str(tmp_path / "tuned")]) == 0
     assert json.loads((tmp_path / "tuned" / "config.json").read_text())["config"]["init"]
     assert main([*tuned, "--patrollers", "2", "--out", str(tmp_path / "bad")]) == 2

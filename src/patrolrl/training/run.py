@@ -107,9 +107,9 @@ def init_settings(init: str) -> dict[str, Any]:
     return {k: getattr(source, k) for k in network_settings(source.policy)}
 
 
-def start_from(learner: Learner, config: TrainConfig) -> Learner:
-    """``learner`` with the networks (and observation statistics) of ``config.init``'s
-    policy: a run directory or ``pretrained``. The optimizer starts afresh."""
+def init_source(config: TrainConfig) -> Path:
+    """``config.init``'s run directory (or the shipped patroller's), checked against the
+    config's network settings and team size before anything is compiled."""
     source = resolve_run(config.init)
     other, _ = read_run(source)
     shape = network_settings(config.policy)
@@ -121,6 +121,13 @@ def start_from(learner: Learner, config: TrainConfig) -> Learner:
         raise PatrolError(
             f"--init: {source} plays a team of {other.patrollers}, not {config.patrollers}"
         )
+    return source
+
+
+def start_from(learner: Learner, config: TrainConfig) -> Learner:
+    """``learner`` with the networks (and observation statistics) of ``config.init``'s
+    policy: a run directory or ``pretrained``. The optimizer starts afresh."""
+    source = init_source(config)
     tree = load_trained(source).tree
     ts = learner.train_state
     try:
@@ -194,6 +201,9 @@ def train_run(
             f"--out: {run_dir} already holds a run; use --resume {run_dir} or another --out"
         )
     config = config.with_models().validate()
+    starts_from = bool(config.init) and not (resume and files.has_checkpoint())
+    if starts_from:
+        init_source(config)  # a source that cannot start this run fails before compiling
     models = model_names or config.model_names
     dr = dr or DRSetting.from_config(config)
     present = np.asarray(dr.base_weights) > 0
@@ -211,7 +221,7 @@ def train_run(
     )
     init_j = cached_jit(init, "ppo-init-tuned", program_settings(config, env_params, None, True))
     learner = init_j(jax.random.key(config.seed), dr, env_params)
-    if config.init and not (resume and files.has_checkpoint()):
+    if starts_from:
         learner = start_from(learner, config)
     status: dict[str, Any] = {"wall_time": 0.0, "finished": False}
     if resume:  # without a checkpoint yet, the run starts again from its first update
