@@ -27,7 +27,7 @@ def test_a_team_config_refuses_what_a_team_does_not_train_with():
     TrainConfig(patrollers=2).validate()  # the recommended blocks, belief included
     TrainConfig(patrollers=2, policy="gnn").validate()  # one graph network for the team
     TrainConfig(patrollers=4, policy="gnn", instances="8:0-3", team_sizes=(2, 4)).validate()
-    TrainConfig(patrollers=2, init="runs/team").validate()  # --init (start_from checks it)
+    TrainConfig(patrollers=2, init="runs/team").validate()  # --init (run.init_source checks it)
     for other in ({"policy": "gru"}, {"teachers": ("runs/PPO-MIA",)}):
         with pytest.raises(PatrolError, match="team"):
             TrainConfig(patrollers=2, **other).validate()

@@ -153,9 +153,8 @@ def overdue_area(
     ``info["elapsed"]`` ``(...)`` of :func:`arrive`; ``mask`` the real vertices). Each
     idleness grows at rate 1 from its start for ``elapsed``, the vertex visited at the end
     too, so its excess is ``(max(0, a + e - L)^2 - max(0, a - L)^2) / 2``."""
-    over_end = jnp.maximum(idle_start + elapsed[..., None] - limit, 0.0)
-    over_start = jnp.maximum(idle_start - limit, 0.0)
-    return jnp.sum(jnp.where(mask, 0.5 * (over_end**2 - over_start**2), 0.0), axis=-1)
+    start, end = _beyond(idle_start, elapsed, limit)
+    return jnp.sum(jnp.where(mask, 0.5 * (end**2 - start**2), 0.0), axis=-1)
 
 
 def overdue_time(
@@ -165,6 +164,11 @@ def overdue_time(
     transition, summed over the vertices (the arguments of :func:`overdue_area`):
     ``max(0, a + e - L) - max(0, a - L)``. It grows with the time overdue, not with its
     square, so a vertex left long past the limit costs at most ``e`` a transition."""
-    over_end = jnp.maximum(idle_start + elapsed[..., None] - limit, 0.0)
-    over_start = jnp.maximum(idle_start - limit, 0.0)
-    return jnp.sum(jnp.where(mask, over_end - over_start, 0.0), axis=-1)
+    start, end = _beyond(idle_start, elapsed, limit)
+    return jnp.sum(jnp.where(mask, end - start, 0.0), axis=-1)
+
+
+def _beyond(idle_start: jax.Array, elapsed: jax.Array, limit: float) -> tuple[jax.Array, ...]:
+    """How far each idleness is above ``limit`` (0 if below) at a transition's start and end."""
+    end = jnp.maximum(idle_start + elapsed[..., None] - limit, 0.0)
+    return jnp.maximum(idle_start - limit, 0.0), end

@@ -19,8 +19,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from patrolrl.game.dynamics import overdue_area
-from patrolrl.game.dynamics import overdue_time as time_overdue
+from patrolrl.game import dynamics
 from patrolrl.game.family import PRIORITY, THETA_SIZE
 from patrolrl.game.graph_obs import mean_distance
 from patrolrl.game.types import EnvParams, EnvState
@@ -94,8 +93,8 @@ def game_step(
     ended, its final observation, its model (and favourite, :func:`favourite_of`) and running
     length and captures (the learner's reward less ``idleness_cost`` times the transition's
     idleness integral, and ``overdue_cost`` times the integral of each vertex's idleness
-    beyond ``idleness_limit`` (:func:`overdue_area`), both in units of ``m^2``, where they
-    are on (with ``overdue_time``, the time beyond the limit, :func:`overdue_time`, in units
+    beyond ``idleness_limit`` (``dynamics.overdue_area``), both in units of ``m^2``, where they
+    are on (with ``overdue_time``, the time beyond the limit, ``dynamics.overdue_time``, in units
     of ``m``), in every game or, with ``paying_model >= 0``, in that model's games only); and,
     with ``teachers``, the
     log-probabilities of the teacher of each game's model and the weight of its term."""
@@ -119,8 +118,11 @@ def game_step(
         if idleness_cost:  # one instance (TrainConfig.validate): its m
             cost = cost + idleness_cost * info["idle_area"] / mean_distance(env_params) ** 2
         if idleness_limit and overdue_cost:  # one instance too
-            over, power = (time_overdue, 1) if overdue_time else (overdue_area, 2)
-            over = over(info["idle_start"], info["elapsed"], idleness_limit, env_params.vertex_mask)
+            measure = dynamics.overdue_time if overdue_time else dynamics.overdue_area
+            power = 1 if overdue_time else 2  # the time overdue in units of m, its area of m^2
+            over = measure(
+                info["idle_start"], info["elapsed"], idleness_limit, env_params.vertex_mask
+            )
             cost = cost + overdue_cost * over / mean_distance(env_params) ** power
         paying = attacker == paying_model if paying_model >= 0 else True
         paid = paid - jnp.where(paying, cost, 0.0)

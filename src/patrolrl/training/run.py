@@ -124,10 +124,11 @@ def init_source(config: TrainConfig) -> Path:
     return source
 
 
-def start_from(learner: Learner, config: TrainConfig) -> Learner:
+def start_from(learner: Learner, config: TrainConfig, source: Path | None = None) -> Learner:
     """``learner`` with the networks (and observation statistics) of ``config.init``'s
-    policy: a run directory or ``pretrained``. The optimizer starts afresh."""
-    source = init_source(config)
+    policy: a run directory or ``pretrained`` (``source``, if :func:`init_source` has
+    checked it already). The optimizer starts afresh."""
+    source = init_source(config) if source is None else source
     tree = load_trained(source).tree
     ts = learner.train_state
     try:
@@ -201,9 +202,9 @@ def train_run(
             f"--out: {run_dir} already holds a run; use --resume {run_dir} or another --out"
         )
     config = config.with_models().validate()
-    starts_from = bool(config.init) and not (resume and files.has_checkpoint())
-    if starts_from:
-        init_source(config)  # a source that cannot start this run fails before compiling
+    source = None  # a source that cannot start this run fails before anything compiles
+    if config.init and not (resume and files.has_checkpoint()):
+        source = init_source(config)
     models = model_names or config.model_names
     dr = dr or DRSetting.from_config(config)
     present = np.asarray(dr.base_weights) > 0
@@ -221,8 +222,8 @@ def train_run(
     )
     init_j = cached_jit(init, "ppo-init-tuned", program_settings(config, env_params, None, True))
     learner = init_j(jax.random.key(config.seed), dr, env_params)
-    if starts_from:
-        learner = start_from(learner, config)
+    if source is not None:
+        learner = start_from(learner, config, source)
     status: dict[str, Any] = {"wall_time": 0.0, "finished": False}
     if resume:  # without a checkpoint yet, the run starts again from its first update
         learner, status = files.resume(learner)
