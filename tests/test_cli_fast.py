@@ -201,3 +201,19 @@ def test_evaluate_auto_batches_until_the_tolerance_the_cap_or_the_time(capsys):
     quick, err = _evaluate(capsys, "--batch", "16", "--tolerance", "0", "--time-budget", "1e-9")
     assert [c["episodes"] for c in quick] == [16, 16]
     assert "stopped at the time budget" in err
+
+
+def test_run_options_name_each_run_once_unless_a_name_may_repeat(tmp_path):
+    from patrolrl.cli.common import parse_runs
+    from patrolrl.errors import PatrolError
+
+    a, b = tmp_path / "a", tmp_path / "b"
+    for run in (a, b):
+        run.mkdir()
+        (run / "config.json").write_text("{}")
+    assert parse_runs([f"x={a}", f"y={b}"]) == {"x": a, "y": b}
+    with pytest.raises(PatrolError, match="'x' is given twice"):
+        parse_runs([f"x={a}", f"x={b}"])  # one name, one row: the second would hide the first
+    assert parse_runs([f"x={a}", f"x={b}"], repeat=True) == {"x": [a, b]}
+    with pytest.raises(PatrolError, match="not a run directory"):
+        parse_runs([f"x={tmp_path / 'nowhere'}"])

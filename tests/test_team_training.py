@@ -93,6 +93,25 @@ def test_train_evaluate_and_replay_a_team(tmp_path, capsys):
     from patrolrl.experiments.stages import policy_digest
 
     assert json.loads(cell.read_text())["policy"] == policy_digest(run)
+    # Runs under one name are one strategy trained at each size: at each N, its run of N.
+    pair = tmp_path / "pair"
+    assert main(["train", "--patrollers", "2", "--out", str(pair), *TINY, str(settings)]) == 0
+    per_size = tmp_path / "per_size"
+    argv = ["reproduce", "teams", "--out", str(per_size), "--instances", "6:0", "--patrollers"]
+    argv += ["1,2,3", "--strategies", "none", "--episodes", "4", "--no-progress"]
+    argv += ["--run", f"each={pair}", "--run", f"each={run}"]
+    assert main(argv) == 0
+    (summary,) = json.loads((per_size / "summary.json").read_text()).values()
+    assert set(summary) == {"each"} and set(summary["each"]) == {"2", "3"}
+    for n, source in ((2, pair), (3, run)):
+        (cell,) = (per_size / "cells").glob(f"*run-each-N{n}-*")
+        assert json.loads(cell.read_text())["policy"] == policy_digest(source)
+    record = json.loads((per_size / "run.json").read_text())
+    assert record["runs"] == {"each": [str(pair), str(run)]}
+    assert record["skipped"] == ["each on delaunay-6-seed0, N = 1"]
+    capsys.readouterr()
+    assert main([*argv, "--run", f"each={tmp_path / 'tuned'}"]) == 2  # two runs of 3
+    assert "were both trained in a team of 3" in capsys.readouterr().err
     out = tmp_path / "team.json"
     argv = ["replay", "--patroller", str(run), "--games", "1", "--horizon", "20", "--out", str(out)]
     assert main(argv) == 0

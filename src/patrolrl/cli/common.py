@@ -371,14 +371,17 @@ def report(table: Path, record: dict[str, Any]) -> None:
     stderr(f"wrote {table.parent} in {record['wall_seconds']:.0f} s")
 
 
-def parse_runs(items: list[str]) -> dict[str, Path]:
-    """``--run NAME=RUN_DIR`` options (repeatable) as ``{name: run directory}``."""
-    runs = {}
+def parse_runs(items: list[str], repeat: bool = False) -> dict[str, Path] | dict[str, list[Path]]:
+    """``--run NAME=RUN_DIR`` options (repeatable) as ``{name: run directory}``; with
+    ``repeat``, a name may come again, as ``{name: [run directories]}``."""
+    runs: dict[str, list[Path]] = {}
     for item in items:
         name, sep, path = item.partition("=")
         if not sep or not name.strip() or not path.strip():
             raise PatrolError(f"--run: expected NAME=RUN_DIR, got {item!r}")
         if not (Path(path) / "config.json").exists():
             raise PatrolError(f"--run: {path} is not a run directory (no config.json)")
-        runs[name.strip()] = Path(path)
-    return runs
+        if name.strip() in runs and not repeat:
+            raise PatrolError(f"--run: {name.strip()!r} is given twice; name each run once")
+        runs.setdefault(name.strip(), []).append(Path(path))
+    return runs if repeat else {name: paths[0] for name, paths in runs.items()}

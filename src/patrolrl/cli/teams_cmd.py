@@ -43,7 +43,8 @@ def teams(
         "--run",
         help="NAME=RUN_DIR: a learned team (or one-patroller run) as one more strategy, played "
         "where it can: a team in teams of 2 or more, an MLP on instances of its size "
-        "(repeatable).",
+        "(repeatable). A NAME given again is one strategy trained at each size: at each N, "
+        "its run trained in a team of N plays (a one-patroller run at N = 1).",
     ),
     episodes: int = typer.Option(500, "--episodes", help="Games per cell."),
     seed: int = SEED_OPTION,
@@ -68,7 +69,7 @@ def teams(
             raise PatrolError(
                 f"--strategies: {name!r} is not a team strategy ({', '.join(TEAM_BASELINES)})"
             )
-    runs = parse_runs(run)
+    runs = parse_runs(run, repeat=True)
     if not names and not runs:
         raise PatrolError("--strategies: give at least one of " + ", ".join(TEAM_BASELINES))
     team_sizes = parse_seeds(sizes, "--patrollers")

@@ -6,11 +6,13 @@ attacker (SPEC section 7's metrics).
 The strategies are the team baselines (:mod:`patrolrl.patrollers.team`): the MI-P team, HCR
 and Cyclic, and any learned team runs given (``runs``, by name), each where it can play: a
 team run in teams of 2 or more (a one-patroller run alone), an MLP on instances of its size,
-a graph network on any. Each (instance, strategy, N) cell is saved as it is played, so an
-interrupted run keeps what it played and a rerun resumes. It writes ``teams.csv`` (one row
-per instance, strategy, N and attacker), ``teams.md`` (per instance, a table of strategies
-by N), ``teams.png`` (per instance: the mean return over the six, and the worst idleness,
-against N, one line per strategy) and ``summary.json``.
+a graph network on any. Several runs under one name are one strategy trained at each size:
+at each ``N`` the one trained in a team of ``N`` plays (a one-patroller run at ``N = 1``).
+Each (instance, strategy, N) cell is saved as it is played, so an interrupted run keeps what
+it played and a rerun resumes. It writes ``teams.csv`` (one row per instance, strategy, N
+and attacker), ``teams.md`` (per instance, a table of strategies by N), ``teams.png`` (per
+instance: the mean return over the six, and the worst idleness, against N, one line per
+strategy) and ``summary.json``.
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ from patrolrl.patrollers import (
     get_patroller,
     size_mismatch,
     team_mismatch,
+    trained_team,
 )
 
 DEFAULT_INSTANCES = "maps,20|50:0"
@@ -91,6 +94,21 @@ def team_cells(
     text = json.dumps({"seed": seed, "policy": digest, "cells": rows}, indent=1)
     atomic_write_text(path, text + "\n")
     return rows
+
+
+def by_team_size(paths: Sequence[Path]) -> dict[int, Path]:
+    """Runs given under one name, by the team size each was trained in (1: alone); two of
+    one size are refused."""
+    sizes: dict[int, Path] = {}
+    for path in paths:
+        n = trained_team(get_patroller(str(path))) or 1
+        if n in sizes:
+            raise PatrolError(
+                f"--run: {sizes[n]} and {path} were both trained in a team of {n}; "
+                "give one run per team size under one name"
+            )
+        sizes[n] = path
+    return sizes
 
 
 def _csv(rows: list[dict[str, Any]]) -> str:
@@ -153,6 +171,16 @@ def _markdown(summary: dict[str, Any], sizes: Sequence[int]) -> str:
     return "\n".join(lines)
 
 
+def _paths(run: str | Path | Sequence[str | Path]) -> list[Path]:
+    """A ``runs`` entry (one run directory, or several) as a list of paths."""
+    return [Path(run)] if isinstance(run, (str, Path)) else [Path(r) for r in run]
+
+
+def _names(run: str | Path | Sequence[str | Path]) -> str | list[str]:
+    paths = _paths(run)
+    return str(paths[0]) if len(paths) == 1 else [str(p) for p in paths]
+
+
 def reproduce_teams(
     out: str | Path,
     instances: str = DEFAULT_INSTANCES,
@@ -162,21 +190,23 @@ def reproduce_teams(
     seed: int = 0,
     show_progress: bool = True,
     command: str | None = None,
-    runs: Mapping[str, Path] | None = None,
+    runs: Mapping[str, str | Path | Sequence[str | Path]] | None = None,
 ) -> dict[str, Any]:
     """Play every (instance, strategy, N) cell, the baselines ``strategies`` and the learned
-    ``runs`` ({name: run directory}); write the tables, the figure and ``run.json``
-    (returned, with the cells a run could not play)."""
+    ``runs`` ({name: run directory, or the runs trained at each size}); write the tables, the
+    figure and ``run.json`` (returned, with the cells a run could not play)."""
     from patrolrl.experiments.plots import plot_teams
 
     out = Path(out)
     stages = Stages(command)
     insts = parse_instance_set(instances)
-    players: dict[str, str | Path] = {DISPLAY_NAMES[s]: s for s in strategies}
+    players: dict[str, str | Path | dict[int, Path]] = {DISPLAY_NAMES[s]: s for s in strategies}
     taken = sorted(set(players) & set(runs or {}))
     if taken:  # one name, one line of the tables
         raise PatrolError(f"--run: {taken[0]!r} is a baseline's name; name the run otherwise")
-    players.update({name: Path(run) for name, run in (runs or {}).items()})
+    for name, run in (runs or {}).items():
+        paths = _paths(run)
+        players[name] = by_team_size(paths) if len(paths) > 1 else paths[0]
     rows: list[dict[str, Any]] = []
     skipped: list[str] = []
     with stages.stage("evaluate"):
@@ -184,9 +214,13 @@ def reproduce_teams(
             for label, player in players.items():
                 key = player if isinstance(player, str) else f"run-{label}"
                 for n in sizes:
+                    at = player.get(n) if isinstance(player, dict) else player
+                    if at is None:  # none of the name's runs was trained at this size
+                        skipped.append(f"{label} on {inst.name}, N = {n}")
+                        continue
                     cell = f"{inst.name}-{key}-N{n}-{episodes}games-seed{seed}.json"
                     got = team_cells(
-                        inst, player, n, episodes, seed, out / "cells" / cell, show_progress, label
+                        inst, at, n, episodes, seed, out / "cells" / cell, show_progress, label
                     )
                     if got is None:
                         skipped.append(f"{label} on {inst.name}, N = {n}")
@@ -212,7 +246,7 @@ def reproduce_teams(
         instances=instances,
         sizes=list(sizes),
         strategies=list(strategies),
-        runs={name: str(run) for name, run in (runs or {}).items()},
+        runs={name: _names(run) for name, run in (runs or {}).items()},
         skipped=skipped,
         episodes=episodes,
         seed=seed,
