@@ -210,6 +210,8 @@ def test_reproduce_teams_writes_its_tables_and_resumes(tmp_path, capsys):
     capsys.readouterr()
     assert main([*argv[:-1], "--strategies", "tsp"]) == 2
     assert "--strategies" in capsys.readouterr().err
+    assert main([*argv, "--train-config", str(tmp_path / "tiny.json")]) == 2
+    assert "--train-config: give --train-steps too" in capsys.readouterr().err
 
 
 def test_each_arrival_reports_its_idleness_integral_and_training_can_pay_for_it():
@@ -359,3 +361,19 @@ def test_a_baseline_on_a_padded_team_plays_as_the_smaller_team(name):
             s4, *_ = jit_transition(s4, a4, d, padded)
             if te or tr:
                 break
+
+
+def test_the_trained_teams_settings_are_the_recommended_ones_for_each_size():
+    from patrolrl.experiments.tables import MODELS
+    from patrolrl.experiments.teams import team_config
+    from patrolrl.training.config import TrainConfig
+
+    alone, team = team_config(1, 4096, 3), team_config(4, 4096, 3)
+    assert (alone.patrollers, alone.attacker, alone.total_steps, alone.seed) == (1, "dr", 4096, 3)
+    assert (team.patrollers, team.attacker) == (4, ",".join(MODELS))
+    # the rest is TrainConfig()'s, the recommended DR patroller, or a settings file's
+    assert (
+        team.replace(patrollers=1, attacker="dr", total_steps=24_000_000, seed=0) == TrainConfig()
+    )
+    wide = team_config(2, 4096, 0, TrainConfig(idleness_limit=950.0))
+    assert wide.idleness_limit == 950.0 and wide.patrollers == 2

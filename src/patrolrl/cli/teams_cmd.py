@@ -46,6 +46,18 @@ def teams(
         "(repeatable). A NAME given again is one strategy trained at each size: at each N, "
         "its run trained in a team of N plays (a one-patroller run at N = 1).",
     ),
+    train_steps: int = typer.Option(
+        None,
+        "--train-steps",
+        help="Also train the strategy 'learned' on every instance and N, this many steps each "
+        "(DR over the six at the recommended settings; N = 1 trains alone), in OUT/runs; a "
+        "rerun keeps finished runs and resumes the others.",
+    ),
+    train_config: Path = typer.Option(
+        None,
+        "--train-config",
+        help="A settings file (as train --config takes it) for the runs of --train-steps.",
+    ),
     episodes: int = typer.Option(500, "--episodes", help="Games per cell."),
     seed: int = SEED_OPTION,
     quick: bool = typer.Option(
@@ -70,13 +82,26 @@ def teams(
                 f"--strategies: {name!r} is not a team strategy ({', '.join(TEAM_BASELINES)})"
             )
     runs = parse_runs(run, repeat=True)
-    if not names and not runs:
-        raise PatrolError("--strategies: give at least one of " + ", ".join(TEAM_BASELINES))
+    if not names and not runs and train_steps is None:
+        raise PatrolError(
+            "--strategies: give at least one of " + ", ".join(TEAM_BASELINES) + ", or --run "
+            "or --train-steps"
+        )
     team_sizes = parse_seeds(sizes, "--patrollers")
     if any(n < 1 for n in team_sizes):
         raise PatrolError(f"--patrollers: team sizes must be >= 1, got {sizes!r}")
     if quick:
         instances, team_sizes, episodes = "grid", [1, 2], 20
+    base = None
+    if train_steps is not None:
+        check_positive(train_steps, "--train-steps")
+        from patrolrl.training.config import TrainConfig
+        from patrolrl.training.config_files import load_config_file
+
+        settings = load_config_file(train_config) if train_config else None
+        base = None if settings is None else TrainConfig.from_dict(settings, "--train-config")
+    elif train_config is not None:
+        raise PatrolError("--train-config: give --train-steps too (it sets the trained runs)")
     from patrolrl.experiments.teams import reproduce_teams
 
     try:
@@ -91,6 +116,8 @@ def teams(
                 show_progress=progress,
                 command=command_line(),
                 runs=runs,
+                train_steps=train_steps,
+                train_config=base,
             )
     except KeyboardInterrupt:
         raise interrupted() from None

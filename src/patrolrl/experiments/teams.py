@@ -29,7 +29,7 @@ import numpy as np
 
 from patrolrl.errors import PatrolError
 from patrolrl.experiments.evaluate import evaluate
-from patrolrl.experiments.stages import Stages, policy_digest
+from patrolrl.experiments.stages import Stages, policy_digest, train_single
 from patrolrl.experiments.tables import MODELS
 from patrolrl.fileio import atomic_write_text
 from patrolrl.game.env import make_params
@@ -45,9 +45,11 @@ from patrolrl.patrollers import (
     team_mismatch,
     trained_team,
 )
+from patrolrl.training.config import TrainConfig
 
 DEFAULT_INSTANCES = "maps,20|50:0"
 DEFAULT_SIZES = (1, 2, 4, 8)
+LEARNED = "learned"  # the strategy ``--train-steps`` trains
 ALONE = "NONE"  # the attacker that never attacks: the idleness metrics alone
 FIELDS = ("mean_return", "stderr", "mean_idleness", "worst_idleness", "mean_length")
 
@@ -94,6 +96,15 @@ def team_cells(
     text = json.dumps({"seed": seed, "policy": digest, "cells": rows}, indent=1)
     atomic_write_text(path, text + "\n")
     return rows
+
+
+def team_config(
+    patrollers: int, steps: int, seed: int, base: TrainConfig | None = None
+) -> TrainConfig:
+    """The settings of the learned team of ``patrollers`` (``base``, by default the
+    recommended ones, with DR over the six; one patroller trains as ``train --attacker dr``)."""
+    config = (base or TrainConfig()).replace(total_steps=steps, seed=seed, patrollers=patrollers)
+    return config.replace(attacker="dr" if patrollers == 1 else ",".join(MODELS), models=())
 
 
 def by_team_size(paths: Sequence[Path]) -> dict[int, Path]:
@@ -191,19 +202,38 @@ def reproduce_teams(
     show_progress: bool = True,
     command: str | None = None,
     runs: Mapping[str, str | Path | Sequence[str | Path]] | None = None,
+    train_steps: int | None = None,
+    train_config: TrainConfig | None = None,
 ) -> dict[str, Any]:
     """Play every (instance, strategy, N) cell, the baselines ``strategies`` and the learned
     ``runs`` ({name: run directory, or the runs trained at each size}); write the tables, the
-    figure and ``run.json`` (returned, with the cells a run could not play)."""
+    figure and ``run.json`` (returned, with the cells a run could not play).
+
+    With ``train_steps``, first train the strategy :data:`LEARNED` on every instance and
+    ``N``, ``train_steps`` steps each (:func:`team_config`), in ``out/runs``: a finished run
+    is kept, an unfinished one resumes."""
     from patrolrl.experiments.plots import plot_teams
 
     out = Path(out)
     stages = Stages(command)
     insts = parse_instance_set(instances)
     players: dict[str, str | Path | dict[int, Path]] = {DISPLAY_NAMES[s]: s for s in strategies}
+    if train_steps is not None:
+        players[LEARNED] = {}  # each instance's own runs (below)
     taken = sorted(set(players) & set(runs or {}))
     if taken:  # one name, one line of the tables
-        raise PatrolError(f"--run: {taken[0]!r} is a baseline's name; name the run otherwise")
+        whose = "the trained team's" if taken[0] == LEARNED else "a baseline's"
+        raise PatrolError(f"--run: {taken[0]!r} is {whose} name; name the run otherwise")
+    trained: dict[str, dict[int, Path]] = {}
+    if train_steps is not None:
+        with stages.stage("train"):
+            for inst in insts:
+                trained[inst.name] = {}
+                for n in sizes:
+                    config = team_config(n, train_steps, seed, train_config)
+                    run_dir = out / "runs" / f"{inst.name}-N{n}"
+                    train_single(config, inst, run_dir, show_progress, command or "")
+                    trained[inst.name][n] = run_dir
     for name, run in (runs or {}).items():
         paths = _paths(run)
         players[name] = by_team_size(paths) if len(paths) > 1 else paths[0]
@@ -212,6 +242,7 @@ def reproduce_teams(
     with stages.stage("evaluate"):
         for inst in insts:
             for label, player in players.items():
+                player = trained[inst.name] if label == LEARNED and trained else player
                 key = player if isinstance(player, str) else f"run-{label}"
                 for n in sizes:
                     at = player.get(n) if isinstance(player, dict) else player
@@ -247,6 +278,7 @@ def reproduce_teams(
         sizes=list(sizes),
         strategies=list(strategies),
         runs={name: _names(run) for name, run in (runs or {}).items()},
+        train_steps=train_steps,
         skipped=skipped,
         episodes=episodes,
         seed=seed,
