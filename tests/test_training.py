@@ -300,6 +300,22 @@ def test_ctrl_c_saves_a_checkpoint_that_resumes(tmp_path):
         None, None, out, resume=True, show_progress=False, stop_after_steps=steps_done + 1
     )
     assert more.env_steps > steps_done and not more.finished
+    # SIGTERM (kill, a job scheduler) stops it the same way, with status 143.
+    resumed = subprocess.Popen(
+        [*cmd[:3], "train", "--resume", str(out), "--no-progress"],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    rows = len((out / "metrics.csv").read_text().splitlines())
+    while time.time() < deadline + 120:
+        if len((out / "metrics.csv").read_text().splitlines()) > rows + 2:
+            break
+        time.sleep(0.5)
+    resumed.send_signal(signal.SIGTERM)
+    _, err = resumed.communicate(timeout=120)
+    assert resumed.returncode == 143, err
+    assert "--resume" in err and "Traceback" not in err
+    assert int(json.loads((out / "status.json").read_text())["env_steps"]) > more.env_steps
 
 
 def test_regret_reference_is_a_tables_specialist_diagonal(tmp_path):

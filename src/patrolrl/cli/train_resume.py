@@ -32,12 +32,28 @@ def resume_run(
 
 
 def interruptible(fn: Any) -> Any:
-    """``fn()``; Ctrl-C (its checkpoint saved) says how to go on and exits 130."""
+    """``fn()``; Ctrl-C (its checkpoint saved) says how to go on and exits 130. SIGTERM (a
+    job scheduler's stop, ``kill``; the one way to stop a run started in the background by a
+    script, which ignores Ctrl-C) does the same and exits 143."""
+    import signal
+    import threading
+
+    got: list[int] = []
+
+    def stop(signum: int, frame: Any) -> None:
+        got.append(signum)
+        raise KeyboardInterrupt
+
+    main_thread = threading.current_thread() is threading.main_thread()
+    before = signal.signal(signal.SIGTERM, stop) if main_thread else None
     try:
         return fn()
     except KeyboardInterrupt:
         stderr("interrupted: checkpoint saved; continue with `patrolrl train --resume RUN_DIR`")
-        raise typer.Exit(130) from None
+        raise typer.Exit(128 + got[0] if got else 130) from None
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGTERM, before)
 
 
 def quiet(progress: bool) -> list[str]:
