@@ -348,3 +348,27 @@ def test_a_run_folder_of_other_settings_is_refused_not_reused(tmp_path):
         check_same_run(run, cfg.replace(seed=1))
     with pytest.raises(PatrolError, match=r"holds a run with teachers=\['PPO-MIA'\], not \[\]"):
         check_same_run(run, cfg.replace(teachers=()))
+
+
+def test_a_model_that_pays_nothing_keeps_its_small_advantages_under_a_floor():
+    from patrolrl.training.curriculum import normalized_advantages
+
+    # Model 0's games pay (advantages of +-1); model 1's pay nothing: the critic's errors.
+    adv = jnp.array([1.0, -1.0, 1.0, -1.0, 0.001, -0.001])
+    attacker = jnp.array([0, 0, 0, 0, 1, 1])
+
+    def normalized(**settings):
+        dr = DRSetting.from_config(TrainConfig(attacker="MIA,AIA", **settings))
+        return np.asarray(normalized_advantages(adv, attacker, 2, dr))
+
+    # Each model over its own steps: model 1's noise is blown up to model 0's scale.
+    np.testing.assert_allclose(normalized(), [1, -1, 1, -1, 1, -1], rtol=1e-4)
+    # With the floor, each model is divided by at least floor x the rollout's std.
+    pooled = float(np.std(np.asarray(adv)))
+    got = normalized(advantage_floor=1.0)
+    np.testing.assert_allclose(got[:4], [1, -1, 1, -1], rtol=1e-6)  # its own std is larger
+    np.testing.assert_allclose(got[4:], [0.001 / pooled, -0.001 / pooled], rtol=1e-4)
+    # The floor only ever raises a divisor: 0 is the plain per-model normalization.
+    assert np.array_equal(normalized(advantage_floor=0.0), normalized())
+    with pytest.raises(PatrolError, match="advantage_floor"):
+        TrainConfig(advantage_floor=-1.0).validate()

@@ -73,6 +73,7 @@ class TrainConfig:
     attacker_weights: tuple[float, ...] | None = None
     dr_mode: DRMode = "adaptive"
     per_model_advantages: bool = True
+    advantage_floor: float = 0.0  # per model: divided by at least this x the rollout's std
     adaptive_temperature: float = 1.0
     adaptive_floor: float = 0.05
     dr_reference: tuple[float, ...] | None = None
@@ -147,8 +148,8 @@ class TrainConfig:
     # its messages over each vertex's edges in this many slots (large maps: K D numbers a step,
     # not K^2); 0: the K x K weights. Not a network setting: a network plays with either
     gnn_degree: int = 0
-    # the graph network normalizes each feature over real vertices (with normalize_obs), and
-    # reads the current vertex's state; runs saved before these settings did neither
+    # the graph network normalizes each feature over real vertices (with normalize_obs) and
+    # reads the current vertex's state (runs saved before these settings did neither)
     graph_norm: bool = True
     gnn_ego: bool = True
     normalize_obs: bool = True
@@ -271,8 +272,8 @@ class TrainConfig:
             )
         if self.reward_signal == "expected" and not self.belief:
             raise PatrolError("config: reward_signal 'expected' needs the belief block (--belief)")
-        if self.particles < 0:
-            raise PatrolError(f"config: particles must be >= 0, got {self.particles}")
+        if self.particles < 0 or self.advantage_floor < 0:
+            raise PatrolError("config: particles and advantage_floor must be >= 0")
         if not (0.0 <= self.belief_switch <= 1.0 and 0.0 <= self.belief_hesitation < 1.0):
             raise PatrolError(
                 "config: belief_switch must be in [0, 1] and belief_hesitation in [0, 1)"
@@ -316,8 +317,7 @@ class TrainConfig:
 
     @property
     def known_models(self) -> list[str]:
-        """The models the belief weighs: the game's, but the family under its prior (whose
-        member no filter knows)."""
+        """The game's models but ``family`` and ``priority`` (drawn members): the belief's."""
         from patrolrl.game.family import FAMILY, PRIORITY
 
         return [n for n in self.model_names if n not in (FAMILY, PRIORITY)]

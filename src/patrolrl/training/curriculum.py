@@ -47,6 +47,7 @@ class DRSetting:
     base_weights: jax.Array  # (A,) the user's weights over models
     mode: jax.Array  # 0 uniform, 1 balanced, 2 adaptive, 3 regret
     per_model_advantages: jax.Array  # bool
+    advantage_floor: jax.Array  # per model: divide by at least this x the pooled std
     temperature: jax.Array
     floor: jax.Array
     reference: jax.Array  # (A,) regret's per-model reference returns; 0: the running best
@@ -69,6 +70,7 @@ class DRSetting:
             base_weights=jnp.asarray(attacker_weights(spec, models), jnp.float32),
             mode=jnp.asarray(DR_MODES[config.dr_mode], jnp.int32),
             per_model_advantages=jnp.asarray(config.per_model_advantages),
+            advantage_floor=jnp.asarray(config.advantage_floor, jnp.float32),
             temperature=jnp.asarray(config.adaptive_temperature, jnp.float32),
             floor=jnp.asarray(config.adaptive_floor, jnp.float32),
             reference=jnp.asarray(config.dr_reference or (0.0,) * len(models), jnp.float32),
@@ -211,15 +213,20 @@ def model_masks(attacker: jax.Array, num_models: int) -> jax.Array:
 
 
 def normalized_advantages(
-    adv: jax.Array, attacker: jax.Array, num_models: int, per_model: jax.Array
+    adv: jax.Array, attacker: jax.Array, num_models: int, dr: DRSetting
 ) -> jax.Array:
-    """Advantages standardized over the rollout, or (``per_model``) over each model's steps."""
+    """Advantages standardized over the rollout, or (``dr.per_model_advantages``) over each
+    model's steps, each model's divided by at least ``dr.advantage_floor`` times the
+    rollout's std: a model whose games pay nothing (an intruder never caught, or none at
+    all) has advantages of the critic's errors alone, which a division by their own small
+    std would blow up to the scale of the others' signal."""
     masks = model_masks(attacker, num_models)
     mean, _ = segment_mean(adv, masks)
     sq, _ = segment_mean(adv**2, masks)
-    std = jnp.sqrt(jnp.maximum(sq - mean**2, 0.0))
+    own = jnp.sqrt(jnp.maximum(sq - mean**2, 0.0))
+    std = jnp.maximum(own, dr.advantage_floor * jnp.std(adv))
     by_model = (adv - mean[attacker]) / (std[attacker] + 1e-8)
-    return jnp.where(per_model, by_model, standardized(adv))
+    return jnp.where(dr.per_model_advantages, by_model, standardized(adv))
 
 
 def model_statistics(

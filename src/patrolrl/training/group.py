@@ -37,6 +37,7 @@ _DATA_FIELDS = {
     "attacker_weights",
     "dr_mode",
     "per_model_advantages",
+    "advantage_floor",
     "seed",
     "adaptive_temperature",
     "adaptive_floor",

@@ -354,7 +354,7 @@ def make_learner(
         else:
             rewards, scaler = traj["reward"], learner.reward_scaler
         adv, targets = rollout_gae(traj, next_values, cfg, rewards)
-        adv = normalized_advantages(adv, traj["attacker"], num_models, dr.per_model_advantages)
+        adv = normalized_advantages(adv, traj["attacker"], num_models, dr)
 
         # ---------------------------------------------------------- update epochs
         obs = normalizer.normalize(obs_stats, traj["obs"])
