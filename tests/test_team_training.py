@@ -93,9 +93,28 @@ def test_train_evaluate_and_replay_a_team(tmp_path, capsys):
     from patrolrl.experiments.stages import policy_digest
 
     assert json.loads(cell.read_text())["policy"] == policy_digest(run)
+    # --train-steps trains the strategy 'learned' at each N (the programs of the runs above).
+    trained = tmp_path / "trained"
+    trains = ["reproduce", "teams", "--out", str(trained), "--instances", "6:0", "--patrollers"]
+    trains += ["2,3", "--strategies", "none", "--episodes", "4", "--no-progress"]
+    trains += ["--train-steps", "2048", "--train-config", str(settings)]
+    assert main(trains) == 0
+    (summary,) = json.loads((trained / "summary.json").read_text()).values()
+    assert set(summary) == {"learned"} and set(summary["learned"]) == {"2", "3"}
+    for n in (2, 3):
+        config = json.loads(
+            (trained / "runs" / f"delaunay-6-seed0-N{n}" / "config.json").read_text()
+        )
+        assert config["config"]["patrollers"] == n and config["config"]["horizon"] == 40
+    stamps = {p: p.stat().st_mtime_ns for p in (trained / "runs").rglob("policy.msgpack")}
+    assert main(trains) == 0  # a rerun keeps the finished runs and their cells
+    assert {p: p.stat().st_mtime_ns for p in (trained / "runs").rglob("policy.msgpack")} == stamps
+    assert "train" in json.loads((trained / "run.json").read_text())["stage_seconds"]
+    capsys.readouterr()
+    assert main([*trains, "--run", f"learned={run}"]) == 2
+    assert "'learned' is the trained team's name" in capsys.readouterr().err
     # Runs under one name are one strategy trained at each size: at each N, its run of N.
-    pair = tmp_path / "pair"
-    assert main(["train", "--patrollers", "2", "--out", str(pair), *TINY, str(settings)]) == 0
+    pair = trained / "runs" / "delaunay-6-seed0-N2"
     per_size = tmp_path / "per_size"
     argv = ["reproduce", "teams", "--out", str(per_size), "--instances", "6:0", "--patrollers"]
     argv += ["1,2,3", "--strategies", "none", "--episodes", "4", "--no-progress"]
@@ -112,26 +131,6 @@ def test_train_evaluate_and_replay_a_team(tmp_path, capsys):
     capsys.readouterr()
     assert main([*argv, "--run", f"each={tmp_path / 'tuned'}"]) == 2  # two runs of 3
     assert "were both trained in a team of 3" in capsys.readouterr().err
-    # --train-steps trains the strategy 'learned' at each N (the programs of the runs above).
-    trains = ["reproduce", "teams", "--out", str(per_size), "--instances", "6:0", "--patrollers"]
-    trains += ["2,3", "--strategies", "none", "--episodes", "4", "--no-progress"]
-    trains += ["--train-steps", "2048", "--train-config", str(settings)]
-    assert main(trains) == 0
-    (summary,) = json.loads((per_size / "summary.json").read_text()).values()
-    assert set(summary) == {"learned"} and set(summary["learned"]) == {"2", "3"}
-    for n in (2, 3):
-        config = json.loads(
-            (per_size / "runs" / f"delaunay-6-seed0-N{n}" / "config.json").read_text()
-        )
-        assert config["config"]["patrollers"] == n and config["config"]["horizon"] == 40
-    stamps = {p: p.stat().st_mtime_ns for p in (per_size / "runs").rglob("policy.msgpack")}
-    assert main(trains) == 0  # a rerun keeps the finished runs and their cells
-    assert {p: p.stat().st_mtime_ns for p in (per_size / "runs").rglob("policy.msgpack")} == stamps
-    training = json.loads((per_size / "run.json").read_text())["stage_seconds"]
-    assert "train" in training
-    capsys.readouterr()
-    assert main([*trains, "--run", f"learned={run}"]) == 2
-    assert "'learned' is the trained team's name" in capsys.readouterr().err
     out = tmp_path / "team.json"
     argv = ["replay", "--patroller", str(run), "--games", "1", "--horizon", "20", "--out", str(out)]
     assert main(argv) == 0
