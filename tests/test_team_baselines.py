@@ -212,6 +212,9 @@ def test_reproduce_teams_writes_its_tables_and_resumes(tmp_path, capsys):
     assert "--strategies" in capsys.readouterr().err
     assert main([*argv, "--train-config", str(tmp_path / "tiny.json")]) == 2
     assert "--train-config: give --train-steps too" in capsys.readouterr().err
+    missing = ["--train-steps", "64", "--train-config", str(tmp_path / "nowhere.json")]
+    assert main([*argv, *missing]) == 2
+    assert "--train-config: " in capsys.readouterr().err
 
 
 def test_each_arrival_reports_its_idleness_integral_and_training_can_pay_for_it():

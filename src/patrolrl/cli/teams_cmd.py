@@ -46,14 +46,14 @@ def teams(
         "(repeatable). A NAME given again is one strategy trained at each size: at each N, "
         "its run trained in a team of N plays (a one-patroller run at N = 1).",
     ),
-    train_steps: int = typer.Option(
+    train_steps: int | None = typer.Option(
         None,
         "--train-steps",
         help="Also train the strategy 'learned' on every instance and N, this many steps each "
         "(DR over the six at the recommended settings; N = 1 trains alone), in OUT/runs; a "
         "rerun keeps finished runs and resumes the others.",
     ),
-    train_config: Path = typer.Option(
+    train_config: Path | None = typer.Option(
         None,
         "--train-config",
         help="A settings file (as train --config takes it) for the runs of --train-steps.",
@@ -98,7 +98,10 @@ def teams(
         from patrolrl.training.config import TrainConfig
         from patrolrl.training.config_files import load_config_file
 
-        settings = load_config_file(train_config) if train_config else None
+        try:
+            settings = load_config_file(train_config) if train_config else None
+        except PatrolError as exc:  # the file's own option, named as this command names it
+            raise PatrolError(str(exc).replace("--config:", "--train-config:", 1)) from None
         base = None if settings is None else TrainConfig.from_dict(settings, "--train-config")
     elif train_config is not None:
         raise PatrolError("--train-config: give --train-steps too (it sets the trained runs)")
