@@ -256,6 +256,14 @@ def test_config_presets_and_validation(tmp_path):
             TrainConfig.from_dict(bad)
 
 
+def _wait_for_rows(metrics, rows: int, deadline: float) -> None:
+    """Until ``metrics`` (a run's metrics.csv) holds more than ``rows`` lines, or the deadline."""
+    while time.time() < deadline:
+        if metrics.exists() and len(metrics.read_text().splitlines()) > rows:
+            return
+        time.sleep(0.5)
+
+
 @pytest.mark.slow
 def test_ctrl_c_saves_a_checkpoint_that_resumes(tmp_path):
     out = tmp_path / "run"
@@ -281,12 +289,7 @@ def test_ctrl_c_saves_a_checkpoint_that_resumes(tmp_path):
     ]
     proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 120
-    while time.time() < deadline:
-        if (out / "metrics.csv").exists() and len(
-            (out / "metrics.csv").read_text().splitlines()
-        ) > 3:
-            break
-        time.sleep(0.5)
+    _wait_for_rows(out / "metrics.csv", 3, deadline)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
@@ -307,10 +310,7 @@ def test_ctrl_c_saves_a_checkpoint_that_resumes(tmp_path):
         text=True,
     )
     rows = len((out / "metrics.csv").read_text().splitlines())
-    while time.time() < deadline + 120:
-        if len((out / "metrics.csv").read_text().splitlines()) > rows + 2:
-            break
-        time.sleep(0.5)
+    _wait_for_rows(out / "metrics.csv", rows + 2, deadline + 120)
     resumed.send_signal(signal.SIGTERM)
     _, err = resumed.communicate(timeout=120)
     assert resumed.returncode == 143, err

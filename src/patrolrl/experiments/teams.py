@@ -43,9 +43,9 @@ from patrolrl.patrollers import (
     get_patroller,
     size_mismatch,
     team_mismatch,
-    trained_team,
 )
 from patrolrl.training.config import TrainConfig
+from patrolrl.training.policy import read_run
 
 DEFAULT_INSTANCES = "maps,20|50:0"
 DEFAULT_SIZES = (1, 2, 4, 8)
@@ -112,7 +112,7 @@ def by_team_size(paths: Sequence[Path]) -> dict[int, Path]:
     one size are refused."""
     sizes: dict[int, Path] = {}
     for path in paths:
-        n = trained_team(get_patroller(str(path))) or 1
+        n = read_run(path)[0].patrollers  # its config alone: team_cells loads the policy
         if n in sizes:
             raise PatrolError(
                 f"--run: {sizes[n]} and {path} were both trained in a team of {n}; "
@@ -242,7 +242,8 @@ def reproduce_teams(
     with stages.stage("evaluate"):
         for inst in insts:
             for label, player in players.items():
-                player = trained[inst.name] if label == LEARNED and trained else player
+                if label == LEARNED and train_steps is not None:  # (else a --run's name)
+                    player = trained[inst.name]
                 key = player if isinstance(player, str) else f"run-{label}"
                 for n in sizes:
                     at = player.get(n) if isinstance(player, dict) else player
