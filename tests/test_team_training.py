@@ -71,12 +71,13 @@ def test_train_evaluate_and_replay_a_team(tmp_path, capsys):
     # Not alone: its observation is the team's.
     assert main(["evaluate", "--patroller", str(run), "--patrollers", "1"]) == 2
     assert "trained in a team of 3" in capsys.readouterr().err
-    # --init: a team run starts from another team run of its size (its program, the first's).
+    # --init: a team run starts from another team run of any size (the team observation does
+    # not depend on N), never from a lone one nor a lone one from a team's.
     tuned = ["train", "--init", str(run), *TINY, str(settings)]
-    assert main([*tuned, "--patrollers", "3", "--out", str(tmp_path / "tuned")]) == 0
+    assert main([*tuned, "--patrollers", "2", "--out", str(tmp_path / "tuned")]) == 0
     assert json.loads((tmp_path / "tuned" / "config.json").read_text())["config"]["init"]
-    assert main([*tuned, "--patrollers", "2", "--out", str(tmp_path / "bad")]) == 2
-    assert "plays a team of 3, not 2" in capsys.readouterr().err
+    assert main([*tuned, "--patrollers", "1", "--out", str(tmp_path / "bad")]) == 2
+    assert "plays a team, not in a team of 1" in capsys.readouterr().err
     # In `reproduce teams` beside a baseline, as a team (not alone); its cells are its policy's.
     table = tmp_path / "table"
     argv = ["reproduce", "teams", "--out", str(table), "--instances", "6:0", "--patrollers"]
@@ -129,8 +130,8 @@ def test_train_evaluate_and_replay_a_team(tmp_path, capsys):
     assert record["runs"] == {"each": [str(pair), str(run)]}
     assert record["skipped"] == ["each on delaunay-6-seed0, N = 1"]
     capsys.readouterr()
-    assert main([*argv, "--run", f"each={tmp_path / 'tuned'}"]) == 2  # two runs of 3
-    assert "were both trained in a team of 3" in capsys.readouterr().err
+    assert main([*argv, "--run", f"each={tmp_path / 'tuned'}"]) == 2  # two runs of 2
+    assert "were both trained in a team of 2" in capsys.readouterr().err
     out = tmp_path / "team.json"
     argv = ["replay", "--patroller", str(run), "--games", "1", "--horizon", "20", "--out", str(out)]
     assert main(argv) == 0

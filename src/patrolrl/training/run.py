@@ -117,10 +117,9 @@ def init_source(config: TrainConfig) -> Path:
     if differs:
         theirs = ", ".join(f"{k}={getattr(other, k)!r}" for k in differs)
         raise PatrolError(f"--init: {source} was trained with other settings: {theirs}")
-    if config.policy != "gnn" and other.patrollers != config.patrollers:  # the team layout
-        raise PatrolError(
-            f"--init: {source} plays a team of {other.patrollers}, not {config.patrollers}"
-        )
+    if config.policy != "gnn" and (other.patrollers > 1) != (config.patrollers > 1):
+        theirs = "a team" if other.patrollers > 1 else "alone"  # the team layout is not N's
+        raise PatrolError(f"--init: {source} plays {theirs}, not in a team of {config.patrollers}")
     return source
 
 
