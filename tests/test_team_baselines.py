@@ -3,6 +3,8 @@ one the same as MI-P, and the assignment against scipy's."""
 
 from __future__ import annotations
 
+import csv
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -215,6 +217,17 @@ def test_reproduce_teams_writes_its_tables_and_resumes(tmp_path, capsys):
     missing = ["--train-steps", "64", "--train-config", str(tmp_path / "nowhere.json")]
     assert main([*argv, *missing]) == 2
     assert "--train-config: " in capsys.readouterr().err
+    # A horizon per patroller: a team of N plays 30 N arrivals (the games with no attacker
+    # run to it), in cells of their own beside the default horizon's.
+    assert main([*argv, "--horizon", "30", "--per-patroller"]) == 0
+    with (out / "teams.csv").open() as fh:
+        alone = [r for r in csv.DictReader(fh) if r["attacker"] == "NONE"]
+    assert {(r["patrollers"], float(r["mean_length"])) for r in alone} == {("1", 30), ("3", 90)}
+    assert {p.name for p in (out / "cells").iterdir()} >= set(saved)
+    assert len(list((out / "cells").glob("*-N3-H90-*"))) == 2
+    assert "30 arrivals of each patroller" in (out / "teams.md").read_text()
+    assert main([*argv, "--horizon", "0"]) == 2
+    assert "--horizon" in capsys.readouterr().err
 
 
 def test_each_arrival_reports_its_idleness_integral_and_training_can_pay_for_it():
@@ -380,3 +393,4 @@ def test_the_trained_teams_settings_are_the_recommended_ones_for_each_size():
     )
     wide = team_config(2, 4096, 0, TrainConfig(idleness_limit=950.0))
     assert wide.idleness_limit == 950.0 and wide.patrollers == 2
+    assert wide.horizon == 1000 and team_config(2, 4096, 0, wide, horizon=2000).horizon == 2000

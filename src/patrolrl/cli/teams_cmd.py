@@ -59,6 +59,15 @@ def teams(
         help="A settings file (as train --config takes it) for the runs of --train-steps.",
     ),
     episodes: int = typer.Option(500, "--episodes", help="Games per cell."),
+    horizon: int = typer.Option(
+        1000, "--horizon", help="H: a game ends after H arrivals of the whole team."
+    ),
+    per_patroller: bool = typer.Option(
+        False,
+        "--per-patroller",
+        help="H counts each patroller's arrivals: a team of N plays H x N, so every size plays "
+        "about as long (also for --train-steps' runs).",
+    ),
     seed: int = SEED_OPTION,
     quick: bool = typer.Option(
         False, "--quick", help="A smoke test: one map, N = 1 and 2, 20 games per cell."
@@ -73,6 +82,7 @@ def teams(
     from patrolrl.patrollers import TEAM_BASELINES
 
     check_positive(episodes, "--episodes")
+    check_positive(horizon, "--horizon")
     names = [
         s.strip().lower() for s in strategies.split(",") if s.strip().lower() not in ("", "none")
     ]
@@ -121,6 +131,8 @@ def teams(
                 runs=runs,
                 train_steps=train_steps,
                 train_config=base,
+                horizon=horizon,
+                per_patroller=per_patroller,
             )
     except KeyboardInterrupt:
         raise interrupted() from None

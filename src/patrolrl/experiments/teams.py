@@ -52,6 +52,7 @@ DEFAULT_SIZES = (1, 2, 4, 8)
 LEARNED = "learned"  # the strategy ``--train-steps`` trains
 ALONE = "NONE"  # the attacker that never attacks: the idleness metrics alone
 FIELDS = ("mean_return", "stderr", "mean_idleness", "worst_idleness", "mean_length")
+HORIZON = 1000  # the game's H (SPEC section 2): arrivals of the whole team
 
 
 def team_cells(
@@ -63,11 +64,13 @@ def team_cells(
     path: Path,
     show_progress: bool = False,
     name: str | None = None,
+    horizon: int = HORIZON,
 ) -> list[dict[str, Any]] | None:
     """The cells of ``strategy`` (a team baseline, or a learned run's directory) in a team
-    of ``patrollers`` on ``inst``, against the six models and no attacker: read from ``path``
-    where an earlier run left them (of the same policy), else played and written there. None
-    where a learned run cannot play that team or instance."""
+    of ``patrollers`` on ``inst``, against the six models and no attacker, in games of
+    ``horizon`` arrivals: read from ``path`` where an earlier run left them (of the same
+    policy), else played and written there. None where a learned run cannot play that team
+    or instance."""
     attackers = [*MODELS, ALONE]
     learned = isinstance(strategy, Path)
     digest = policy_digest(strategy) if learned else str(strategy)
@@ -75,6 +78,7 @@ def team_cells(
         saved = json.loads(path.read_text())
         rows = saved.get("cells", [])
         same = saved.get("seed") == seed and saved.get("policy", digest) == digest
+        same = same and saved.get("horizon", HORIZON) == horizon
         if same and [r["attacker"] for r in rows] == attackers:
             if all(r["episodes"] == episodes for r in rows):
                 return rows
@@ -82,7 +86,12 @@ def team_cells(
     if team_mismatch(spec, patrollers) is not None:
         return None  # a team plays in teams, a one-patroller run alone
     params = make_params(
-        inst, "MIA", models=attackers, patrollers=patrollers, obs=spec.obs or ObsConfig()
+        inst,
+        "MIA",
+        models=attackers,
+        patrollers=patrollers,
+        obs=spec.obs or ObsConfig(),
+        horizon=horizon,
     )
     spec = bind(spec, params)
     if size_mismatch(spec, params) is not None:
@@ -93,17 +102,19 @@ def team_cells(
     )
     rows = [dataclasses.asdict(c) for c in cells]
     path.parent.mkdir(parents=True, exist_ok=True)
-    text = json.dumps({"seed": seed, "policy": digest, "cells": rows}, indent=1)
+    text = json.dumps({"seed": seed, "policy": digest, "horizon": horizon, "cells": rows}, indent=1)
     atomic_write_text(path, text + "\n")
     return rows
 
 
 def team_config(
-    patrollers: int, steps: int, seed: int, base: TrainConfig | None = None
+    patrollers: int, steps: int, seed: int, base: TrainConfig | None = None, horizon: int = 0
 ) -> TrainConfig:
     """The settings of the learned team of ``patrollers`` (``base``, by default the
-    recommended ones, with DR over the six; one patroller trains as ``train --attacker dr``)."""
+    recommended ones, with DR over the six; one patroller trains as ``train --attacker dr``),
+    in games of ``horizon`` arrivals (0: ``base``'s)."""
     config = (base or TrainConfig()).replace(total_steps=steps, seed=seed, patrollers=patrollers)
+    config = config.replace(horizon=horizon) if horizon else config
     return config.replace(attacker="dr" if patrollers == 1 else ",".join(MODELS), models=())
 
 
@@ -158,10 +169,10 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, dict[str, dict[str, dict[
     return out
 
 
-def _markdown(summary: dict[str, Any], sizes: Sequence[int]) -> str:
+def _markdown(summary: dict[str, Any], sizes: Sequence[int], horizon: str) -> str:
     lines = [
         "Each cell: mean return over the six models / worst of the six / worst idleness with "
-        "no attacker (time units).",
+        f"no attacker (time units), in games of {horizon}.",
         "",
     ]
     for inst, per_strategy in summary.items():
@@ -180,6 +191,11 @@ def _markdown(summary: dict[str, Any], sizes: Sequence[int]) -> str:
             lines.append(f"| {strategy} | " + " | ".join(cells) + " |")
         lines.append("")
     return "\n".join(lines)
+
+
+def _h(horizon: int) -> str:
+    """A cell's or run's name tag for a horizon other than the game's default."""
+    return "" if horizon == HORIZON else f"-H{horizon}"
 
 
 def _paths(run: str | Path | Sequence[str | Path]) -> list[Path]:
@@ -204,10 +220,14 @@ def reproduce_teams(
     runs: Mapping[str, str | Path | Sequence[str | Path]] | None = None,
     train_steps: int | None = None,
     train_config: TrainConfig | None = None,
+    horizon: int = HORIZON,
+    per_patroller: bool = False,
 ) -> dict[str, Any]:
     """Play every (instance, strategy, N) cell, the baselines ``strategies`` and the learned
     ``runs`` ({name: run directory, or the runs trained at each size}); write the tables, the
-    figure and ``run.json`` (returned, with the cells a run could not play).
+    figure and ``run.json`` (returned, with the cells a run could not play). A game is
+    ``horizon`` arrivals of the whole team, or with ``per_patroller`` ``horizon`` of each
+    patroller's (``horizon * N``: every team size plays about as long).
 
     With ``train_steps``, first train the strategy :data:`LEARNED` on every instance and
     ``N``, ``train_steps`` steps each (:func:`team_config`), in ``out/runs``: a finished run
@@ -217,6 +237,10 @@ def reproduce_teams(
     out = Path(out)
     stages = Stages(command)
     insts = parse_instance_set(instances)
+
+    def horizon_at(n: int) -> int:
+        return horizon * n if per_patroller else horizon
+
     players: dict[str, str | Path | dict[int, Path]] = {DISPLAY_NAMES[s]: s for s in strategies}
     if train_steps is not None:
         players[LEARNED] = {}  # each instance's own runs (below)
@@ -230,8 +254,9 @@ def reproduce_teams(
             for inst in insts:
                 trained[inst.name] = {}
                 for n in sizes:
-                    config = team_config(n, train_steps, seed, train_config)
-                    run_dir = out / "runs" / f"{inst.name}-N{n}"
+                    h = horizon_at(n)
+                    config = team_config(n, train_steps, seed, train_config, h)
+                    run_dir = out / "runs" / f"{inst.name}-N{n}{_h(h)}"
                     train_single(config, inst, run_dir, show_progress, command or "")
                     trained[inst.name][n] = run_dir
     for name, run in (runs or {}).items():
@@ -250,10 +275,10 @@ def reproduce_teams(
                     if at is None:  # none of the name's runs was trained at this size
                         skipped.append(f"{label} on {inst.name}, N = {n}")
                         continue
-                    cell = f"{inst.name}-{key}-N{n}-{episodes}games-seed{seed}.json"
-                    got = team_cells(
-                        inst, at, n, episodes, seed, out / "cells" / cell, show_progress, label
-                    )
+                    h = horizon_at(n)
+                    cell = f"{inst.name}-{key}-N{n}{_h(h)}-{episodes}games-seed{seed}.json"
+                    path = out / "cells" / cell
+                    got = team_cells(inst, at, n, episodes, seed, path, show_progress, label, h)
                     if got is None:
                         skipped.append(f"{label} on {inst.name}, N = {n}")
                         continue
@@ -270,7 +295,8 @@ def reproduce_teams(
     summary = summarize(rows)
     with stages.stage("write"):
         atomic_write_text(out / "teams.csv", _csv(rows))
-        atomic_write_text(out / "teams.md", _markdown(summary, sizes) + "\n")
+        games = f"{horizon} arrivals of each patroller" if per_patroller else f"{horizon} arrivals"
+        atomic_write_text(out / "teams.md", _markdown(summary, sizes, games) + "\n")
         atomic_write_text(out / "summary.json", json.dumps(summary, indent=1) + "\n")
         plot_teams(summary, sizes, out / "teams.png")
     return stages.record(
@@ -280,6 +306,8 @@ def reproduce_teams(
         strategies=list(strategies),
         runs={name: _names(run) for name, run in (runs or {}).items()},
         train_steps=train_steps,
+        horizon=horizon,
+        per_patroller=per_patroller,
         skipped=skipped,
         episodes=episodes,
         seed=seed,
