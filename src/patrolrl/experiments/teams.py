@@ -254,9 +254,9 @@ def reproduce_teams(
             for inst in insts:
                 trained[inst.name] = {}
                 for n in sizes:
-                    h = horizon_at(n)
-                    config = team_config(n, train_steps, seed, train_config, h)
-                    run_dir = out / "runs" / f"{inst.name}-N{n}{_h(h)}"
+                    h = horizon_at(n) if per_patroller or horizon != HORIZON else 0
+                    config = team_config(n, train_steps, seed, train_config, h)  # 0: its own
+                    run_dir = out / "runs" / f"{inst.name}-N{n}{_h(h or HORIZON)}"
                     train_single(config, inst, run_dir, show_progress, command or "")
                     trained[inst.name][n] = run_dir
     for name, run in (runs or {}).items():
