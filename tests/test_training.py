@@ -372,3 +372,25 @@ def test_a_model_that_pays_nothing_keeps_its_small_advantages_under_a_floor():
     assert np.array_equal(normalized(advantage_floor=0.0), normalized())
     with pytest.raises(PatrolError, match="advantage_floor"):
         TrainConfig(advantage_floor=-1.0).validate()
+
+
+def test_a_signal_in_the_loop_is_noted_and_raised_again_after_it():
+    """Ctrl-C or SIGTERM inside the training loop raises nothing there (an exception at an
+    arbitrary point could leave the checkpoint's save waiting on a lock): it is noted, and
+    raised again for the handler before once the loop is left; an ignored one stays ignored."""
+    from patrolrl.training.loop import deferred_stop
+
+    seen = []
+    before = signal.signal(signal.SIGTERM, lambda signum, frame: seen.append(signum))
+    ignored = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        with deferred_stop() as got:
+            os.kill(os.getpid(), signal.SIGTERM)
+            os.kill(os.getpid(), signal.SIGINT)  # ignored before: ignored in it too
+            time.sleep(0.05)
+            assert got == [signal.SIGTERM] and seen == []
+        assert seen == [signal.SIGTERM]  # raised again, for the handler before
+        assert signal.getsignal(signal.SIGINT) == signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGTERM, before)
+        signal.signal(signal.SIGINT, ignored)

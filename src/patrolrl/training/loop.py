@@ -11,9 +11,12 @@ steps, and on Ctrl-C saves a checkpoint before it stops.
 
 from __future__ import annotations
 
+import contextlib
 import json
+import signal
+import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
@@ -31,6 +34,27 @@ from patrolrl.watchdog import heartbeat, injected_stall
 STATUS = "status.json"
 
 L = TypeVar("L")  # a learner: a pytree with an ``updates`` count (one per run of a group)
+
+
+@contextlib.contextmanager
+def deferred_stop() -> Iterator[list[int]]:
+    """Within it, Ctrl-C and SIGTERM only note their signal (in the list it yields) for the
+    loop to stop between two updates: an exception raised at an arbitrary point (inside a
+    logger's or the progress bar's lock) could leave the checkpoint's save waiting forever.
+    On leaving, the handlers are restored and a noted signal is raised again, for them."""
+    if threading.current_thread() is not threading.main_thread():
+        yield []
+        return
+    got: list[int] = []
+    kinds = [k for k in (signal.SIGINT, signal.SIGTERM) if signal.getsignal(k) != signal.SIG_IGN]
+    before = {k: signal.signal(k, lambda signum, frame: got.append(signum)) for k in kinds}
+    try:
+        yield got
+    finally:
+        for kind, handler in before.items():
+            signal.signal(kind, signal.SIG_DFL if handler is None else handler)
+    if got:
+        signal.raise_signal(got[0])
 
 
 def write_json(path: Path, data: Any) -> None:
@@ -121,47 +145,49 @@ def train_loop(
             logger.flush()
 
     interrupted = False
-    try:
-        with progress_bar(show_progress, TextColumn("{task.fields[info]}")) as bar:
-            total = num_updates * steps_per_update
-            task = bar.add_task(label, total=total, completed=start_steps, info="compiling")
-            window: list[tuple[float, int]] = []
-            while updates_done(learner) < num_updates:
-                t0 = time.perf_counter()
-                new, metrics = update(learner)
-                metrics = jax.device_get(metrics)
-                learner = new
-                done = updates_done(learner)
-                steps = done * steps_per_update
-                heartbeat()
-                injected_stall(done, files.folder)
-                now = time.perf_counter()
-                if compile_time is None:
-                    compile_time = now - t0
-                window = (window + [(now, steps)])[-20:]
-                if len(window) > 1:
-                    sps = (window[-1][1] - window[0][1]) / max(window[-1][0] - window[0][0], 1e-9)
-                else:
-                    sps = steps_per_update / max(now - t0, 1e-9)
-                metrics["sps"] = sps
-                metrics["wall_time"] = wall_before + now - t_start
-                bar.update(task, completed=steps, info=report(done, metrics))
-                if steps >= next_ckpt:
-                    save(finished=False)
-                    if keep_checkpoints:
-                        copy = files.folder / "checkpoints" / f"step_{steps:010d}.msgpack"
-                        save_tree(copy, learner)
-                    next_ckpt += checkpoint_every_steps
-                if stop_after_steps is not None and steps >= stop_after_steps:
-                    break
-    except KeyboardInterrupt:
-        interrupted = True
-    finished = updates_done(learner) >= num_updates
-    if finished:
-        finish(learner)
-    save(finished)
-    for logger in loggers:
-        logger.close()
+    with deferred_stop() as stop:  # a Ctrl-C or SIGTERM noted in it is raised again at its end
+        try:
+            with progress_bar(show_progress, TextColumn("{task.fields[info]}")) as bar:
+                total = num_updates * steps_per_update
+                task = bar.add_task(label, total=total, completed=start_steps, info="compiling")
+                window: list[tuple[float, int]] = []
+                while updates_done(learner) < num_updates:
+                    t0 = time.perf_counter()
+                    new, metrics = update(learner)
+                    metrics = jax.device_get(metrics)
+                    learner = new
+                    done = updates_done(learner)
+                    steps = done * steps_per_update
+                    heartbeat()
+                    injected_stall(done, files.folder)
+                    now = time.perf_counter()
+                    if compile_time is None:
+                        compile_time = now - t0
+                    window = (window + [(now, steps)])[-20:]
+                    if len(window) > 1:
+                        span = max(window[-1][0] - window[0][0], 1e-9)
+                        sps = (window[-1][1] - window[0][1]) / span
+                    else:
+                        sps = steps_per_update / max(now - t0, 1e-9)
+                    metrics["sps"] = sps
+                    metrics["wall_time"] = wall_before + now - t_start
+                    bar.update(task, completed=steps, info=report(done, metrics))
+                    if steps >= next_ckpt:
+                        save(finished=False)
+                        if keep_checkpoints:
+                            copy = files.folder / "checkpoints" / f"step_{steps:010d}.msgpack"
+                            save_tree(copy, learner)
+                        next_ckpt += checkpoint_every_steps
+                    if stop or (stop_after_steps is not None and steps >= stop_after_steps):
+                        break
+        except KeyboardInterrupt:  # raised by a handler outside the loop's (a caller's own)
+            interrupted = True
+        finished = updates_done(learner) >= num_updates
+        if finished:
+            finish(learner)
+        save(finished)
+        for logger in loggers:
+            logger.close()
     if interrupted:
         raise KeyboardInterrupt
     return learner, finished
