@@ -254,9 +254,10 @@ def reproduce_teams(
             for inst in insts:
                 trained[inst.name] = {}
                 for n in sizes:
-                    h = horizon_at(n) if per_patroller or horizon != HORIZON else 0
-                    config = team_config(n, train_steps, seed, train_config, h)  # 0: its own
-                    run_dir = out / "runs" / f"{inst.name}-N{n}{_h(h or HORIZON)}"
+                    h = horizon_at(n)  # the settings file's own unless a horizon was asked
+                    asked = per_patroller or horizon != HORIZON
+                    config = team_config(n, train_steps, seed, train_config, h if asked else 0)
+                    run_dir = out / "runs" / f"{inst.name}-N{n}{_h(h)}"
                     train_single(config, inst, run_dir, show_progress, command or "")
                     trained[inst.name][n] = run_dir
     for name, run in (runs or {}).items():
