@@ -175,6 +175,7 @@ def pytest_collection_modifyitems(config, items):
 
 
 _TESTS: dict[str, Counter] = {}  # the controller's seconds per test (and JAX's part)
+_TEST_COMPILED: dict[str, dict[str, list]] = {}  # each test's compiles: {function: [s, n]}
 _COMPILED: dict[str, list[float]] = {}  # each function's compiles: [seconds, programs, tests]
 
 
@@ -187,6 +188,7 @@ def pytest_runtest_logreport(report):
         if name == "jax":
             test.update(sums)
         elif name == "compiled":
+            _TEST_COMPILED[report.nodeid] = sums
             for fun, (seconds, programs) in sums.items():
                 entry = _COMPILED.setdefault(fun, [0.0, 0, 0])
                 entry[0] += seconds
@@ -210,15 +212,19 @@ def pytest_sessionfinish(session):
 
 
 def _write_jax_report(path: Path) -> None:
-    """Totals, then each test (the most compiling first), in seconds, then each compiled
-    function's name with its compiles' seconds, programs and tests (the most compiling first):
-    a function compiled in many tests is a program the tests could share."""
+    """Totals, then each test (the most compiling first), in seconds, with the functions it
+    compiled (``functions``: [seconds, programs], the most compiling first), then each
+    compiled function's name with its compiles' seconds, programs and tests (the most
+    compiling first): a function compiled in many tests is a program the tests could share."""
     keys = ["seconds", "cpu", *JAX_EVENTS.values(), "programs"]
     tests = {
         name: {k: round(sums[k], 3) for k in keys}
         for name, sums in sorted(_TESTS.items(), key=lambda kv: -kv[1]["compile"])
     }
     total = {k: round(sum(t[k] for t in tests.values()), 3) for k in keys}
+    for name, test in tests.items():
+        compiled = sorted(_TEST_COMPILED.get(name, {}).items(), key=lambda kv: -kv[1][0])
+        test["functions"] = {fun: [round(s, 3), n] for fun, (s, n) in compiled}
     functions = {
         name: {"compile": round(seconds, 3), "programs": programs, "tests": count}
         for name, (seconds, programs, count) in sorted(_COMPILED.items(), key=lambda kv: -kv[1][0])
