@@ -117,6 +117,38 @@ def test_sampling_weights_balance_steps():
     assert wa[0] / wa[4] > 100.0  # tilted further towards the weak model
 
 
+def test_catch_weights_follow_the_first_catch_share():
+    # Equal game lengths; MIA's first attack is caught in 90% of its games, MVA's in 20%:
+    # MVA is drawn exp(3 * 0.7) times as often, whatever the returns say.
+    stats = ModelStats.create(6).replace(
+        returns=jnp.array([50.0, 0, 0, 0, 400.0, 0]),
+        lengths=jnp.array([10.0, 0, 0, 0, 10.0, 0]),
+        seen=jnp.array([True, False, False, False, True, False]),
+        first_catch=jnp.array([0.9, 0, 0, 0, 0.2, 0]),
+    )
+    cfg = TrainConfig(
+        attacker="MIA,MVA", dr_mode="catch", adaptive_temperature=3.0, adaptive_floor=0.0
+    )
+    w = np.asarray(sampling_weights(DRSetting.from_config(cfg), stats))
+    assert w[4] / w[0] == pytest.approx(np.exp(3 * 0.7), rel=1e-5)
+    assert w.sum() == pytest.approx(1.0) and np.all(w[[1, 2, 3, 5]] == 0)
+    # The share is a moving average of the finished games' (a capture in the game or not).
+    from patrolrl.training.curriculum import EMA, model_statistics
+
+    traj = {
+        "attacker": jnp.array([[0, 4, 4]]),
+        "done": jnp.array([[True, True, True]]),
+        "ep_return": jnp.array([[5.0, 0.0, 5.0]]),
+        "ep_length": jnp.array([[3, 3, 3]]),
+        "ep_captures": jnp.array([[1, 0, 2]]),
+    }
+    new, _ = model_statistics(stats, traj, 6)
+    expect = [(1 - EMA) * 0.9 + EMA * 1.0, (1 - EMA) * 0.2 + EMA * 0.5]
+    np.testing.assert_allclose(np.asarray(new.first_catch)[[0, 4]], expect, rtol=1e-6)
+    fresh, _ = model_statistics(ModelStats.create(6), traj, 6)  # the first value as it is
+    np.testing.assert_allclose(np.asarray(fresh.first_catch)[[0, 4]], [1.0, 0.5])
+
+
 def test_regret_weights_follow_the_normalized_return():
     # Equal game lengths; MIA returns 50 of a reference 250 (0.2), MVA 400 of 500 (0.8).
     stats = ModelStats(

@@ -10,7 +10,7 @@ LAYOUTS = ("flat", "graph")
 BELIEF_MODES = ("models", "particles")
 
 # The trainer (patrolrl.training.config.TrainConfig)
-DR_MODES = ("uniform", "balanced", "adaptive", "regret")
+DR_MODES = ("uniform", "balanced", "adaptive", "regret", "catch")
 SCHEDULES = ("linear", "exponential", "constant")
 POLICIES = ("mlp", "gru", "gnn")
 DISTILL_WHEN = ("after-first-capture", "belief", "always")

@@ -68,8 +68,9 @@ def train(
         None,
         "--dr-mode",
         help="uniform (per game, the paper's), balanced (equal steps per model), "
-        "adaptive (balanced, tilted towards the model of lowest return: the default) or "
-        "regret (towards the lowest return / reference).",
+        "adaptive (balanced, tilted towards the model of lowest return: the default), "
+        "regret (towards the lowest return / reference) or catch (towards the model whose "
+        "first attack is caught least often).",
     ),
     dr_reference: Path | None = typer.Option(
         None,
@@ -78,7 +79,9 @@ def train(
         "(default: the best return seen against each model).",
     ),
     dr_temperature: float | None = typer.Option(
-        None, "--dr-temperature", help="adaptive/regret: how hard the weights tilt (default 1)."
+        None,
+        "--dr-temperature",
+        help="adaptive/regret/catch: how hard the weights tilt (default 1).",
     ),
     dr_floor: float | None = typer.Option(
         None,

@@ -47,14 +47,21 @@ def save_tree(path: str | os.PathLike[str], tree: Any) -> None:
     atomic_write_bytes(Path(path), data)
 
 
+# Statistics the learner has kept since a later release than some checkpoints: a checkpoint
+# without them resumes with them as a fresh run's (training.curriculum.ModelStats).
+FRESH_FIELDS = ("first_catch",)
+
+
 def _unset_fields(state: Any, expected: Any) -> Any:
     """``state`` with the fields that ``expected`` holds as None and ``state`` lacks: fields
     added to the learner since the file was written, unused by the run (a checkpoint of an
-    earlier release resumes)."""
+    earlier release resumes); and with those of :data:`FRESH_FIELDS` it lacks as a fresh
+    run's (``expected``'s)."""
     if not isinstance(state, dict) or not isinstance(expected, dict):
         return state
     out = {k: _unset_fields(v, expected.get(k)) for k, v in state.items()}
     out.update({k: None for k, v in expected.items() if v is None and k not in state})
+    out.update({k: expected[k] for k in FRESH_FIELDS if k in expected and k not in state})
     return out
 
 

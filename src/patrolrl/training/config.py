@@ -25,7 +25,7 @@ from patrolrl.choices import (
 )
 from patrolrl.errors import PatrolError
 
-DRMode = Literal["uniform", "balanced", "adaptive", "regret"]
+DRMode = Literal["uniform", "balanced", "adaptive", "regret", "catch"]
 Schedule = Literal["linear", "exponential", "constant"]
 
 # The settings that are lists in config.json (tuples in TrainConfig).
@@ -50,7 +50,8 @@ class TrainConfig:
     - ``adaptive``: balanced, then tilted towards the models with the lowest returns;
     - ``regret``: balanced, then tilted towards the lowest *normalized* return, return ÷ a
       per-model reference: ``dr_reference`` (six numbers, e.g. the specialists' returns of
-      a ``table1.csv``) or, without it, the best return seen against that model so far.
+      a ``table1.csv``) or, without it, the best return seen against that model so far;
+    - ``catch``: balanced, then tilted towards the model whose first attack is caught least.
       ``adaptive_temperature`` and ``adaptive_floor`` set the tilt and the floor.
 
     ``per_model_advantages`` normalizes advantages within each model's samples. Observation:

@@ -9,7 +9,9 @@ the length:
 - ``balanced``: equal shares of steps per model (weights divided by the mean game length);
 - ``adaptive``: balanced, then tilted towards the models with the lowest returns;
 - ``regret``: balanced, then tilted towards the model with the lowest normalized return,
-  return / a per-model reference (:func:`regret_tilt`).
+  return / a per-model reference (:func:`regret_tilt`);
+- ``catch``: balanced, then tilted towards the model whose first attack is caught least often
+  (the moving average of the share of its finished games with a capture).
 
 A ``floor`` keeps a share of the user's weights in every mode but ``uniform``. The trainer
 sees each game's model (the policy never does): it also normalizes advantages per model where
@@ -45,7 +47,7 @@ class DRSetting:
     """How games draw their attacker model; data, so settings vmap."""
 
     base_weights: jax.Array  # (A,) the user's weights over models
-    mode: jax.Array  # 0 uniform, 1 balanced, 2 adaptive, 3 regret
+    mode: jax.Array  # 0 uniform, 1 balanced, 2 adaptive, 3 regret, 4 catch
     per_model_advantages: jax.Array  # bool
     advantage_floor: jax.Array  # per model: divide by at least this x the pooled std
     temperature: jax.Array
@@ -102,23 +104,24 @@ class FavouriteStats:
 
 @struct.dataclass
 class ModelStats:
-    """Moving averages, per attacker model, of finished games' returns and lengths, and the
-    best moving average of the return so far; with the worst-case curriculum over the
-    favourites of ``priority`` (``TrainConfig.priority_temperature``), its
-    :class:`FavouriteStats`."""
+    """Moving averages, per attacker model, of finished games' returns, lengths and
+    first-catch shares (a capture in the game), and the best moving average of the return so
+    far; with the worst-case curriculum over the favourites of ``priority``
+    (``TrainConfig.priority_temperature``), its :class:`FavouriteStats`."""
 
     returns: jax.Array
     lengths: jax.Array
     seen: jax.Array
     best: jax.Array
     favourites: FavouriteStats | None = None
+    first_catch: jax.Array | None = None  # None: a checkpoint written before it was kept
 
     @staticmethod
     def create(num_models: int, vertex_mask: jax.Array | None = None) -> ModelStats:
         """Empty statistics; with ``vertex_mask``, the favourites' too (uniform weights)."""
         zeros = jnp.zeros(num_models)
         fav = None if vertex_mask is None else FavouriteStats.create(vertex_mask)
-        return ModelStats(zeros, zeros, jnp.zeros(num_models, bool), zeros, fav)
+        return ModelStats(zeros, zeros, jnp.zeros(num_models, bool), zeros, fav, zeros)
 
 
 def favoured(game: Any, stats: ModelStats) -> Any:
@@ -167,7 +170,9 @@ def sampling_weights(dr: DRSetting, stats: ModelStats) -> jax.Array:
     mean_ret = jnp.sum(jnp.where(seen, stats.returns, 0.0)) / jnp.maximum(jnp.sum(seen), 1)
     rel = jnp.where(seen, stats.returns, mean_ret) / (jnp.abs(mean_ret) + 1e-3)
     adaptive = balanced * tilt_towards_lowest(rel, active, dr.temperature)
-    w = jnp.stack([base, balanced, adaptive, balanced * regret_tilt(dr, stats)])[dr.mode]
+    catch = jnp.zeros_like(base) if stats.first_catch is None else stats.first_catch
+    caught = balanced * tilt_towards_lowest(jnp.where(seen, catch, 0.0), active, dr.temperature)
+    w = jnp.stack([base, balanced, adaptive, balanced * regret_tilt(dr, stats), caught])[dr.mode]
     w = w / jnp.sum(w)
     mixed = (1.0 - dr.floor) * w + dr.floor * base
     return jnp.where(dr.mode == DR_MODES["uniform"], base, mixed)
@@ -254,6 +259,9 @@ def model_statistics(
         lengths=moving_average(old.lengths, m_len, old.seen, got),
         seen=old.seen | got,
         best=jnp.where(got, jnp.maximum(old.best, returns), old.best),
+        first_catch=None
+        if old.first_catch is None
+        else moving_average(old.first_catch, m_first, old.seen, got),
     )
     metrics: dict[str, jax.Array] = {}
     if old.favourites is not None:
