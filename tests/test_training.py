@@ -192,6 +192,14 @@ def test_checkpoint_round_trip(tmp_path):
     (tmp_path / "bad.msgpack").write_bytes(b"garbage")
     with pytest.raises(PatrolError, match="not a checkpoint"):
         load_tree(tmp_path / "bad.msgpack", learner)
+    # A checkpoint written before the learner kept each model's first-catch share resumes
+    # with the share as a fresh run's, and the rest as it was.
+    stats = learner.model_stats.replace(first_catch=jnp.full(6, 0.5))
+    before = learner.replace(model_stats=stats.replace(first_catch=None))
+    save_tree(tmp_path / "old.msgpack", before)
+    old = load_tree(tmp_path / "old.msgpack", learner.replace(model_stats=stats))
+    np.testing.assert_array_equal(old.model_stats.first_catch, stats.first_catch)
+    np.testing.assert_array_equal(old.model_stats.returns, learner.model_stats.returns)
 
 
 def _rows(run_dir):

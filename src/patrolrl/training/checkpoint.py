@@ -55,13 +55,14 @@ FRESH_FIELDS = ("first_catch",)
 def _unset_fields(state: Any, expected: Any) -> Any:
     """``state`` with the fields that ``expected`` holds as None and ``state`` lacks: fields
     added to the learner since the file was written, unused by the run (a checkpoint of an
-    earlier release resumes); and with those of :data:`FRESH_FIELDS` it lacks as a fresh
-    run's (``expected``'s)."""
+    earlier release resumes); and with those of :data:`FRESH_FIELDS` it lacks (or holds as
+    None) as a fresh run's (``expected``'s)."""
     if not isinstance(state, dict) or not isinstance(expected, dict):
         return state
     out = {k: _unset_fields(v, expected.get(k)) for k, v in state.items()}
     out.update({k: None for k, v in expected.items() if v is None and k not in state})
-    out.update({k: expected[k] for k in FRESH_FIELDS if k in expected and k not in state})
+    fresh = [k for k in FRESH_FIELDS if expected.get(k) is not None and state.get(k) is None]
+    out.update({k: expected[k] for k in fresh})
     return out
 
 
