@@ -114,7 +114,7 @@ class ModelStats:
     seen: jax.Array
     best: jax.Array
     favourites: FavouriteStats | None = None
-    first_catch: jax.Array | None = None  # None: a checkpoint written before it was kept
+    first_catch: jax.Array | None = None  # None (stats built by hand): the catch tilt is flat
 
     @staticmethod
     def create(num_models: int, vertex_mask: jax.Array | None = None) -> ModelStats:
