@@ -149,6 +149,16 @@ def test_catch_weights_follow_the_first_catch_share():
     np.testing.assert_allclose(np.asarray(fresh.first_catch)[[0, 4]], [1.0, 0.5])
 
 
+def test_the_progress_line_names_the_model_whose_first_attack_is_caught_least():
+    from patrolrl.training.logger import lowest_first_catch
+
+    row = {"first_catch/MIA": 0.9, "first_catch/MVA": 0.22, "first_catch/PA": float("nan")}
+    assert lowest_first_catch(row, ["MIA", "MVA", "PA"]) == "  first catch 0.22 (MVA, the lowest)"
+    # PA finished no game in this update: not counted; alone, or none finished: nothing.
+    assert lowest_first_catch(row, ["MIA", "PA"]) == "  first catch 0.90 (MIA, the lowest)"
+    assert lowest_first_catch(row, ["MVA"]) == "" and lowest_first_catch(row, ["PA", "X"]) == ""
+
+
 def test_regret_weights_follow_the_normalized_return():
     # Equal game lengths; MIA returns 50 of a reference 250 (0.2), MVA 400 of 500 (0.8).
     stats = ModelStats(

@@ -77,6 +77,18 @@ def flatten(metrics: dict[str, Any], models: list[str], present: np.ndarray) -> 
     return row
 
 
+def lowest_first_catch(row: dict[str, float], played: list[str]) -> str:
+    """The progress line's note of the model whose first attack this update's finished games
+    caught least often (``first_catch/<MODEL>`` of a :func:`flatten` row), so a model the
+    curriculum starves shows while the run trains; empty with one model or none finished."""
+    shares = {m: row.get(f"first_catch/{m}", math.nan) for m in played}
+    shares = {m: v for m, v in shares.items() if not math.isnan(v)}
+    if len(played) < 2 or not shares:
+        return ""
+    worst = min(shares, key=shares.__getitem__)
+    return f"  first catch {shares[worst]:.2f} ({worst}, the lowest)"
+
+
 def _summary_writer_class():
     """tensorboardX's ``SummaryWriter``, imported without torch.
 

@@ -27,7 +27,7 @@ from patrolrl.training.config import TrainConfig
 from patrolrl.training.curriculum import DRSetting
 from patrolrl.training.factories import env_params_for
 from patrolrl.training.games import stack_instances
-from patrolrl.training.logger import MetricsLogger, flatten, model_columns
+from patrolrl.training.logger import MetricsLogger, flatten, lowest_first_catch, model_columns
 from patrolrl.training.loop import RunFiles, train_loop, write_json
 from patrolrl.training.policy import (
     POLICY,
@@ -257,10 +257,11 @@ def train_run(
         seen = [last_row.get(f"captures/{m}", np.nan) for m in played]
         seen = [c for c in seen if not np.isnan(c)]  # a model no game has ended against yet
         caps = np.mean(seen) if seen else np.nan
-        return (
+        line = (
             f"{metrics['sps'] / 1e3:.0f}k steps/s  return {last_row['mean_return']:.1f}  "
             f"captures {caps:.2f}"
         )
+        return line + lowest_first_catch(last_row, played)
 
     learner, finished = train_loop(
         learner,
