@@ -102,6 +102,7 @@ def test_sampling_weights_balance_steps():
         jnp.array([10.0, 0, 0, 0, 1000.0, 0]),
         jnp.array([True, False, False, False, True, False]),
         jnp.zeros(6),
+        jnp.zeros(6),
     )
     w = np.asarray(sampling_weights(dr, stats))
     # Games against MVA are 100 times longer, so they are drawn 100 times less often.
@@ -166,6 +167,7 @@ def test_regret_weights_follow_the_normalized_return():
         jnp.array([10.0, 0, 0, 0, 10.0, 0]),
         jnp.array([True, False, False, False, True, False]),
         jnp.array([60.0, 0, 0, 0, 800.0, 0]),
+        jnp.zeros(6),
     )
     ref = (250.0, 1.0, 1.0, 1.0, 500.0, 1.0)
     cfg = TrainConfig(

@@ -113,15 +113,15 @@ class ModelStats:
     lengths: jax.Array
     seen: jax.Array
     best: jax.Array
+    first_catch: jax.Array
     favourites: FavouriteStats | None = None
-    first_catch: jax.Array | None = None  # None (stats built by hand): the catch tilt is flat
 
     @staticmethod
     def create(num_models: int, vertex_mask: jax.Array | None = None) -> ModelStats:
         """Empty statistics; with ``vertex_mask``, the favourites' too (uniform weights)."""
         zeros = jnp.zeros(num_models)
         fav = None if vertex_mask is None else FavouriteStats.create(vertex_mask)
-        return ModelStats(zeros, zeros, jnp.zeros(num_models, bool), zeros, fav, zeros)
+        return ModelStats(zeros, zeros, jnp.zeros(num_models, bool), zeros, zeros, fav)
 
 
 def favoured(game: Any, stats: ModelStats) -> Any:
@@ -170,8 +170,8 @@ def sampling_weights(dr: DRSetting, stats: ModelStats) -> jax.Array:
     mean_ret = jnp.sum(jnp.where(seen, stats.returns, 0.0)) / jnp.maximum(jnp.sum(seen), 1)
     rel = jnp.where(seen, stats.returns, mean_ret) / (jnp.abs(mean_ret) + 1e-3)
     adaptive = balanced * tilt_towards_lowest(rel, active, dr.temperature)
-    catch = jnp.zeros_like(base) if stats.first_catch is None else stats.first_catch
-    caught = balanced * tilt_towards_lowest(jnp.where(seen, catch, 0.0), active, dr.temperature)
+    catch = jnp.where(seen, stats.first_catch, 0.0)
+    caught = balanced * tilt_towards_lowest(catch, active, dr.temperature)
     w = jnp.stack([base, balanced, adaptive, balanced * regret_tilt(dr, stats), caught])[dr.mode]
     w = w / jnp.sum(w)
     mixed = (1.0 - dr.floor) * w + dr.floor * base
@@ -259,9 +259,7 @@ def model_statistics(
         lengths=moving_average(old.lengths, m_len, old.seen, got),
         seen=old.seen | got,
         best=jnp.where(got, jnp.maximum(old.best, returns), old.best),
-        first_catch=None
-        if old.first_catch is None
-        else moving_average(old.first_catch, m_first, old.seen, got),
+        first_catch=moving_average(old.first_catch, m_first, old.seen, got),
     )
     metrics: dict[str, jax.Array] = {}
     if old.favourites is not None:
