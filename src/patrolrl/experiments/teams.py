@@ -250,12 +250,12 @@ def reproduce_teams(
         raise PatrolError(f"--run: {taken[0]!r} is {whose} name; name the run otherwise")
     trained: dict[str, dict[int, Path]] = {}
     if train_steps is not None:
+        asked = per_patroller or horizon != HORIZON  # else the settings file's own horizon
         with stages.stage("train"):
             for inst in insts:
                 trained[inst.name] = {}
                 for n in sizes:
-                    h = horizon_at(n)  # the settings file's own unless a horizon was asked
-                    asked = per_patroller or horizon != HORIZON
+                    h = horizon_at(n)
                     config = team_config(n, train_steps, seed, train_config, h if asked else 0)
                     run_dir = out / "runs" / f"{inst.name}-N{n}{_h(h)}"
                     train_single(config, inst, run_dir, show_progress, command or "")
