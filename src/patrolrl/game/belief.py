@@ -86,7 +86,7 @@ class BeliefState:
     spawn: jax.Array  # () time of the last (re)spawn: 0, or the last capture
     wait: jax.Array  # (A, D) mass of "waiting"
     mass: jax.Array  # (A, D, K, SLOTS) mass of "attacking v, ending at end"
-    end: jax.Array  # (A, D, K, SLOTS)
+    end: jax.Array  # (A, D, K, SLOTS), read only where ``mass`` is positive
     t: jax.Array  # () the time of the last update
     # particles mode (empty otherwise): the next slot of each (hypothesis, vertex), a ring
     # (its attacks end in the order they start), and the block, computed once per update
@@ -96,6 +96,15 @@ class BeliefState:
 
 def _deadline_mask(deadlines: jax.Array, num_deadlines: jax.Array) -> jax.Array:
     return jnp.arange(deadlines.shape[-1]) < num_deadlines
+
+
+def _short_sum(x: jax.Array, axis: int = -1) -> jax.Array:
+    """``x`` summed over a short ``axis`` (slots, deadlines, features) as adds of its slices,
+    in order: on CPU, XLA's reduction over an axis of 2 to 4 costs several times the adds."""
+    total = jax.lax.index_in_dim(x, 0, axis, keepdims=False)
+    for i in range(1, x.shape[axis]):
+        total = total + jax.lax.index_in_dim(x, i, axis, keepdims=False)
+    return total
 
 
 @functools.lru_cache(maxsize=16)
@@ -178,7 +187,7 @@ def particle_distributions(particles: jax.Array, view: AttackerView) -> jax.Arra
     feats = jnp.stack([view.idle, view.avg, view.values, view.preference])  # (4, K)
     logf = jnp.where(feats > 0, jnp.log(jnp.where(feats > 0, feats, 1.0)), -1e4)
     w = particles[:, :4].astype(fdt)
-    logs = jnp.sum(w[:, :, None] * logf[None], axis=1)  # (P, K)
+    logs = _short_sum(w[:, :, None] * logf[None], axis=1)  # (P, K)
     occupied = view.occupied_mask
     subset, beta, wait = particles[:, 4:5] > 0, particles[:, 5:6], particles[:, 6:7] > 0
     cand = view.vertex_mask[None] & jnp.where(subset, view.subset_mask[None], True)
@@ -197,15 +206,15 @@ def particle_distributions(particles: jax.Array, view: AttackerView) -> jax.Arra
 def _posterior(b: BeliefState, params) -> tuple[jax.Array, jax.Array, jax.Array]:
     """``(posterior (H,), weight per unit of mass (H,), attacking mass (H, K))``."""
     nd = params.num_deadlines.astype(b.mass.dtype)
-    attacking = jnp.sum(b.mass, axis=(1, 3)) / nd  # (H, K)
-    epoch = jnp.sum(b.wait, axis=-1) / nd + jnp.sum(attacking, axis=-1)  # (H,)
+    attacking = jnp.sum(_short_sum(b.mass), axis=1) / nd  # (H, K)
+    epoch = _short_sum(b.wait) / nd + jnp.sum(attacking, axis=-1)  # (H,)
     logp = b.log_evidence + jnp.log(jnp.maximum(epoch, _TINY))
     posterior = jax.nn.softmax(logp)
     return posterior, posterior / jnp.maximum(epoch, _TINY), attacking
 
 
 def _predicted_target(posterior: jax.Array, probs: jax.Array) -> jax.Array:
-    odds = jnp.sum(posterior[:, None] * probs, axis=0)
+    odds = posterior @ probs
     return odds / jnp.maximum(jnp.sum(odds), _TINY)
 
 
@@ -241,10 +250,10 @@ def _summary(b: BeliefState, params, probs: jax.Array | None) -> jax.Array:
     now) gives the predicted target, zero without it."""
     posterior, weight, attacking = _posterior(b, params)
     real = params.vertex_mask
-    threat = jnp.where(real, jnp.sum(weight[:, None] * attacking, axis=0), 0.0)
+    threat = jnp.where(real, weight @ attacking, 0.0)
     nd = params.num_deadlines.astype(b.mass.dtype)
-    left = jnp.sum(jnp.where(b.mass > 0, b.mass * (b.end - b.t), 0.0), axis=(1, 3)) / nd
-    fraction = jnp.sum(weight[:, None] * left, axis=0) / jnp.maximum(threat, _TINY)
+    left = jnp.sum(_short_sum(jnp.where(b.mass > 0, b.mass * (b.end - b.t), 0.0)), axis=1) / nd
+    fraction = (weight @ left) / jnp.maximum(threat, _TINY)
     fraction = jnp.where(real & (threat > 0), jnp.clip(fraction / params.attack_times, 0, 1), 0)
     target = jnp.zeros_like(threat) if probs is None else _predicted_target(posterior, probs)
     possible = b.log_evidence > _IMPOSSIBLE / 2
@@ -293,7 +302,7 @@ def update_belief(
     # 1. Resolve the hypothetical attacks under way. The capture predictions are all at the
     # patroller's vertex: their mass is that column's.
     m_pos, e_pos = b.mass[:, :, view.pos, :], b.end[:, :, view.pos, :]
-    likelihood = jnp.sum(jnp.where((m_pos > 0) & (t <= e_pos), m_pos, 0.0), axis=(1, 2)) / nd
+    likelihood = jnp.sum(_short_sum(jnp.where((m_pos > 0) & (t <= e_pos), m_pos, 0.0)), axis=1) / nd
     log_evidence = jnp.where(
         captured, b.log_evidence + jnp.log(jnp.maximum(likelihood, _TINY)), b.log_evidence
     )
@@ -305,8 +314,7 @@ def update_belief(
     at_pos = (jnp.arange(k) == view.pos)[None, None, :, None]
     cap = live & at_pos & (t <= end)
     gone = cap | (live & (t > end))
-    mass = jnp.where(captured | gone, 0.0, mass)
-    end = jnp.where(captured | gone, jnp.inf, end)
+    mass = jnp.where(captured | gone, 0.0, mass)  # a slot's end is read only where it holds mass
     wait = jnp.where(captured, jnp.broadcast_to(dmask.astype(fdt), b.wait.shape), b.wait)
     spawn = jnp.where(captured, t, b.spawn)
 
@@ -316,14 +324,14 @@ def update_belief(
     moving = jnp.where(eligible[None, :], wait, 0.0)  # (A, D)
     wait = wait - moving * jnp.sum(probs, axis=-1)[:, None]
     if particles:  # one set of slots over the deadlines
-        new = (jnp.sum(moving, axis=1)[:, None] * probs)[:, None, :]  # (H, 1, K)
+        new = (_short_sum(moving)[:, None] * probs)[:, None, :]  # (H, 1, K)
     else:
         new = moving[:, :, None] * probs[:, None, :]  # (A, D, K)
     free = mass == 0
     head = b.head
     if particles:  # the ring's next slot (BeliefState.head)
-        put = jnp.arange(PARTICLE_SLOTS) == (head % PARTICLE_SLOTS)[..., None]
-        head = head + (new > 0)
+        put = jnp.arange(PARTICLE_SLOTS) == head[..., None]
+        head = jnp.where(new > 0, jnp.where(head + 1 < PARTICLE_SLOTS, head + 1, 0), head)
     else:
         put = _first_free(free)
     put = put & (new > 0)[..., None]
@@ -344,7 +352,7 @@ def capture_odds(b: BeliefState, t: jax.Array, pos: jax.Array, params) -> jax.Ar
     _, weight, _ = _posterior(b, params)
     m_pos, e_pos = b.mass[:, :, pos, :], b.end[:, :, pos, :]
     nd = params.num_deadlines.astype(b.mass.dtype)
-    hit = jnp.sum(jnp.where((m_pos > 0) & (t <= e_pos), m_pos, 0.0), axis=(1, 2)) / nd
+    hit = jnp.sum(_short_sum(jnp.where((m_pos > 0) & (t <= e_pos), m_pos, 0.0)), axis=1) / nd
     return jnp.clip(jnp.sum(weight * hit), 0.0, 1.0)
 
 
