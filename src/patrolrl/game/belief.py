@@ -310,11 +310,11 @@ def update_belief(
         log_evidence = jnp.where(captured, _switched(log_evidence, params), log_evidence)
     # (a barrier: fused with the sum above, XLA's CPU loops over the slots run ~3x slower)
     mass, end, log_evidence = jax.lax.optimization_barrier((b.mass, b.end, log_evidence))
-    live = mass > 0
+    # Every attack at the patroller's vertex is resolved (caught, or ruled out as ended),
+    # as is every attack elsewhere that has ended; a slot's end is read only where it holds
+    # mass, so a freed slot keeps its stale end.
     at_pos = (jnp.arange(k) == view.pos)[None, None, :, None]
-    cap = live & at_pos & (t <= end)
-    gone = cap | (live & (t > end))
-    mass = jnp.where(captured | gone, 0.0, mass)  # a slot's end is read only where it holds mass
+    mass = jnp.where(captured | at_pos | (t > end), 0.0, mass)
     wait = jnp.where(captured, jnp.broadcast_to(dmask.astype(fdt), b.wait.shape), b.wait)
     spawn = jnp.where(captured, t, b.spawn)
 
