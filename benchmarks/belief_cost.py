@@ -2,7 +2,8 @@
 instance under DR over the six, played by MI-P (its move made to read the observation) with
 auto-reset, with no belief, today's belief over the known models, and the particle belief at
 several bank sizes, with and without the pair hypotheses (every intruder of fixed
-priorities), all in one run so that the ratios compare like with like.
+priorities), all in one run and timed in turns (a round times each setting once), so that
+the ratios compare like with like.
 
     python benchmarks/belief_cost.py [--envs 1024] [--steps 300] [--particles 16 64]
         [--pairs 32] [--json]
@@ -35,17 +36,25 @@ def _reading(patroller):
     return act
 
 
-def rate(obs: ObsConfig, vertices: int, envs: int, steps: int, repeats: int) -> float:
-    """The best of ``repeats`` timed runs' steps per second (after one compiling run)."""
+def compiled(obs: ObsConfig, vertices: int, envs: int, steps: int):
+    """The stream of ``envs x steps`` transitions under ``obs``, compiled and run once."""
     params = make_params(generate_instance(vertices, 0), "dr", obs=obs)
     run = make_stream(_reading(max_idleness_patroller), params, envs, steps)
     jax.block_until_ready(run(jax.random.key(0)))
-    rates = []
+    return run
+
+
+def rates_of(settings: dict[str, ObsConfig], vertices: int, envs: int, steps: int, repeats: int):
+    """Each setting's best steps per second over ``repeats`` rounds, each round timing every
+    setting once in turn, so that a drift in the machine's speed meets every setting alike."""
+    runs = {name: compiled(obs, vertices, envs, steps) for name, obs in settings.items()}
+    best = dict.fromkeys(runs, 0.0)
     for r in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(run(jax.random.key(r + 1)))
-        rates.append(envs * steps / (time.perf_counter() - t0))
-    return max(rates)
+        for name, run in runs.items():
+            t0 = time.perf_counter()
+            jax.block_until_ready(run(jax.random.key(r + 1)))
+            best[name] = max(best[name], envs * steps / (time.perf_counter() - t0))
+    return best
 
 
 def main() -> None:
@@ -57,7 +66,7 @@ def main() -> None:
     ap.add_argument(
         "--pairs", type=int, nargs="*", default=[32], help="bank sizes also timed with pairs"
     )
-    ap.add_argument("--repeats", type=int, default=3, help="timed runs after compilation")
+    ap.add_argument("--repeats", type=int, default=5, help="timed rounds after compilation")
     ap.add_argument("--json", action="store_true", help="print JSON only")
     args = ap.parse_args()
 
@@ -68,10 +77,7 @@ def main() -> None:
         settings[f"particles={n}+pairs"] = ObsConfig(
             belief=True, belief_mode="particles", particles=n, pair_hypotheses=True
         )
-    rates = {
-        name: rate(obs, args.vertices, args.envs, args.steps, args.repeats)
-        for name, obs in settings.items()
-    }
+    rates = rates_of(settings, args.vertices, args.envs, args.steps, args.repeats)
     result = {
         "benchmark": "belief_cost",
         "envs": args.envs,
