@@ -206,8 +206,8 @@ def particle_distributions(particles: jax.Array, view: AttackerView) -> jax.Arra
 def _posterior(b: BeliefState, params) -> tuple[jax.Array, jax.Array, jax.Array]:
     """``(posterior (H,), weight per unit of mass (H,), attacking mass (H, K))``."""
     nd = params.num_deadlines.astype(b.mass.dtype)
-    attacking = jnp.sum(_short_sum(b.mass), axis=1) / nd  # (H, K)
-    epoch = _short_sum(b.wait) / nd + jnp.sum(attacking, axis=-1)  # (H,)
+    attacking = jnp.sum(b.mass, axis=(1, 3)) / nd  # (H, K)
+    epoch = jnp.sum(b.wait, axis=-1) / nd + jnp.sum(attacking, axis=-1)  # (H,)
     logp = b.log_evidence + jnp.log(jnp.maximum(epoch, _TINY))
     posterior = jax.nn.softmax(logp)
     return posterior, posterior / jnp.maximum(epoch, _TINY), attacking
