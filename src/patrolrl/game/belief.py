@@ -187,7 +187,7 @@ def particle_distributions(particles: jax.Array, view: AttackerView) -> jax.Arra
     feats = jnp.stack([view.idle, view.avg, view.values, view.preference])  # (4, K)
     logf = jnp.where(feats > 0, jnp.log(jnp.where(feats > 0, feats, 1.0)), -1e4)
     w = particles[:, :4].astype(fdt)
-    logs = _short_sum(w[:, :, None] * logf[None], axis=1)  # (P, K)
+    logs = jnp.sum(w[:, :, None] * logf[None], axis=1)  # (P, K)
     occupied = view.occupied_mask
     subset, beta, wait = particles[:, 4:5] > 0, particles[:, 5:6], particles[:, 6:7] > 0
     cand = view.vertex_mask[None] & jnp.where(subset, view.subset_mask[None], True)
@@ -214,7 +214,7 @@ def _posterior(b: BeliefState, params) -> tuple[jax.Array, jax.Array, jax.Array]
 
 
 def _predicted_target(posterior: jax.Array, probs: jax.Array) -> jax.Array:
-    odds = posterior @ probs
+    odds = jnp.sum(posterior[:, None] * probs, axis=0)
     return odds / jnp.maximum(jnp.sum(odds), _TINY)
 
 
@@ -250,10 +250,10 @@ def _summary(b: BeliefState, params, probs: jax.Array | None) -> jax.Array:
     now) gives the predicted target, zero without it."""
     posterior, weight, attacking = _posterior(b, params)
     real = params.vertex_mask
-    threat = jnp.where(real, weight @ attacking, 0.0)
+    threat = jnp.where(real, jnp.sum(weight[:, None] * attacking, axis=0), 0.0)
     nd = params.num_deadlines.astype(b.mass.dtype)
-    left = jnp.sum(_short_sum(jnp.where(b.mass > 0, b.mass * (b.end - b.t), 0.0)), axis=1) / nd
-    fraction = (weight @ left) / jnp.maximum(threat, _TINY)
+    left = jnp.sum(jnp.where(b.mass > 0, b.mass * (b.end - b.t), 0.0), axis=(1, 3)) / nd
+    fraction = jnp.sum(weight[:, None] * left, axis=0) / jnp.maximum(threat, _TINY)
     fraction = jnp.where(real & (threat > 0), jnp.clip(fraction / params.attack_times, 0, 1), 0)
     target = jnp.zeros_like(threat) if probs is None else _predicted_target(posterior, probs)
     possible = b.log_evidence > _IMPOSSIBLE / 2
@@ -324,7 +324,7 @@ def update_belief(
     moving = jnp.where(eligible[None, :], wait, 0.0)  # (A, D)
     wait = wait - moving * jnp.sum(probs, axis=-1)[:, None]
     if particles:  # one set of slots over the deadlines
-        new = (_short_sum(moving)[:, None] * probs)[:, None, :]  # (H, 1, K)
+        new = (jnp.sum(moving, axis=1)[:, None] * probs)[:, None, :]  # (H, 1, K)
     else:
         new = moving[:, :, None] * probs[:, None, :]  # (A, D, K)
     free = mass == 0
