@@ -90,21 +90,12 @@ class BeliefState:
     t: jax.Array  # () the time of the last update
     # particles mode (empty otherwise): the next slot of each (hypothesis, vertex), a ring
     # (its attacks end in the order they start), and the block, computed once per update
-    head: jax.Array  # (H, 1, K) int32
+    head: jax.Array  # (H, 1, K) int32, in [0, PARTICLE_SLOTS)
     summary: jax.Array  # (3K + 2,) the block: threat, time left, target, catch-all, entropy
 
 
 def _deadline_mask(deadlines: jax.Array, num_deadlines: jax.Array) -> jax.Array:
     return jnp.arange(deadlines.shape[-1]) < num_deadlines
-
-
-def _short_sum(x: jax.Array, axis: int = -1) -> jax.Array:
-    """``x`` summed over a short ``axis`` (slots, deadlines, features) as adds of its slices,
-    in order: on CPU, XLA's reduction over an axis of 2 to 4 costs several times the adds."""
-    total = jax.lax.index_in_dim(x, 0, axis, keepdims=False)
-    for i in range(1, x.shape[axis]):
-        total = total + jax.lax.index_in_dim(x, i, axis, keepdims=False)
-    return total
 
 
 @functools.lru_cache(maxsize=16)
@@ -302,7 +293,7 @@ def update_belief(
     # 1. Resolve the hypothetical attacks under way. The capture predictions are all at the
     # patroller's vertex: their mass is that column's.
     m_pos, e_pos = b.mass[:, :, view.pos, :], b.end[:, :, view.pos, :]
-    likelihood = jnp.sum(_short_sum(jnp.where((m_pos > 0) & (t <= e_pos), m_pos, 0.0)), axis=1) / nd
+    likelihood = jnp.sum(jnp.where((m_pos > 0) & (t <= e_pos), m_pos, 0.0), axis=(1, 2)) / nd
     log_evidence = jnp.where(
         captured, b.log_evidence + jnp.log(jnp.maximum(likelihood, _TINY)), b.log_evidence
     )
@@ -352,7 +343,7 @@ def capture_odds(b: BeliefState, t: jax.Array, pos: jax.Array, params) -> jax.Ar
     _, weight, _ = _posterior(b, params)
     m_pos, e_pos = b.mass[:, :, pos, :], b.end[:, :, pos, :]
     nd = params.num_deadlines.astype(b.mass.dtype)
-    hit = jnp.sum(_short_sum(jnp.where((m_pos > 0) & (t <= e_pos), m_pos, 0.0)), axis=1) / nd
+    hit = jnp.sum(jnp.where((m_pos > 0) & (t <= e_pos), m_pos, 0.0), axis=(1, 2)) / nd
     return jnp.clip(jnp.sum(weight * hit), 0.0, 1.0)
 
 
