@@ -44,17 +44,22 @@ def compiled(obs: ObsConfig, vertices: int, envs: int, steps: int):
     return run
 
 
-def rates_of(settings: dict[str, ObsConfig], vertices: int, envs: int, steps: int, repeats: int):
-    """Each setting's best steps per second over ``repeats`` rounds, each round timing every
-    setting once in turn, so that a drift in the machine's speed meets every setting alike."""
-    runs = {name: compiled(obs, vertices, envs, steps) for name, obs in settings.items()}
+def best_in_turns(runs: dict, envs: int, steps: int, rounds: int) -> dict[str, float]:
+    """Each compiled stream's best steps per second over ``rounds`` rounds, each round timing
+    every stream once in turn, so that a drift in the machine's speed meets every one alike."""
     best = dict.fromkeys(runs, 0.0)
-    for r in range(repeats):
+    for r in range(rounds):
         for name, run in runs.items():
             t0 = time.perf_counter()
             jax.block_until_ready(run(jax.random.key(r + 1)))
             best[name] = max(best[name], envs * steps / (time.perf_counter() - t0))
     return best
+
+
+def rates_of(settings: dict[str, ObsConfig], vertices: int, envs: int, steps: int, repeats: int):
+    """Each setting's best steps per second (:func:`best_in_turns`)."""
+    runs = {name: compiled(obs, vertices, envs, steps) for name, obs in settings.items()}
+    return best_in_turns(runs, envs, steps, repeats)
 
 
 def main() -> None:

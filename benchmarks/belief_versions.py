@@ -14,19 +14,12 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import json
-import time
 from pathlib import Path
-
-import jax
 
 import patrolrl.game.belief as installed
 import patrolrl.game.dynamics as dynamics
 import patrolrl.game.env as env
-from patrolrl.experiments.rollout import make_stream
-from patrolrl.game import make_params
 from patrolrl.game.types import ObsConfig
-from patrolrl.instances import generate_instance
-from patrolrl.patrollers import max_idleness_patroller
 from patrolrl.provenance import git_commit, machine_info
 
 SETTINGS = {
@@ -42,8 +35,8 @@ def _load(path: Path, name: str):
     return module
 
 
-# MI-P made to read the whole observation, as belief_cost.py times it
-_reading = _load(Path(__file__).with_name("belief_cost.py"), "belief_cost")._reading
+# the streams and their timing in turns, as belief_cost.py builds and times them
+_cost = _load(Path(__file__).with_name("belief_cost.py"), "belief_cost")
 
 
 def _use(module) -> None:
@@ -65,17 +58,9 @@ def main() -> None:
     for version, module in versions.items():
         _use(module)  # traced now: each stream keeps the filter it was built with
         for setting, obs in SETTINGS.items():
-            params = make_params(generate_instance(10, 0), "dr", obs=obs)
-            run = make_stream(_reading(max_idleness_patroller), params, args.envs, args.steps)
-            jax.block_until_ready(run(jax.random.key(0)))
-            runs[f"{setting}/{version}"] = run
+            runs[f"{setting}/{version}"] = _cost.compiled(obs, 10, args.envs, args.steps)
     _use(installed)
-    best = dict.fromkeys(runs, 0.0)
-    for r in range(args.rounds):
-        for name, run in runs.items():
-            t0 = time.perf_counter()
-            jax.block_until_ready(run(jax.random.key(r + 1)))
-            best[name] = max(best[name], args.envs * args.steps / (time.perf_counter() - t0))
+    best = _cost.best_in_turns(runs, args.envs, args.steps, args.rounds)
     ratios = {
         f"{s}: installed / other": best[f"{s}/installed"] / best[f"{s}/other"] for s in SETTINGS
     }
