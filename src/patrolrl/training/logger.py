@@ -77,12 +77,18 @@ def flatten(metrics: dict[str, Any], models: list[str], present: np.ndarray) -> 
     return row
 
 
+def per_model(row: dict[str, float], key: str, played: list[str]) -> dict[str, float]:
+    """``key/<MODEL>`` of a :func:`flatten` row for each model of ``played`` that a game of
+    this update finished against (the others hold NaN, or nothing)."""
+    values = {m: row.get(f"{key}/{m}", math.nan) for m in played}
+    return {m: v for m, v in values.items() if not math.isnan(v)}
+
+
 def lowest_first_catch(row: dict[str, float], played: list[str]) -> str:
     """The progress line's note of the model whose first attack this update's finished games
     caught least often (``first_catch/<MODEL>`` of a :func:`flatten` row), so a model the
     curriculum starves shows while the run trains; empty with one model or none finished."""
-    shares = {m: row.get(f"first_catch/{m}", math.nan) for m in played}
-    shares = {m: v for m, v in shares.items() if not math.isnan(v)}
+    shares = per_model(row, "first_catch", played)
     if len(played) < 2 or not shares:
         return ""
     worst = min(shares, key=shares.__getitem__)

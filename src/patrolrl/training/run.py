@@ -27,7 +27,13 @@ from patrolrl.training.config import TrainConfig
 from patrolrl.training.curriculum import DRSetting
 from patrolrl.training.factories import env_params_for
 from patrolrl.training.games import stack_instances
-from patrolrl.training.logger import MetricsLogger, flatten, lowest_first_catch, model_columns
+from patrolrl.training.logger import (
+    MetricsLogger,
+    flatten,
+    lowest_first_catch,
+    model_columns,
+    per_model,
+)
 from patrolrl.training.loop import RunFiles, train_loop, write_json
 from patrolrl.training.policy import (
     POLICY,
@@ -254,8 +260,7 @@ def train_run(
             if on_log is not None:
                 on_log(last_row)
         played = [m for m, p in zip(models, present, strict=True) if p]
-        seen = [last_row.get(f"captures/{m}", np.nan) for m in played]
-        seen = [c for c in seen if not np.isnan(c)]  # a model no game has ended against yet
+        seen = list(per_model(last_row, "captures", played).values())
         caps = np.mean(seen) if seen else np.nan
         line = (
             f"{metrics['sps'] / 1e3:.0f}k steps/s  return {last_row['mean_return']:.1f}  "
