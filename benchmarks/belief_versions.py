@@ -40,7 +40,9 @@ _cost = _load(Path(__file__).with_name("belief_cost.py"), "belief_cost")
 
 
 def _use(module) -> None:
-    """Point the game at ``module``'s filter (the names the game modules imported)."""
+    """Point the game at ``module``'s filter: the names ``game.dynamics`` and ``game.env``
+    imported, which are all the MLP stream timed here calls (the graph network's features
+    read the belief through ``game.graph_obs``, which this leaves as installed)."""
     dynamics.update_belief, dynamics.capture_odds = module.update_belief, module.capture_odds
     env.init_belief, env.belief_block = module.init_belief, module.belief_block
 
