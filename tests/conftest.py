@@ -1,5 +1,5 @@
 """The suite's hooks and fixtures: the compilation cache, the order of the files, the
-per-test JAX report and Ctrl-C handling. The game kit the tests import is ``support.py``;
+per-test JAX report, Ctrl-C handling and the run's cost (``cpu_clock``) at its end. The game kit the tests import is ``support.py``;
 this module imports no JAX at its top, so xdist's controller starts the workers at once."""
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ import tempfile
 from collections import Counter
 from pathlib import Path
 
+import cpu_clock
 import pytest
 import xla_flags
 
@@ -36,6 +37,7 @@ os.environ.setdefault("PATROLRL_WATCHDOG", "0")
 if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
     signal.signal(signal.SIGINT, signal.default_int_handler)
 _CACHE_ROOT = pytest.StashKey[str]()
+_START = pytest.StashKey[cpu_clock.Reading]()
 
 
 def pytest_configure(config):
@@ -47,6 +49,8 @@ def pytest_configure(config):
 
     xdist's controller runs no test, so it does not load JAX (which takes seconds before it
     can start the workers): only the processes that run tests do."""
+    if not hasattr(config, "workerinput"):
+        config.stash[_START] = cpu_clock.Reading.now()
     xla_flags.set_flags(lambda key, ask: _remembered(config, key, ask))  # before any JAX
     runs_tests = hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", 0)
     if runs_tests and config.getoption("jax_report"):
@@ -231,6 +235,13 @@ def _write_jax_report(path: Path) -> None:
     }
     report = {"total": total, "tests": tests, "functions": functions}
     path.write_text(json.dumps(report, indent=1) + "\n")
+
+
+def pytest_terminal_summary(terminalreporter, config):
+    """The run's wall time, CPU seconds and the host's steal (``cpu_clock``), in one line."""
+    start = config.stash.get(_START, None)
+    if start is not None:
+        terminalreporter.write_line(cpu_clock.summary(start))
 
 
 def pytest_unconfigure(config):

@@ -1,0 +1,59 @@
+"""What a whole test run cost the machine, for the line conftest prints at its end: the wall
+time, the CPU seconds of the run's processes (pytest, its workers and every process they
+started and waited for), and the core-seconds the host took from this machine meanwhile.
+
+On a shared virtual machine the host may run other guests on this machine's cores ("steal"
+in ``/proc/stat``); a suite's wall time then grows with it, while its CPU seconds do not, so
+a run's time is comparable with another's only when both stole about nothing. Where
+``/proc/stat`` is missing (not Linux), the steal is not reported.
+"""
+
+from __future__ import annotations
+
+import os
+import resource
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+STAT = Path("/proc/stat")
+
+
+def _stolen_seconds() -> float | None:
+    """The core-seconds stolen from this machine since it booted (``/proc/stat``'s steal)."""
+    try:
+        fields = STAT.read_text().splitlines()[0].split()
+    except OSError:
+        return None
+    if fields[0] != "cpu" or len(fields) < 9:
+        return None
+    return int(fields[8]) / os.sysconf("SC_CLK_TCK")
+
+
+def _cpu_seconds() -> float:
+    """CPU seconds (user and system) of this process and of its children that have ended."""
+    own, ended = map(resource.getrusage, (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN))
+    return own.ru_utime + own.ru_stime + ended.ru_utime + ended.ru_stime
+
+
+@dataclass(frozen=True)
+class Reading:
+    wall: float
+    cpu: float
+    stolen: float | None
+
+    @classmethod
+    def now(cls) -> Reading:
+        return cls(time.monotonic(), _cpu_seconds(), _stolen_seconds())
+
+
+def summary(start: Reading, end: Reading | None = None) -> str:
+    """One line: the run's wall time, its CPU seconds, and the host's steal meanwhile."""
+    end = end or Reading.now()
+    wall, cpu = end.wall - start.wall, end.cpu - start.cpu
+    cores = os.cpu_count() or 1
+    line = f"this run: {wall:.1f} s wall, {cpu:.1f} CPU s ({cpu / wall:.2f} of {cores} cores)"
+    if start.stolen is not None and end.stolen is not None:
+        stolen = end.stolen - start.stolen
+        line += f", {stolen:.1f} core-s stolen by the host ({stolen / wall:.2f} of the cores)"
+    return line
