@@ -1,6 +1,7 @@
 """The suite's hooks and fixtures: the compilation cache, the order of the files, the
-per-test JAX report, Ctrl-C handling and the run's cost (``cpu_clock``) at its end. The game kit the tests import is ``support.py``;
-this module imports no JAX at its top, so xdist's controller starts the workers at once."""
+per-test JAX report, Ctrl-C handling and the run's cost at its end (``cpu_clock``). The game
+kit the tests import is ``support.py``; this module imports no JAX at its top, so xdist's
+controller starts the workers at once."""
 
 from __future__ import annotations
 
