@@ -1,6 +1,7 @@
 """What a whole test run cost the machine, for the line conftest prints at its end: the wall
 time, the CPU seconds of the run's processes (pytest, its workers and every process they
-started and waited for), and the core-seconds the host took from this machine meanwhile.
+started and waited for: not Ray's workers, whose parent does not wait for them), and the
+core-seconds the host took from this machine meanwhile.
 
 On a shared virtual machine the host may run other guests on this machine's cores ("steal"
 in ``/proc/stat``); a suite's wall time then grows with it, while its CPU seconds do not, so
