@@ -5,18 +5,25 @@ several bank sizes, with and without the pair hypotheses (every intruder of fixe
 priorities), all in one run and timed in turns (a round times each setting once), so that
 the ratios compare like with like.
 
+With ``--reset-share`` each belief setting is also timed with the reset's belief built as
+zeros of its shapes (auto-reset builds a fresh game's belief at every step, for every game,
+and keeps it only where a game ended): what that build costs the step. Those streams play
+wrong games and are timed only.
+
     python benchmarks/belief_cost.py [--envs 1024] [--steps 300] [--particles 16 64]
-        [--pairs 32] [--json]
+        [--pairs 32] [--reset-share] [--json]
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import time
 
 import jax
 
+import patrolrl.game.env as game_env
 from patrolrl.experiments.rollout import make_stream
 from patrolrl.game import make_params
 from patrolrl.game.types import ObsConfig
@@ -44,6 +51,19 @@ def compiled(obs: ObsConfig, vertices: int, envs: int, steps: int):
     return run
 
 
+@contextlib.contextmanager
+def reset_belief_as_zeros():
+    """While tracing: the reset's belief built as zeros of its shapes (XLA drops the build)."""
+    build = game_env.init_belief
+    game_env.init_belief = lambda params, view: jax.tree.map(
+        jax.numpy.zeros_like, build(params, view)
+    )
+    try:
+        yield
+    finally:
+        game_env.init_belief = build
+
+
 def best_in_turns(runs: dict, envs: int, steps: int, rounds: int) -> dict[str, float]:
     """Each compiled stream's best steps per second over ``rounds`` rounds, each round timing
     every stream once in turn, so that a drift in the machine's speed meets every one alike."""
@@ -56,9 +76,23 @@ def best_in_turns(runs: dict, envs: int, steps: int, rounds: int) -> dict[str, f
     return best
 
 
-def rates_of(settings: dict[str, ObsConfig], vertices: int, envs: int, steps: int, repeats: int):
-    """Each setting's best steps per second (:func:`best_in_turns`)."""
+def rates_of(
+    settings: dict[str, ObsConfig],
+    vertices: int,
+    envs: int,
+    steps: int,
+    repeats: int,
+    reset_share: bool = False,
+):
+    """Each setting's best steps per second (:func:`best_in_turns`); with ``reset_share``,
+    also each belief setting's with the reset's belief as zeros, under ``NAME, no reset
+    build``."""
     runs = {name: compiled(obs, vertices, envs, steps) for name, obs in settings.items()}
+    if reset_share:
+        with reset_belief_as_zeros():
+            for name, obs in settings.items():
+                if obs.belief:
+                    runs[f"{name}, no reset build"] = compiled(obs, vertices, envs, steps)
     return best_in_turns(runs, envs, steps, repeats)
 
 
@@ -72,6 +106,11 @@ def main() -> None:
         "--pairs", type=int, nargs="*", default=[32], help="bank sizes also timed with pairs"
     )
     ap.add_argument("--repeats", type=int, default=5, help="timed rounds after compilation")
+    ap.add_argument(
+        "--reset-share",
+        action="store_true",
+        help="also time each belief setting with the reset's belief built as zeros",
+    )
     ap.add_argument("--json", action="store_true", help="print JSON only")
     args = ap.parse_args()
 
@@ -82,7 +121,7 @@ def main() -> None:
         settings[f"particles={n}+pairs"] = ObsConfig(
             belief=True, belief_mode="particles", particles=n, pair_hypotheses=True
         )
-    rates = rates_of(settings, args.vertices, args.envs, args.steps, args.repeats)
+    rates = rates_of(settings, args.vertices, args.envs, args.steps, args.repeats, args.reset_share)
     result = {
         "benchmark": "belief_cost",
         "envs": args.envs,
@@ -92,6 +131,12 @@ def main() -> None:
         "patroller": "MI-P",
         "steps_per_second": rates,
         "ratio_to_models_belief": {k: v / rates["models"] for k, v in rates.items()},
+        # the share of a setting's step spent building the reset's belief
+        "reset_share": {
+            k: 1 - rates[k] / rates[f"{k}, no reset build"]
+            for k in settings
+            if f"{k}, no reset build" in rates
+        },
         "commit": git_commit(),
         "machine": machine_info(),
     }
@@ -100,6 +145,8 @@ def main() -> None:
     else:
         for name, r in rates.items():
             print(f"{name:>14}: {r:12,.0f} steps/s  ({r / rates['models']:.2f}x the models belief)")
+        for name, share in result["reset_share"].items():
+            print(f"{name:>14}: {share:.0%} of the step builds the reset's belief")
 
 
 if __name__ == "__main__":
