@@ -39,6 +39,8 @@ def _cpu_seconds() -> float:
 
 @dataclass(frozen=True)
 class Reading:
+    """The monotonic clock, the CPU seconds so far and the steal so far (None: unknown)."""
+
     wall: float
     cpu: float
     stolen: float | None
@@ -51,7 +53,7 @@ class Reading:
 def summary(start: Reading, end: Reading | None = None) -> str:
     """One line: the run's wall time, its CPU seconds, and the host's steal meanwhile."""
     end = end or Reading.now()
-    wall, cpu = end.wall - start.wall, end.cpu - start.cpu
+    wall, cpu = max(end.wall - start.wall, 1e-9), end.cpu - start.cpu
     cores = os.cpu_count() or 1
     line = f"this run: {wall:.1f} s wall, {cpu:.1f} CPU s ({cpu / wall:.2f} of {cores} cores)"
     if start.stolen is not None and end.stolen is not None:
