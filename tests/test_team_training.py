@@ -195,4 +195,4 @@ def test_one_graph_network_trains_across_maps_and_team_sizes(tmp_path, capsys):
     assert cell["patroller"].endswith("x4") and cell["episodes"] == 4
     assert main([*argv, "--patrollers", "1,2"]) == 2
     err = capsys.readouterr().err
-    assert "--patrollers: teams of 1 or more, several of 2 or more" in err
+    assert "--patrollers: one team size of at least 1, or several sizes of at least 2" in err

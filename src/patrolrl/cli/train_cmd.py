@@ -287,7 +287,10 @@ def train(
         check_positive(steps, "--steps")
     sizes = sorted(set(parse_seeds(patrollers, "--patrollers"))) if patrollers else [None]
     if sizes[0] is not None and sizes[0] < (2 if len(sizes) > 1 else 1):
-        raise PatrolError(f"--patrollers: teams of 1 or more, several of 2 or more: {patrollers}")
+        raise PatrolError(
+            "--patrollers: one team size of at least 1, or several sizes of at least 2 each,"
+            f" got {patrollers!r}"
+        )
     if memory_size is not None:
         check_positive(memory_size, "--memory-size")
     if preset not in PRESETS:
