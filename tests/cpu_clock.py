@@ -4,9 +4,11 @@ started and waited for: not Ray's workers, whose parent does not wait for them),
 core-seconds the host took from this machine meanwhile.
 
 On a shared virtual machine the host may run other guests on this machine's cores ("steal"
-in ``/proc/stat``); a suite's wall time then grows with it, while its CPU seconds do not, so
-a run's time is comparable with another's only when both stole about nothing. Where
-``/proc/stat`` is missing (not Linux), the steal is not reported.
+in ``/proc/stat``); a suite's wall time then grows with it, and its CPU seconds grow too,
+though less (a busy host slows every core), so a run's time is comparable with another's
+only when both stole about nothing. Where ``/proc/stat`` is missing or unreadable (not
+Linux), the steal is not reported. The clock starts at ``pytest_configure``: the
+interpreter's start and pytest's own imports (a few seconds) are not in the line.
 """
 
 from __future__ import annotations
@@ -24,11 +26,11 @@ def _stolen_seconds() -> float | None:
     """The core-seconds stolen from this machine since it booted (``/proc/stat``'s steal)."""
     try:
         fields = STAT.read_text().splitlines()[0].split()
-    except OSError:
+        if fields[0] != "cpu" or len(fields) < 9:
+            return None
+        return int(fields[8]) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
         return None
-    if fields[0] != "cpu" or len(fields) < 9:
-        return None
-    return int(fields[8]) / os.sysconf("SC_CLK_TCK")
 
 
 def _cpu_seconds() -> float:
@@ -58,5 +60,5 @@ def summary(start: Reading, end: Reading | None = None) -> str:
     line = f"this run: {wall:.1f} s wall, {cpu:.1f} CPU s ({cpu / wall:.2f} of {cores} cores)"
     if start.stolen is not None and end.stolen is not None:
         stolen = end.stolen - start.stolen
-        line += f", {stolen:.1f} core-s stolen by the host ({stolen / wall:.2f} of the cores)"
+        line += f", {stolen:.1f} core-s stolen by the host ({stolen / wall:.2f} of {cores} cores)"
     return line

@@ -14,9 +14,9 @@ def test_the_line_reports_the_differences_of_two_readings():
     line = summary(Reading(100.0, 4.0, 50.0), Reading(110.0, 19.0, 51.5))
     assert line == (
         f"this run: 10.0 s wall, 15.0 CPU s (1.50 of {cores} cores), "
-        "1.5 core-s stolen by the host (0.15 of the cores)"
+        f"1.5 core-s stolen by the host (0.15 of {cores} cores)"
     )
-    assert summary(Reading(0.0, 0.0, None), Reading(4.0, 2.0, 1.0)).endswith("cores)")
+    assert "stolen" not in summary(Reading(0.0, 0.0, None), Reading(4.0, 2.0, 1.0))
 
 
 def test_a_machine_without_proc_stat_reports_no_steal(tmp_path, monkeypatch):
@@ -24,3 +24,6 @@ def test_a_machine_without_proc_stat_reports_no_steal(tmp_path, monkeypatch):
     reading = Reading.now()
     assert reading.stolen is None and reading.cpu > 0
     assert "stolen" not in summary(reading)
+    (tmp_path / "empty").write_text("")
+    monkeypatch.setattr(cpu_clock, "STAT", tmp_path / "empty")
+    assert Reading.now().stolen is None
