@@ -5,10 +5,11 @@ several bank sizes, with and without the pair hypotheses (every intruder of fixe
 priorities), all in one run and timed in turns (a round times each setting once), so that
 the ratios compare like with like.
 
-With ``--reset-share`` each belief setting is also timed with the reset's belief built as
+With ``--reset-share`` each belief setting is also timed with every reset's belief built as
 zeros of its shapes (auto-reset builds a fresh game's belief at every step, for every game,
 and keeps it only where a game ended): what that build costs the step. Those streams play
-wrong games and are timed only.
+wrong games (their filters start from zeros) and are timed only. ``--pairs`` with no sizes
+times no pair hypotheses.
 
     python benchmarks/belief_cost.py [--envs 1024] [--steps 300] [--particles 16 64]
         [--pairs 32] [--reset-share] [--json]
