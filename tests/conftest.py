@@ -39,19 +39,29 @@ if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
     signal.signal(signal.SIGINT, signal.default_int_handler)
 _CACHE_ROOT = pytest.StashKey[str]()
 _START = pytest.StashKey[cpu_clock.Reading]()
+_RAY_ROOT = pytest.StashKey[str]()
 
 
 def pytest_configure(config):
     """One compilation cache for the whole run: both workers, every in-process command and
     every subprocess share it, so a program that several tests build (a tiny training, an
-    evaluation) compiles once. It starts empty and goes at the end, so the suite stays
-    hermetic (tests/test_cache.py checks the cache itself in folders of its own);
-    ``PATROLRL_NO_CACHE=1`` runs the suite without it.
+    evaluation) compiles once. It starts empty and goes at the end, as does the folder of the
+    Ray sessions the tests start (``RAY_TMPDIR``, unless set), so the suite stays hermetic
+    (tests/test_cache.py checks the cache itself in folders of its own);
+    ``PATROLRL_NO_CACHE=1`` runs the suite without the cache.
 
     xdist's controller runs no test, so it does not load JAX (which takes seconds before it
     can start the workers): only the processes that run tests do."""
     if not hasattr(config, "workerinput"):
         config.stash[_START] = cpu_clock.Reading.now()
+        if "RAY_TMPDIR" not in os.environ:
+            # The Ray clusters the tests start keep their sessions (logs, sockets) in a folder
+            # of the run's, removed at its end. Short: a Unix socket's path has at most 107
+            # bytes, and Ray's go five levels below it.
+            short = "/tmp" if os.path.isdir("/tmp") else None
+            config.stash[_RAY_ROOT] = os.environ["RAY_TMPDIR"] = tempfile.mkdtemp(
+                prefix="patrolrl-ray-", dir=short
+            )
     xla_flags.set_flags(lambda key, ask: _remembered(config, key, ask))  # before any JAX
     runs_tests = hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", 0)
     if runs_tests and config.getoption("jax_report"):
@@ -246,6 +256,7 @@ def pytest_terminal_summary(terminalreporter, config):
 
 
 def pytest_unconfigure(config):
-    folder = config.stash.get(_CACHE_ROOT, None)
-    if folder is not None:
-        shutil.rmtree(folder, ignore_errors=True)
+    for key in (_CACHE_ROOT, _RAY_ROOT):
+        folder = config.stash.get(key, None)
+        if folder is not None:
+            shutil.rmtree(folder, ignore_errors=True)
