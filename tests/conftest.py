@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import json
 import os
-import resource
 import shutil
 import signal
 import tempfile
@@ -139,12 +138,6 @@ def _on_jax_event(event: str, seconds: float, fun_name: str = "?", **_: object) 
             entry[1] += 1
 
 
-def _cpu_seconds() -> float:
-    """This process's CPU time and that of its children that have ended (user and system)."""
-    own, ended = map(resource.getrusage, (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN))
-    return own.ru_utime + own.ru_stime + ended.ru_utime + ended.ru_stime
-
-
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_protocol(item, nextitem):
     """With --jax-report: time JAX's work from the test's setup to its teardown, and count the
@@ -156,7 +149,7 @@ def pytest_runtest_protocol(item, nextitem):
         _JAX_NOW[item.nodeid] = Counter()
         _COMPILED_NOW.clear()
         _COMPILED_NOW[item.nodeid] = {}
-        _CPU_START[item.nodeid] = _cpu_seconds()
+        _CPU_START[item.nodeid] = cpu_clock.cpu_seconds()
     yield
     _CPU_START.clear()
     _JAX_NOW.clear()
@@ -168,7 +161,7 @@ def pytest_runtest_makereport(item, call):
     """The sums ride on the teardown's report, which xdist hands to the controller."""
     outcome = yield
     if call.when == "teardown" and item.nodeid in _JAX_NOW:
-        _JAX_NOW[item.nodeid]["cpu"] = _cpu_seconds() - _CPU_START[item.nodeid]
+        _JAX_NOW[item.nodeid]["cpu"] = cpu_clock.cpu_seconds() - _CPU_START[item.nodeid]
         properties = outcome.get_result().user_properties
         properties.append(("jax", dict(_JAX_NOW[item.nodeid])))
         properties.append(("compiled", dict(_COMPILED_NOW.get(item.nodeid, {}))))

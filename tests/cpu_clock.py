@@ -33,7 +33,7 @@ def _stolen_seconds() -> float | None:
         return None
 
 
-def _cpu_seconds() -> float:
+def cpu_seconds() -> float:
     """CPU seconds (user and system) of this process and of its children that have ended."""
     own, ended = map(resource.getrusage, (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN))
     return own.ru_utime + own.ru_stime + ended.ru_utime + ended.ru_stime
@@ -49,7 +49,7 @@ class Reading:
 
     @classmethod
     def now(cls) -> Reading:
-        return cls(time.monotonic(), _cpu_seconds(), _stolen_seconds())
+        return cls(time.monotonic(), cpu_seconds(), _stolen_seconds())
 
 
 def summary(start: Reading, end: Reading | None = None) -> str:
