@@ -13,7 +13,7 @@ from patrolrl.cli.common import parse_seeds
 from patrolrl.cli.main import main
 from patrolrl.errors import PatrolError
 from patrolrl.experiments.generalization import MIN_CEILING
-from patrolrl.experiments.robustness import FLOOR, _summary
+from patrolrl.experiments.robustness import FLOOR, PARTS, _summary, factors
 
 
 def _table(path):
@@ -36,6 +36,20 @@ def test_summary_by_hand():
     assert s["median min normalized"] == pytest.approx(0.125)
     assert s["worst"] == 0.05
     assert s[f"columns under {FLOOR:g}"] == ["a/MISA"]
+
+
+def test_factors_by_hand():
+    def cell(first, after):  # a cell's first-catch rate and captures given a first catch
+        return {"first_catch_rate": first, "captures_given_first": after}
+
+    dr = [cell(0.5, 10.0), cell(0.2, 3.0), cell(0.0, 0.0)]
+    spec = [cell(1.0, 40.0), cell(0.0, 0.0), cell(0.8, 5.0)]
+    first, after = factors(dr, spec)
+    assert first[0] == 0.5 and after[0] == 0.25  # half the first catches, a quarter after
+    assert math.isnan(first[1]) and math.isnan(after[1])  # a specialist that never caught one
+    assert first[2] == 0.0 and after[2] == 0.0
+    # the product is the ratio of mean captures: 0.5 * 10 against 1.0 * 40
+    assert first[0] * after[0] == (0.5 * 10.0) / (1.0 * 40.0)
 
 
 def test_robustness_bad_input_is_one_line(tmp_path, capsys):
@@ -104,6 +118,22 @@ def test_robustness_quick_normalizes_the_sample_and_resumes(tmp_path, capsys):
     assert record["columns"] == ["MIA", "PA"] and record["dr_config"]["attacker"] == "dr"
     assert sorted(p.name for p in (out / "specialists" / names[0]).iterdir()) == ["MIA", "PA"]
     assert (out / "specialists" / names[0] / "PA" / "policy.msgpack").exists()
+
+    # Each normalized cell is its first-catch ratio times its ratio of captures after one.
+    split = _table(out / "robustness_factors.csv")
+    assert list(split) == [f"{names[0]}/{part}" for part in PARTS]
+    for col, value in normalized[names[0]].items():
+        if col == "patroller" or math.isnan(float(value)):
+            continue
+        first, after = (float(split[f"{names[0]}/{part}"][col]) for part in PARTS)
+        assert first * after == pytest.approx(float(value), rel=1e-3, abs=2e-4)
+    first_catch = _table(out / "first_catch.csv")  # every instance's, specialist or not
+    assert list(first_catch) == names
+    assert all(
+        0 <= float(v) <= 1 for r in first_catch.values() for k, v in r.items() if k != "patroller"
+    )
+    assert {"median first catch ratio", "median after first catch ratio"} <= set(summary)
+    assert "## Where it falls short of the specialists" in (out / "robustness.md").read_text()
 
     assert main(argv) == 0  # everything is on disk: nothing trains or plays again
     again = json.loads((out / "run.json").read_text())

@@ -6,8 +6,12 @@ instances.
 A specialist is :func:`.generalization.specialist_config`'s (the last-capture block and a
 belief that knows its model's rule). The summary gives, over the sampled instances, each
 instance's smallest normalized column, their median, and the columns under
-:data:`FLOOR` of their specialist. Its stages run on :mod:`.stages`: a rerun skips the
-trainings and evaluations already done and resumes an interrupted training.
+:data:`FLOOR` of their specialist. It also splits each normalized cell in two
+(:func:`factors`): a return is the capture reward times the chance to catch a game's first
+attack times the captures of the games that did, so the normalized score is the product of
+the first-catch ratio (the first attack, before any capture tells the patroller whom it
+faces) and the ratio of captures after a first catch. Its stages run on :mod:`.stages`: a
+rerun skips the trainings and evaluations already done and resumes an interrupted training.
 """
 
 from __future__ import annotations
@@ -31,6 +35,7 @@ from patrolrl.training.config import DR_DEFAULTS, TrainConfig
 DEFAULT_SEEDS = tuple(range(100, 120))  # no default of this project was chosen on these
 SAMPLE = 4  # instances (the first of the seeds) whose columns get specialists
 FLOOR = 0.1  # the issue's bar: no column under this share of its specialist
+PARTS = ("first catch", "after first catch")  # the two factors of a normalized cell
 
 
 def dr_settings(settings: dict[str, Any] | None = None) -> dict[str, Any]:
@@ -55,6 +60,19 @@ def _summary(normalized: dict[str, list[float]], columns: Sequence[str] = MODELS
         "worst": float(min(mins.values())) if mins else float("nan"),
         f"columns under {FLOOR:g}": below,
     }
+
+
+def factors(dr: Sequence[dict], specialist: Sequence[dict]) -> tuple[list[float], list[float]]:
+    """Per column, the DR cell's first-catch rate over the specialist's, and its captures given
+    a first catch over the specialist's (NaN where the specialist's is 0). Their product is
+    the cell's return over the specialist's."""
+
+    def ratio(key: str) -> list[float]:
+        mine = np.array([c[key] for c in dr], float)
+        best = np.array([c[key] for c in specialist], float)
+        return np.divide(mine, best, out=np.full(mine.shape, np.nan), where=best > 0).tolist()
+
+    return ratio("first_catch_rate"), ratio("captures_given_first")
 
 
 def reproduce_robustness(
@@ -92,6 +110,7 @@ def reproduce_robustness(
     sampled = list(seeds)[:sample]
     means: dict[str, dict[str, list[float]]] = {"DR": {}, "MI-P": {}, "specialist": {}}
     errs: dict[str, dict[str, list[float]]] = {"DR": {}, "MI-P": {}, "specialist": {}}
+    played: dict[str, dict[str, list[dict]]] = {"DR": {}, "MI-P": {}, "specialist": {}}
 
     def play(row: str, name: str, run_dir: Path | None, s: int, models: Sequence[str]) -> None:
         """Evaluate (or read back) one row of cells of instance ``s``."""
@@ -108,6 +127,7 @@ def reproduce_robustness(
         )
         means[row].setdefault(instances[s].name, []).extend(c["mean_return"] for c in got)
         errs[row].setdefault(instances[s].name, []).extend(c["stderr"] for c in got)
+        played[row].setdefault(instances[s].name, []).extend(got)
 
     # Instance by instance, the DR run and its cells, then a sampled instance's specialists:
     # an interrupted run holds whole rows, the normalized ones first.
@@ -126,11 +146,26 @@ def reproduce_robustness(
             with runner.stage("evaluate"):
                 play("specialist", f"specialist-{m}", spec_dir, s, [m])
     normalized = {n: over_ceiling(means["DR"][n], c) for n, c in means["specialist"].items()}
+    split = {n: factors(played["DR"][n], played["specialist"][n]) for n in normalized}
+    split = {  # no factors where a specialist is too weak to normalize by
+        n: tuple(np.where(np.isfinite(normalized[n]), f, np.nan).tolist() for f in pair)
+        for n, pair in split.items()
+    }
+    first = {n: [c["first_catch_rate"] for c in cells] for n, cells in played["DR"].items()}
     for stem, table in (("robustness", means["DR"]), ("mip", means["MI-P"])):
         atomic_write_text(out / f"{stem}.csv", table_csv(table, columns=columns))
     atomic_write_text(out / "specialists.csv", table_csv(means["specialist"], columns=columns))
     atomic_write_text(out / "robustness_normalized.csv", table_csv(normalized, columns=columns))
+    atomic_write_text(out / "first_catch.csv", table_csv(first, columns=columns))
+    rows = {
+        f"{n}/{part}": f for n, pair in split.items() for part, f in zip(PARTS, pair, strict=True)
+    }
+    atomic_write_text(out / "robustness_factors.csv", table_csv(rows, columns=columns))
     summary = _summary(normalized, columns)
+    for i, part in enumerate(PARTS):
+        cells = np.array([pair[i] for pair in split.values()], float).ravel()
+        median = float(np.nanmedian(cells)) if np.isfinite(cells).any() else float("nan")
+        summary[f"median {part} ratio"] = median
     over = "the six" if columns == list(MODELS) else ", ".join(columns)
     summary["instances"] = len(instances)
     summary[f"DR mean over {over}, per instance"] = {
@@ -161,6 +196,26 @@ def reproduce_robustness(
         f"Median of each instance's smallest normalized column: "
         f"{summary['median min normalized']:.2f}; worst: {summary['worst']:.2f}; columns under "
         f"{FLOOR:g}: {', '.join(summary[f'columns under {FLOOR:g}']) or 'none'}.",
+        "",
+        "## Where it falls short of the specialists",
+        "",
+        "Each normalized cell above is the product of two ratios to the specialist: the chance",
+        "to catch a game's first attack (before any capture tells the patroller whom it faces)",
+        "and the captures of the games that caught it (`robustness_factors.csv`). First catch:",
+        "",
+        table_md({n: pair[0] for n, pair in split.items()}, digits=2, columns=columns),
+        "",
+        "Captures after a first catch:",
+        "",
+        table_md({n: pair[1] for n, pair in split.items()}, digits=2, columns=columns),
+        "",
+        f"Medians over the cells: {summary['median first catch ratio']:.2f} (first catch), "
+        f"{summary['median after first catch ratio']:.2f} (after it).",
+        "",
+        "The DR patroller's chance to catch a game's first attack, on every instance "
+        "(`first_catch.csv`):",
+        "",
+        table_md(first, digits=2, columns=columns),
     ]
     atomic_write_text(out / "robustness.md", "\n".join(md) + "\n")
     return runner.record(
