@@ -25,7 +25,7 @@ from patrolrl.game.family import (
     prior_theta,
 )
 from patrolrl.game.numpy_engine import NumpyGame
-from patrolrl.instances import generate_instance
+from patrolrl.instances import generate_instance, make_instance
 
 PREF3 = (0.2, 0.3, 0.5)
 
@@ -64,6 +64,38 @@ def test_each_model_is_a_member_that_plays_its_game_draw_for_draw(model):
     for a, b in zip(as_model, as_member, strict=True):  # targets, ends, rewards
         np.testing.assert_array_equal(a, b)
     assert as_model[2].sum() > 0  # the games had captures
+
+
+def test_the_numpy_engine_plays_a_member_at_a_models_point_as_the_model():
+    # Near-ties and boundaries where float32 and float64 differ: a member at one of the six
+    # points takes its model's picker, so the numpy engine's float64 game is the same.
+    from patrolrl.game.numpy_engine import PICKERS, numpy_picker
+
+    assert all(numpy_picker(member_name(SIX[m])) is PICKERS[m] for m in SIX)
+    assert numpy_picker("score:idle=1,beta=inf") is PICKERS["MIA"]
+    assert numpy_picker("score:idle=2") is None and numpy_picker("LVA") is None
+
+    def target(edges, name, start, moves, u_target, pref=(0.25,) * 4):
+        inst = make_instance(
+            edges=edges, values=(1, 1.5, 1.2, 1.1), attack_times=(500,) * 4,
+            deadlines=(80.0 if len(moves) > 1 else 1.0,), subset=(1, 2), preference=pref,
+        )  # fmt: skip
+        game = NumpyGame(make_params(inst, name, models=[name]))
+        game.reset(0.0, 0.0, 0.0)
+        game.place(start)
+        for a in moves:
+            game.step(a, 0.0, 0.5, 0.0, u_target)
+        return game.target
+
+    # vertices 2 and 1 are 1e-6 apart: at t = 90.000001 their idleness is 60.000001 and 60,
+    # the same in float32; MIA (in float64) picks 2
+    close = [[0, 2, 30], [2, 1, 1e-6], [1, 0, 30], [0, 3, 30]]
+    assert target(close, "MIA", 0, [2, 1, 0, 3], 0.0) == 2
+    assert target(close, "score:idle=1", 0, [2, 1, 0, 3], 0.0) == 2
+    # PA's draw just under a quarter (a quarter in float32) is vertex 0
+    ring = [[0, 1, 10], [1, 2, 10], [2, 3, 10], [3, 0, 10]]
+    pa = "score:pref=1,beta=1,occupied=wait"
+    assert target(ring, "PA", 3, [2], 0.25 - 1e-9) == 0 == target(ring, pa, 3, [2], 0.25 - 1e-9)
 
 
 def test_names_read_and_write():

@@ -101,6 +101,36 @@ def test_min_cost_assignment_matches_scipy():
             assert cost[np.arange(n), cols].sum() == pytest.approx(cost[rows, best].sum())
 
 
+@pytest.mark.parametrize("vertices", [5, 7, 8])
+def test_the_cyclic_tour_is_the_shortest(vertices):
+    import itertools
+
+    from patrolrl.patrollers.tour import cyclic_tour, heuristic_tour, tour_length
+
+    shorter = 0
+    for seed in range(4):
+        d = np.asarray(make_params(generate_instance(vertices, seed)).dist, np.float64)
+        d = d[:vertices, :vertices]
+        tour = cyclic_tour(d)
+        assert tour[0] == 0 and sorted(tour) == list(range(vertices))
+        best = min(tour_length(d, [0, *p]) for p in itertools.permutations(range(1, vertices)))
+        assert tour_length(d, tour) == pytest.approx(best, rel=1e-9)
+        shorter += tour_length(d, tour) < tour_length(d, heuristic_tour(d)) - 1e-9
+    if vertices == 8:  # networkx's Christofides with threshold accepting, the fallback,
+        assert shorter == 3  # is longer on seeds 0, 1 and 2
+
+
+def test_a_large_or_slow_tour_falls_back_to_the_heuristic(monkeypatch):
+    from patrolrl.patrollers import tour as tours
+
+    d = np.asarray(make_params(generate_instance(9, 3)).dist, np.float64)[:9, :9]
+    assert tours.shortest_tour(d, time_limit=0.0) is None
+    monkeypatch.setattr(tours, "EXACT_LIMIT", 8)
+    fallback = tours.cyclic_tour(d)
+    assert fallback == tours.heuristic_tour(d) and sorted(fallback) == list(range(9))
+    assert tours.tour_length(d, fallback) > tours.tour_length(d, tours.shortest_tour(d))
+
+
 def test_cyclic_cuts_the_tour_into_equal_arcs_and_walks_it():
     _, params, state = _square(2, (0.25, 0.0))  # patrollers at 1 and 0
     plan = cyclic_plan(params)
@@ -209,6 +239,20 @@ def test_reproduce_teams_writes_its_tables_and_resumes(tmp_path, capsys):
     assert {p.name: p.stat().st_mtime_ns for p in (out / "cells").iterdir()} == saved
     run = json.loads((out / "run.json").read_text())
     assert run["invocations"] == 2
+    # A Cyclic cell is keyed by its tour too: cells of another tour (here, one keyed by the
+    # name alone, as before the tour was the shortest) play again; MI-P's have no plan.
+    cyclic, mip = (sorted((out / "cells").glob(f"*{s}*")) for s in ("cyclic", "mip"))
+    assert cyclic and mip
+    for path in (cyclic[0], mip[0]):
+        stored = json.loads(path.read_text())
+        assert stored["policy"].startswith("cyclic-") == (path in cyclic)
+        stored["cells"][0]["mean_return"] = 123.0
+        if path in cyclic:
+            stored["policy"] = "cyclic"
+        path.write_text(json.dumps(stored))
+    assert main(argv) == 0
+    assert json.loads(cyclic[0].read_text())["cells"][0]["mean_return"] != 123.0
+    assert json.loads(mip[0].read_text())["cells"][0]["mean_return"] == 123.0
     capsys.readouterr()
     assert main([*argv[:-1], "--strategies", "tsp"]) == 2
     assert "--strategies" in capsys.readouterr().err

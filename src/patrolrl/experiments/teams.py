@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import hashlib
 import io
 import json
 from collections.abc import Mapping, Sequence
@@ -55,6 +56,14 @@ FIELDS = ("mean_return", "stderr", "mean_idleness", "worst_idleness", "mean_leng
 HORIZON = 1000  # the game's H (SPEC section 2): arrivals of the whole team
 
 
+def _plan_digest(plan: Any) -> str:
+    """``-<digest>`` of a baseline's plan made on the game (its arrays), ``""`` for none."""
+    if not isinstance(plan, dict):
+        return ""
+    data = b"".join(np.asarray(plan[k]).tobytes() for k in sorted(plan))
+    return "-" + hashlib.sha256(data).hexdigest()[:16]
+
+
 def team_cells(
     inst: Instance,
     strategy: str | Path,
@@ -73,15 +82,6 @@ def team_cells(
     or instance."""
     attackers = [*MODELS, ALONE]
     learned = isinstance(strategy, Path)
-    digest = policy_digest(strategy) if learned else str(strategy)
-    if path.exists():
-        saved = json.loads(path.read_text())
-        rows = saved.get("cells", [])
-        same = saved.get("seed") == seed and saved.get("policy", digest) == digest
-        same = same and saved.get("horizon", HORIZON) == horizon
-        if same and [r["attacker"] for r in rows] == attackers:
-            if all(r["episodes"] == episodes for r in rows):
-                return rows
     spec = get_patroller(str(strategy))
     if team_mismatch(spec, patrollers) is not None:
         return None  # a team plays in teams, a one-patroller run alone
@@ -96,6 +96,17 @@ def team_cells(
     spec = bind(spec, params)
     if size_mismatch(spec, params) is not None:
         return None  # an MLP on an instance of another size
+    # The key of the cells: a learned run's policy, a baseline's name and its plan (Cyclic's
+    # tour), so that a changed plan plays again.
+    digest = policy_digest(strategy) if learned else str(strategy) + _plan_digest(spec.policy)
+    if path.exists():
+        saved = json.loads(path.read_text())
+        rows = saved.get("cells", [])
+        same = saved.get("seed") == seed and saved.get("policy", digest) == digest
+        same = same and saved.get("horizon", HORIZON) == horizon
+        if same and [r["attacker"] for r in rows] == attackers:
+            if all(r["episodes"] == episodes for r in rows):
+                return rows
     label = f"{name or DISPLAY_NAMES[str(strategy)]} x{patrollers}"
     cells = evaluate(
         spec, params, attackers, episodes, seed, name=label, show_progress=show_progress

@@ -6,8 +6,11 @@ the same rules (``floor(u * count)``, inverse CDF), so the two agree transition 
 transition when given the same draws (tested in float64), and in distribution otherwise.
 The Gymnasium env uses it by default; it is what an SB3 user with one env steps.
 
-The six models have numpy versions here. A model registered later (a JAX function), or
-a member of the scoring family, is called as it is, on numpy inputs: correct, only slower.
+The six models have numpy versions here, and a member of the scoring family at one of their
+points (:data:`~patrolrl.game.family.SIX`) plays with its model's, so that it plays the same
+game, draw for draw (SPEC section 3), in this engine's float64 too. A model registered later
+(a JAX function), or any other member, is called as it is, on numpy inputs (in JAX's
+float32): correct, only slower.
 The belief block, the graph layout and the family under its prior (a member drawn per game)
 need the JAX engine.
 """
@@ -21,6 +24,7 @@ import numpy as np
 
 from patrolrl.errors import PatrolError
 from patrolrl.game.attackers import AttackerView
+from patrolrl.game.family import PREFIX, SIX, parse_member
 from patrolrl.game.types import EnvParams
 
 
@@ -63,6 +67,17 @@ PICKERS: dict[str, Callable[[NumpyGame, np.ndarray, float], int | None]] = {
     "MVA": _pick_mva,
     "PA": _pick_pa,
 }
+
+
+def numpy_picker(name: str) -> Callable[[NumpyGame, np.ndarray, float], int | None] | None:
+    """The numpy version of model ``name``: one of the six, or a family member at one of their
+    points (a member's name is checked when its game is made); None for any other."""
+    if name in PICKERS:
+        return PICKERS[name]
+    if name.lower().startswith(PREFIX):
+        theta = parse_member(name)
+        return next((PICKERS[m] for m, point in SIX.items() if theta == point), None)
+    return None
 
 
 def _index(u: float, count: int) -> int:
@@ -116,7 +131,7 @@ class NumpyGame:
                 "engine (backend='jax')"
             )
         self.pickers = [
-            PICKERS.get(n) or self._jax_picker(f)
+            numpy_picker(n) or self._jax_picker(f)
             for n, f in zip(models.names, models.fns, strict=True)
         ]
         self.preference = pref

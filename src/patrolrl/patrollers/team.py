@@ -9,10 +9,10 @@ deciding patroller, and reads the game state: a team's
   random. With one patroller it is MI-P exactly (SPEC section 5), action for action.
 - **HCR** (:func:`hcr_team`, heuristic conscientious reactive, as in patrolling_sim): the
   same candidates, scored by ``idle[i] / d[pos][i]``.
-- **Cyclic** (:func:`cyclic_spec`): one closed tour of every vertex, from networkx's
-  Christofides tour refined by its threshold-accepting search, cut into ``N`` arcs of equal
-  length (:func:`cyclic_plan`; an arc starts at the first tour vertex at or past its share
-  of the length, the tour starting at vertex 0). At its first decision each patroller heads
+- **Cyclic** (:func:`cyclic_spec`): one closed tour of every vertex, the shortest
+  (:func:`~patrolrl.patrollers.tour.cyclic_tour`), cut into ``N`` arcs of equal length
+  (:func:`cyclic_plan`; an arc starts at the first tour vertex at or past its share of the
+  length, the tour starting at vertex 0). At its first decision each patroller heads
   for the start of its arc, under the assignment of patrollers to arcs of least total
   distance (:func:`min_cost_assignment`), then walks the tour in one direction.
 """
@@ -23,13 +23,13 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
-import networkx as nx
 import numpy as np
 
 from patrolrl.game.indices import occupied_by, playing
 from patrolrl.game.team import team_count
 from patrolrl.game.types import EnvParams, EnvState
 from patrolrl.patrollers.baselines import uniform_best
+from patrolrl.patrollers.tour import cyclic_tour
 
 COST_APART = 1e30  # a padded team: a real arc for a patroller that plays, and no other
 
@@ -104,21 +104,7 @@ def cyclic_plan(params: EnvParams) -> dict[str, jax.Array]:
     successor on the tour and the start vertex of each of the ``N`` arcs."""
     real = int(np.sum(np.asarray(params.vertex_mask)))
     d = np.asarray(params.dist, dtype=np.float64)[:real, :real]
-    graph = nx.Graph()
-    graph.add_nodes_from(range(real))
-    graph.add_weighted_edges_from(
-        (i, j, float(d[i, j])) for i in range(real) for j in range(i + 1, real)
-    )
-    if real == 1:
-        tour = [0]
-    elif real == 2:
-        tour = [0, 1]
-    else:
-        cycle = nx.approximation.christofides(graph)
-        cycle = nx.approximation.threshold_accepting_tsp(graph, cycle, seed=0)
-        tour = cycle[:-1]
-        start = tour.index(0)
-        tour = tour[start:] + tour[:start]
+    tour = cyclic_tour(d)
     size = params.num_vertices
     succ = np.arange(size)
     for a, b in zip(tour, tour[1:] + tour[:1], strict=True):
