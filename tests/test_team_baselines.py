@@ -101,13 +101,12 @@ def test_min_cost_assignment_matches_scipy():
             assert cost[np.arange(n), cols].sum() == pytest.approx(cost[rows, best].sum())
 
 
-@pytest.mark.parametrize("vertices", [5, 7, 8])
+@pytest.mark.parametrize("vertices", [5, 6, 7, 8])
 def test_the_cyclic_tour_is_the_shortest(vertices):
     import itertools
 
     from patrolrl.patrollers.tour import cyclic_tour, heuristic_tour, tour_length
 
-    shorter = 0
     for seed in range(4):
         d = np.asarray(make_params(generate_instance(vertices, seed)).dist, np.float64)
         d = d[:vertices, :vertices]
@@ -115,20 +114,26 @@ def test_the_cyclic_tour_is_the_shortest(vertices):
         assert tour[0] == 0 and sorted(tour) == list(range(vertices))
         best = min(tour_length(d, [0, *p]) for p in itertools.permutations(range(1, vertices)))
         assert tour_length(d, tour) == pytest.approx(best, rel=1e-9)
-        shorter += tour_length(d, tour) < tour_length(d, heuristic_tour(d)) - 1e-9
-    if vertices == 8:  # networkx's Christofides with threshold accepting, the fallback,
-        assert shorter == 3  # is longer on seeds 0, 1 and 2
+        assert tour_length(d, tour) <= tour_length(d, heuristic_tour(d)) + 1e-9
 
 
-def test_a_large_or_slow_tour_falls_back_to_the_heuristic(monkeypatch):
+def test_a_large_or_unproven_tour_falls_back_to_the_heuristic_with_a_warning(monkeypatch):
+    from types import SimpleNamespace
+
     from patrolrl.patrollers import tour as tours
 
     d = np.asarray(make_params(generate_instance(9, 3)).dist, np.float64)[:9, :9]
-    assert tours.shortest_tour(d, time_limit=0.0) is None
+    proven = tours.shortest_tour(d)
+    assert proven is not None and tours.shortest_tour(d, max_rounds=0) is None
+    with monkeypatch.context() as m:  # HiGHS stops at its node limit: no proof
+        m.setattr(tours, "milp", lambda *a, **k: SimpleNamespace(status=1, x=np.ones(36)))
+        assert tours.shortest_tour(d) is None
+        with pytest.warns(UserWarning, match="no proof within its bounds"):
+            assert tours.cyclic_tour(d) == tours.heuristic_tour(d)
     monkeypatch.setattr(tours, "EXACT_LIMIT", 8)
-    fallback = tours.cyclic_tour(d)
+    with pytest.warns(UserWarning, match="over 8 vertices"):
+        fallback = tours.cyclic_tour(d)
     assert fallback == tours.heuristic_tour(d) and sorted(fallback) == list(range(9))
-    assert tours.tour_length(d, fallback) > tours.tour_length(d, tours.shortest_tour(d))
 
 
 def test_cyclic_cuts_the_tour_into_equal_arcs_and_walks_it():

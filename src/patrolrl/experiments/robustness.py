@@ -92,7 +92,9 @@ def reproduce_robustness(
 ) -> dict[str, Any]:
     """Train and evaluate; write ``robustness.csv`` (the DR patroller's mean return, one row
     per instance), ``mip.csv``, ``specialists.csv`` and ``robustness_normalized.csv`` (the
-    sampled instances), ``robustness.md`` and ``summary.json``; returns the ``run.json``
+    sampled instances), ``robustness_factors.csv`` (their two factors, :func:`factors`),
+    ``first_catch.csv`` (the DR patroller's first-catch rate on every instance),
+    ``robustness.md`` and ``summary.json``; returns the ``run.json``
     record. ``dr_steps`` defaults to the DR patroller's own default budget; ``columns`` (some
     of the six, by default all) are the models it plays and gives specialists."""
     out = Path(out)
@@ -203,11 +205,11 @@ def reproduce_robustness(
         "to catch a game's first attack (before any capture tells the patroller whom it faces)",
         "and the captures of the games that caught it (`robustness_factors.csv`). First catch:",
         "",
-        table_md({n: pair[0] for n, pair in split.items()}, digits=2, columns=columns),
+        table_md({n: pair[0] for n, pair in split.items()}, digits=2, columns=columns, bold=False),
         "",
         "Captures after a first catch:",
         "",
-        table_md({n: pair[1] for n, pair in split.items()}, digits=2, columns=columns),
+        table_md({n: pair[1] for n, pair in split.items()}, digits=2, columns=columns, bold=False),
         "",
         f"Medians over the cells: {summary['median first catch ratio']:.2f} (first catch), "
         f"{summary['median after first catch ratio']:.2f} (after it).",
@@ -215,7 +217,7 @@ def reproduce_robustness(
         "The DR patroller's chance to catch a game's first attack, on every instance "
         "(`first_catch.csv`):",
         "",
-        table_md(first, digits=2, columns=columns),
+        table_md(first, digits=2, columns=columns, bold=False),
     ]
     atomic_write_text(out / "robustness.md", "\n".join(md) + "\n")
     return runner.record(

@@ -50,7 +50,10 @@ def table_md(
     errs: dict[str, list[float]] | None = None,
     digits: int = 1,
     columns: Sequence[str] = MODELS,
+    bold: bool = True,
 ) -> str:
+    """A markdown table of ``rows`` (with ``± errs``), each column's best in bold (unless
+    ``bold`` is false: a table of ratios across instances has no best)."""
     names = list(rows)
     if not names:  # nothing sampled: the header alone
         return "\n".join(_md_header(columns)) + "\n"
@@ -63,7 +66,7 @@ def table_md(
             text = f"{table[i, j]:.{digits}f}"
             if errs is not None:
                 text += f" ± {errs[name][j]:.{digits}f}"
-            cells.append(f"**{text}**" if table[i, j] == best[j] else text)
+            cells.append(f"**{text}**" if bold and table[i, j] == best[j] else text)
         out.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(out) + "\n"
 

@@ -3,17 +3,19 @@ tour on the shortest-path distances, SPEC section 7).
 
 Up to :data:`EXACT_LIMIT` vertices the tour is optimal: the symmetric TSP as an integer
 program (one 0/1 variable per pair of vertices, two chosen pairs at every vertex), solved
-by scipy's HiGHS (``scipy.optimize.milp``), with a subtour-elimination cut added for every
-subtour of a solution until the solution is one tour (the classical Dantzig-Fulkerson-Johnson
-scheme). Larger instances, or a solve that runs out of :data:`TIME_LIMIT`, take networkx's
-Christofides tour refined by its threshold-accepting search (seed 0), which is not always
-the shortest (within about 10% of it on the 7-10 vertex instances we compared). Either way
-the tour starts at vertex 0.
+by scipy's HiGHS (``scipy.optimize.milp``, with no optimality gap), with a
+subtour-elimination cut added for every subtour of a solution until the solution is one
+tour (the classical Dantzig-Fulkerson-Johnson scheme). The solve is bounded by work, not
+time (:data:`NODE_LIMIT` branch-and-bound nodes per round, :data:`MAX_ROUNDS` rounds), so the
+same instance gets the same tour on any machine. Larger instances, or a solve that reaches
+those bounds, take networkx's Christofides tour refined by its threshold-accepting search
+(seed 0), with a warning: it is often longer (``benchmarks/tour_lengths.py``: 1.02x to 1.23x
+the shortest on four of the six bundled maps). Either way the tour starts at vertex 0.
 """
 
 from __future__ import annotations
 
-import time
+import warnings
 
 import networkx as nx
 import numpy as np
@@ -21,8 +23,9 @@ from scipy.optimize import Bounds, LinearConstraint, milp
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-EXACT_LIMIT = 100  # vertices up to which the tour is proven shortest (7.9 s at 100 here)
-TIME_LIMIT = 60.0  # seconds for the exact solve, all its rounds together
+EXACT_LIMIT = 100  # vertices up to which the tour is proven shortest
+NODE_LIMIT = 100_000  # branch-and-bound nodes of one round of the exact solve
+MAX_ROUNDS = 200  # rounds of subtour cuts
 
 
 def tour_length(d: np.ndarray, tour: list[int]) -> float:
@@ -35,25 +38,26 @@ def _from_vertex_0(tour: list[int]) -> list[int]:
     return tour[start:] + tour[:start]
 
 
-def shortest_tour(d: np.ndarray, time_limit: float = TIME_LIMIT) -> list[int] | None:
+def shortest_tour(
+    d: np.ndarray, node_limit: int = NODE_LIMIT, max_rounds: int = MAX_ROUNDS
+) -> list[int] | None:
     """The shortest closed tour on the symmetric distances ``d`` (``n >= 3`` vertices), from
-    vertex 0; None if HiGHS cannot prove one within ``time_limit`` seconds."""
+    vertex 0; None if HiGHS does not prove one within the bounds (module docstring)."""
     n = len(d)
     rows, cols = np.triu_indices(n, 1)
     pairs = len(rows)
     ends = np.concatenate([rows, cols])
     degree = coo_matrix((np.ones(2 * pairs), (ends, np.tile(np.arange(pairs), 2))), (n, pairs))
     constraints = [LinearConstraint(degree.tocsr(), 2, 2)]
-    deadline = time.monotonic() + time_limit
-    while (left := deadline - time.monotonic()) > 0:
+    for _ in range(max_rounds):
         res = milp(
             d[rows, cols],
             constraints=constraints,
             integrality=np.ones(pairs),
             bounds=Bounds(0, 1),
-            options={"time_limit": left},
+            options={"node_limit": node_limit, "mip_rel_gap": 0.0},
         )
-        if res.status != 0 or res.x is None:
+        if res.status != 0 or res.x is None:  # not proven optimal
             return None
         chosen = res.x > 0.5
         graph = coo_matrix((np.ones(chosen.sum()), (rows[chosen], cols[chosen])), (n, n))
@@ -61,10 +65,8 @@ def shortest_tour(d: np.ndarray, time_limit: float = TIME_LIMIT) -> list[int] | 
         if count == 1:
             return _walk(rows[chosen], cols[chosen], n)
         for c in range(count):  # at most |S| - 1 chosen pairs inside each subtour S
-            inside = (label[rows] == c) & (label[cols] == c)
-            constraints.append(
-                LinearConstraint(inside.astype(float), 0, int((label == c).sum()) - 1)
-            )
+            inside = ((label[rows] == c) & (label[cols] == c)).astype(float)
+            constraints.append(LinearConstraint(inside, 0, int((label == c).sum()) - 1))
     return None
 
 
@@ -84,8 +86,8 @@ def _walk(a: np.ndarray, b: np.ndarray, n: int) -> list[int]:
 
 
 def heuristic_tour(d: np.ndarray) -> list[int]:
-    """networkx's Christofides tour on ``d``, refined by threshold accepting (seed 0), from
-    vertex 0."""
+    """networkx's Christofides tour on ``d`` (``n >= 3`` vertices), refined by threshold
+    accepting (seed 0), from vertex 0."""
     n = len(d)
     graph = nx.Graph()
     graph.add_nodes_from(range(n))
@@ -101,4 +103,8 @@ def cyclic_tour(d: np.ndarray) -> list[int]:
     if n <= 3:  # one tour only (up to its direction)
         return list(range(n))
     exact = shortest_tour(d) if n <= EXACT_LIMIT else None
-    return exact if exact is not None else heuristic_tour(d)
+    if exact is not None:
+        return exact
+    why = f"over {EXACT_LIMIT} vertices" if n > EXACT_LIMIT else "no proof within its bounds"
+    warnings.warn(f"Cyclic: {why}, so the tour is networkx's Christofides tour", stacklevel=2)
+    return heuristic_tour(d)
