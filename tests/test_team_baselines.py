@@ -244,20 +244,24 @@ def test_reproduce_teams_writes_its_tables_and_resumes(tmp_path, capsys):
     assert {p.name: p.stat().st_mtime_ns for p in (out / "cells").iterdir()} == saved
     run = json.loads((out / "run.json").read_text())
     assert run["invocations"] == 2
-    # A Cyclic cell is keyed by its tour too: cells of another tour (here, one keyed by the
-    # name alone, as before the tour was the shortest) play again; MI-P's have no plan.
+    # A Cyclic cell is keyed by its tour too: cells of another tour (keyed by the name alone,
+    # or saved before cells named their policy, as before the tour was the shortest) play
+    # again; MI-P's have no plan, and its cells of either kind are read back.
     cyclic, mip = (sorted((out / "cells").glob(f"*{s}*")) for s in ("cyclic", "mip"))
-    assert cyclic and mip
-    for path in (cyclic[0], mip[0]):
+    assert len(cyclic) >= 2 and len(mip) >= 2
+    for path, policy in zip([*cyclic[:2], *mip[:2]], ["cyclic", None] * 2, strict=True):
         stored = json.loads(path.read_text())
         assert stored["policy"].startswith("cyclic-") == (path in cyclic)
         stored["cells"][0]["mean_return"] = 123.0
-        if path in cyclic:
-            stored["policy"] = "cyclic"
+        if policy is None:
+            del stored["policy"]
+        else:
+            stored["policy"] = policy if path in cyclic else stored["policy"]
         path.write_text(json.dumps(stored))
     assert main(argv) == 0
-    assert json.loads(cyclic[0].read_text())["cells"][0]["mean_return"] != 123.0
-    assert json.loads(mip[0].read_text())["cells"][0]["mean_return"] == 123.0
+    for path in [*cyclic[:2], *mip[:2]]:
+        kept = json.loads(path.read_text())["cells"][0]["mean_return"] == 123.0
+        assert kept == (path in mip), path.name
     capsys.readouterr()
     assert main([*argv[:-1], "--strategies", "tsp"]) == 2
     assert "--strategies" in capsys.readouterr().err

@@ -102,7 +102,8 @@ def team_cells(
     if path.exists():
         saved = json.loads(path.read_text())
         rows = saved.get("cells", [])
-        same = saved.get("seed") == seed and saved.get("policy", digest) == digest
+        # cells saved before they named their policy were keyed by the strategy's name alone
+        same = saved.get("seed") == seed and saved.get("policy", str(strategy)) == digest
         same = same and saved.get("horizon", HORIZON) == horizon
         if same and [r["attacker"] for r in rows] == attackers:
             if all(r["episodes"] == episodes for r in rows):
