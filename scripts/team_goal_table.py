@@ -9,6 +9,12 @@ baseline on at least 5 of the 6 and on the mean, and its worst idleness over Cyc
         --baseline MI-P=results/teams_maps/eval-grid-mip-N2.json \
         --team "MLP team"=results/teams_maps/eval-grid-limit1300-none-24M-N2.json
 
+The baselines may instead be a ``patrolrl reproduce teams`` table's rows of one instance and
+team size:
+
+    python scripts/team_goal_table.py --table results/teams/teams.csv --instance grid \
+        --patrollers 2 --team "MLP team"=results/teams_maps/eval-grid-limit1300-none-24M-N2.json
+
 Prints a markdown table (the best of each column in bold) and the verdict; ``--json``
 prints the same as JSON.
 """
@@ -16,6 +22,7 @@ prints the same as JSON.
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 from pathlib import Path
 
@@ -35,6 +42,29 @@ def row(path: str) -> dict[str, float]:
     out["mean"] = sum(out[m] for m in SIX) / len(SIX)
     out["worst_idleness"] = got.get("NONE", {}).get("worst_idleness", float("nan"))
     return out
+
+
+def table_rows(path: str, instance: str, patrollers: int) -> dict[str, dict[str, float]]:
+    """Each strategy's :func:`row` from a ``reproduce teams`` CSV, for ``instance`` (with or
+    without its ``-seed0``) and team size ``patrollers``."""
+    with open(path) as fh:
+        cells = [
+            r
+            for r in csv.DictReader(fh)
+            if r["instance"] in (instance, f"{instance}-seed0")
+            and r["patrollers"] == str(patrollers)
+        ]
+    rows: dict[str, dict[str, float]] = {}
+    for r in cells:
+        rows.setdefault(r["strategy"], {})[r["attacker"].upper()] = float(
+            r["worst_idleness" if r["attacker"].upper() == "NONE" else "mean_return"]
+        )
+    for out in rows.values():
+        out["mean"] = sum(out[m] for m in SIX) / len(SIX)
+        out["worst_idleness"] = out.pop("NONE", float("nan"))
+    if not rows:
+        raise SystemExit(f"{path}: no rows of {instance} with {patrollers} patrollers")
+    return rows
 
 
 def verdict(team: dict[str, float], baselines: dict[str, dict[str, float]]) -> dict:
@@ -57,12 +87,19 @@ def main() -> None:
     ap.add_argument("--label", default="")
     ap.add_argument("--baseline", action="append", default=[], metavar="NAME=FILE")
     ap.add_argument("--team", action="append", default=[], metavar="NAME=FILE")
+    ap.add_argument("--table", help="a reproduce teams CSV: its baselines instead of --baseline")
+    ap.add_argument("--instance", help="with --table: the instance")
+    ap.add_argument("--patrollers", type=int, help="with --table: the team size")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
+    if args.table and (args.instance is None or args.patrollers is None):
+        ap.error("--table needs --instance and --patrollers")
     baselines = dict(b.split("=", 1) for b in args.baseline)
     teams = dict(t.split("=", 1) for t in args.team)
     rows = {name: row(f) for name, f in {**baselines, **teams}.items()}
-    base_rows = {n: rows[n] for n in baselines}
+    if args.table:
+        rows = {**table_rows(args.table, args.instance, args.patrollers), **rows}
+    base_rows = {n: r for n, r in rows.items() if n not in teams}
     verdicts = {n: verdict(rows[n], base_rows) for n in teams}
     if args.json:
         print(json.dumps({"rows": rows, "verdicts": verdicts}, indent=1))
