@@ -25,7 +25,7 @@ def _row(inst) -> dict:
     real = int(np.sum(np.asarray(params.vertex_mask)))
     d = np.asarray(params.dist, dtype=np.float64)[:real, :real]
     t0 = time.perf_counter()
-    exact = shortest_tour(d, time_limit=600.0)
+    exact = shortest_tour(d)
     t1 = time.perf_counter()
     heuristic = heuristic_tour(d)
     t2 = time.perf_counter()
