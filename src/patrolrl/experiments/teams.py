@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import hashlib
 import io
 import json
 from collections.abc import Mapping, Sequence
@@ -32,6 +31,7 @@ from patrolrl.errors import PatrolError
 from patrolrl.experiments.evaluate import evaluate
 from patrolrl.experiments.stages import Stages, policy_digest, train_single
 from patrolrl.experiments.tables import MODELS
+from patrolrl.exported import tree_digest
 from patrolrl.fileio import atomic_write_text
 from patrolrl.game.env import make_params
 from patrolrl.game.types import ObsConfig
@@ -57,11 +57,9 @@ HORIZON = 1000  # the game's H (SPEC section 2): arrivals of the whole team
 
 
 def _plan_digest(plan: Any) -> str:
-    """``-<digest>`` of a baseline's plan made on the game (its arrays), ``""`` for none."""
-    if not isinstance(plan, dict):
-        return ""
-    data = b"".join(np.asarray(plan[k]).tobytes() for k in sorted(plan))
-    return "-" + hashlib.sha256(data).hexdigest()[:16]
+    """``-<digest>`` of a baseline's plan made on the game (:func:`~patrolrl.exported.tree_digest`
+    of its arrays), ``""`` for none."""
+    return "-" + tree_digest(plan)[:16] if isinstance(plan, dict) else ""
 
 
 def team_cells(
