@@ -34,14 +34,18 @@ def cells(path: str) -> dict[str, dict]:
     return {c["attacker"].upper(): c for c in json.loads(Path(path).read_text())}
 
 
-def row(path: str) -> dict[str, float]:
+def summarize(got: dict[str, dict]) -> dict[str, float]:
     """The six's mean returns, their mean, and the worst idleness with no attacker (nan if
-    the file has no such cell)."""
-    got = cells(path)
-    out = {m: got[m]["mean_return"] for m in SIX}
+    there is no such cell), of ``{attacker: cell}``."""
+    out = {m: float(got[m]["mean_return"]) for m in SIX}
     out["mean"] = sum(out[m] for m in SIX) / len(SIX)
-    out["worst_idleness"] = got.get("NONE", {}).get("worst_idleness", float("nan"))
+    out["worst_idleness"] = float(got.get("NONE", {}).get("worst_idleness", float("nan")))
     return out
+
+
+def row(path: str) -> dict[str, float]:
+    """:func:`summarize` of an `evaluate --json` file."""
+    return summarize(cells(path))
 
 
 def table_rows(path: str, instance: str, patrollers: int) -> dict[str, dict[str, float]]:
@@ -54,14 +58,10 @@ def table_rows(path: str, instance: str, patrollers: int) -> dict[str, dict[str,
             if r["instance"] in (instance, f"{instance}-seed0")
             and r["patrollers"] == str(patrollers)
         ]
-    rows: dict[str, dict[str, float]] = {}
+    strategies: dict[str, dict[str, dict]] = {}
     for r in cells:
-        rows.setdefault(r["strategy"], {})[r["attacker"].upper()] = float(
-            r["worst_idleness" if r["attacker"].upper() == "NONE" else "mean_return"]
-        )
-    for out in rows.values():
-        out["mean"] = sum(out[m] for m in SIX) / len(SIX)
-        out["worst_idleness"] = out.pop("NONE", float("nan"))
+        strategies.setdefault(r["strategy"], {})[r["attacker"].upper()] = r
+    rows = {name: summarize(got) for name, got in strategies.items()}
     if not rows:
         raise SystemExit(f"{path}: no rows of {instance} with {patrollers} patrollers")
     return rows
