@@ -110,8 +110,6 @@ def reproduce_robustness(
     runner = Stages(command)
     instances = {s: generate_instance(vertices, s) for s in seeds}
     sampled = list(seeds)[:sample]
-    means: dict[str, dict[str, list[float]]] = {"DR": {}, "MI-P": {}, "specialist": {}}
-    errs: dict[str, dict[str, list[float]]] = {"DR": {}, "MI-P": {}, "specialist": {}}
     played: dict[str, dict[str, list[dict]]] = {"DR": {}, "MI-P": {}, "specialist": {}}
 
     def play(row: str, name: str, run_dir: Path | None, s: int, models: Sequence[str]) -> None:
@@ -127,8 +125,6 @@ def reproduce_robustness(
             models,
             MODELS,
         )
-        means[row].setdefault(instances[s].name, []).extend(c["mean_return"] for c in got)
-        errs[row].setdefault(instances[s].name, []).extend(c["stderr"] for c in got)
         played[row].setdefault(instances[s].name, []).extend(got)
 
     # Instance by instance, the DR run and its cells, then a sampled instance's specialists:
@@ -147,13 +143,22 @@ def reproduce_robustness(
                 train_single(cfg, inst, spec_dir, show_progress, runner.command)
             with runner.stage("evaluate"):
                 play("specialist", f"specialist-{m}", spec_dir, s, [m])
+
+    def of(key: str) -> dict[str, dict[str, list[float]]]:
+        """Each row's and instance's ``key`` of its cells, column by column."""
+        return {
+            r: {n: [c[key] for c in cells] for n, cells in by.items()} for r, by in played.items()
+        }
+
+    means, errs, first = of("mean_return"), of("stderr"), of("first_catch_rate")["DR"]
     normalized = {n: over_ceiling(means["DR"][n], c) for n, c in means["specialist"].items()}
-    split = {n: factors(played["DR"][n], played["specialist"][n]) for n in normalized}
     split = {  # no factors where a specialist is too weak to normalize by
-        n: tuple(np.where(np.isfinite(normalized[n]), f, np.nan).tolist() for f in pair)
-        for n, pair in split.items()
+        n: tuple(
+            np.where(np.isfinite(normalized[n]), f, np.nan).tolist()
+            for f in factors(played["DR"][n], played["specialist"][n])
+        )
+        for n in normalized
     }
-    first = {n: [c["first_catch_rate"] for c in cells] for n, cells in played["DR"].items()}
     for stem, table in (("robustness", means["DR"]), ("mip", means["MI-P"])):
         atomic_write_text(out / f"{stem}.csv", table_csv(table, columns=columns))
     atomic_write_text(out / "specialists.csv", table_csv(means["specialist"], columns=columns))
